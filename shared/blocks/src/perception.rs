@@ -1,0 +1,61 @@
+//! Sensor data and the estimator's output.
+
+use crate::__private::ZeroCopySend;
+use crate::capacity::{MAX_POINTS, MAX_VERTICES};
+use crate::header::Header;
+use crate::message;
+
+/// `PointCloud::mode`.
+pub mod cloud_mode {
+    /// All MPM particles.
+    pub const PARTICLES: u64 = 0;
+    /// A synthetic depth camera: visible surface points only, with noise and dropout.
+    pub const DEPTH: u64 = 1;
+}
+
+/// `DeformableState::flags` bits.
+pub mod deformable_flags {
+    /// Too few points to estimate the vertices: positions are the last good ones and must not
+    /// be planned on.
+    pub const TOO_FEW_POINTS: u64 = 1 << 0;
+    /// Velocities are not yet valid (first frame after a (re)start).
+    pub const NO_VELOCITY: u64 = 1 << 1;
+}
+
+message! {
+    /// A point cloud, world frame: `points[3 i .. 3 i + 3]` is point i, for i < `count`.
+    pub struct PointCloud as "knead_msgs/msg/PointCloud" {
+        /// Common header.
+        pub header: Header,
+        /// Number of valid points.
+        pub count: u64,
+        /// cloud_mode::* constant.
+        pub mode: u64,
+        /// Camera pose in the world (x, y, z, qx, qy, qz, qw); zero for particle clouds.
+        pub camera_pose: [f64; 7],
+        /// Depth noise σ (m) the cloud was generated with (0 for particles).
+        pub noise_sigma: f64,
+        /// Point coordinates (m), x y z interleaved.
+        pub points: [f64; 3 * MAX_POINTS],
+    }
+}
+
+message! {
+    /// The estimator's view of the dough: vertex positions and velocities of the nodal network.
+    pub struct DeformableState as "knead_msgs/msg/DeformableState" {
+        /// Common header (input 0: the point cloud).
+        pub header: Header,
+        /// Number of vertices.
+        pub vertex_count: u64,
+        /// Points the estimate was computed from.
+        pub point_count: u64,
+        /// deformable_flags::* bits.
+        pub flags: u64,
+        /// Quality figure: RMS distance (m) of the points to the estimated hull's faces.
+        pub quality: f64,
+        /// Vertex positions (m), x y z interleaved.
+        pub positions: [f64; 3 * MAX_VERTICES],
+        /// Vertex velocities (m/s), x y z interleaved.
+        pub velocities: [f64; 3 * MAX_VERTICES],
+    }
+}
