@@ -37,7 +37,7 @@ mod wait;
 pub use error::{NodeError, OpenError, PublishError, ReceiveError, WaitError};
 pub use node::{
     BusNode, Cleanup, DEFAULT_PREFIX, NAMESPACE, PREFIX_ENV, bus_config, bus_config_with_prefix,
-    cleanup_dead_nodes,
+    cleanup_dead_nodes, list_services,
     service_name,
 };
 pub use publisher::{Published, Publisher, PublisherBuilder};

@@ -134,3 +134,24 @@ pub fn cleanup_dead_nodes(config: &Config) -> Cleanup {
     });
     out
 }
+
+/// Names of the publish-subscribe services on this bus below [`NAMESPACE`].
+pub fn list_services(config: &Config) -> Vec<String> {
+    let mut out = Vec::new();
+    let prefix = format!("{NAMESPACE}/");
+    let _ = ipc::Service::list(config, |details| {
+        if matches!(
+            details.static_details.messaging_pattern(),
+            iceoryx2::service::static_config::messaging_pattern::MessagingPattern::PublishSubscribe(_)
+        ) {
+            let name = details.static_details.name().to_string();
+            if name.starts_with(&prefix) {
+                out.push(name);
+            }
+        }
+        CallbackProgression::Continue
+    });
+    out.sort();
+    out.dedup();
+    out
+}

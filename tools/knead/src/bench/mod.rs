@@ -1,0 +1,78 @@
+//! `knead bench …`: measurements that print figures (never assertions).
+
+mod bus;
+mod latency;
+mod load;
+mod peer;
+mod ports;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Subcommand;
+
+use crate::CliError;
+
+#[derive(Subcommand, Debug)]
+pub enum BenchCommand {
+    /// Transport latency (event, poll, bare iceoryx2, Unix socket) and recorder capacity.
+    Bus {
+        /// Seconds per transport mode.
+        #[arg(long, default_value_t = 5.0)]
+        seconds: f64,
+        /// Also record the event-driven phase to this MCAP file with knead-recorder.
+        #[arg(long)]
+        record: Option<PathBuf>,
+        /// Seconds per recorder load level.
+        #[arg(long, default_value_t = 2.0)]
+        level_seconds: f64,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// (internal) the receiving process of `bench bus`.
+    #[command(hide = true)]
+    BusPeer {
+        #[arg(long)]
+        role: String,
+        #[arg(long)]
+        prefix: String,
+        #[arg(long)]
+        uds: Option<PathBuf>,
+    },
+}
+
+pub fn run(command: BenchCommand) -> Result<ExitCode, CliError> {
+    match command {
+        BenchCommand::Bus {
+            seconds,
+            record,
+            level_seconds,
+            json,
+        } => {
+            for (name, v) in [("--seconds", seconds), ("--level-seconds", level_seconds)] {
+                if !(v.is_finite() && v > 0.0 && v <= 3600.0) {
+                    return Err(CliError::input(format!(
+                        "{name} must be a number of seconds in (0, 3600], got {v}"
+                    )));
+                }
+            }
+            let report = bus::run(&bus::BusBenchOptions {
+                seconds,
+                record,
+                level_seconds,
+            })
+            .map_err(CliError::input)?;
+            if json {
+                println!("{report}");
+            } else {
+                bus::print(&report);
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        BenchCommand::BusPeer { role, prefix, uds } => {
+            peer::run(&role, &prefix, uds.as_deref()).map_err(CliError::input)?;
+            Ok(ExitCode::SUCCESS)
+        }
+    }
+}

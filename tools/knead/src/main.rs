@@ -1,0 +1,140 @@
+//! `knead`: the user's command line.
+
+mod bench;
+mod log_cmd;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// A user-facing error: printed as one line, exit status 2.
+#[derive(Debug)]
+pub struct CliError(String);
+
+impl CliError {
+    /// An error in what the user gave (file, argument).
+    pub fn input(msg: impl Into<String>) -> Self {
+        CliError(msg.into())
+    }
+}
+
+impl std::fmt::Display for CliError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+#[derive(Parser, Debug)]
+#[command(name = "knead", version, about = "knead: contact-implicit MPC for dough, its logs and benchmarks")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Inspect, check and recover MCAP logs.
+    Log {
+        #[command(subcommand)]
+        command: LogCommand,
+    },
+    /// Measure: `knead bench bus`.
+    Bench {
+        #[command(subcommand)]
+        command: bench::BenchCommand,
+    },
+    /// Block schemas and generated bindings.
+    Blocks {
+        #[command(subcommand)]
+        command: BlocksCommand,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+enum LogCommand {
+    /// Per topic: count, rate, sequence gaps, time range. Exit 1 on gaps or damage.
+    Check {
+        /// The MCAP file.
+        file: PathBuf,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Rewrite a file whose writer was killed, keeping every completed chunk.
+    Recover {
+        /// The damaged file.
+        input: PathBuf,
+        /// The file to write.
+        output: PathBuf,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Metadata, topics and time range.
+    Info {
+        /// The MCAP file.
+        file: PathBuf,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+enum BlocksCommand {
+    /// Print the Python ctypes module (tools/python/knead_blocks.py).
+    Python,
+    /// Print every block's ros2msg schema and layout hash.
+    Schemas,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Log { command } => match command {
+            LogCommand::Check { file, json } => log_cmd::check(&file, json).map(|ok| {
+                if ok {
+                    ExitCode::SUCCESS
+                } else {
+                    ExitCode::from(1)
+                }
+            }),
+            LogCommand::Recover {
+                input,
+                output,
+                json,
+            } => log_cmd::recover(&input, &output, json).map(|_| ExitCode::SUCCESS),
+            LogCommand::Info { file, json } => {
+                log_cmd::info(&file, json).map(|_| ExitCode::SUCCESS)
+            }
+        },
+        Command::Bench { command } => bench::run(command),
+        Command::Blocks { command } => {
+            match command {
+                BlocksCommand::Python => print!("{}", knead_blocks::python::ctypes_module()),
+                BlocksCommand::Schemas => {
+                    for kind in knead_blocks::BlockKind::ALL {
+                        let info = kind.info();
+                        println!(
+                            "# {} on {} ({} bytes, layout hash {:016x})\n{}",
+                            info.schema_name(),
+                            kind.topic(),
+                            info.size,
+                            info.layout_hash(),
+                            info.ros2msg()
+                        );
+                    }
+                }
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("knead: {e}");
+            ExitCode::from(2)
+        }
+    }
+}
