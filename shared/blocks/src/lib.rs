@@ -27,6 +27,7 @@ pub mod plan;
 pub mod python;
 pub mod robot;
 pub mod schema;
+pub mod testing;
 pub mod status;
 pub mod truth;
 

@@ -41,16 +41,20 @@ pub fn ctypes_module() -> String {
             }
         }
     }
-    out.push_str("# Block type -> (service below the namespace, layout hash, MCAP topic).\nBLOCKS = {\n");
+    out.push_str(
+        "# Block type -> (service below the `knead/` namespace, layout hash, MCAP topic,\n\
+         # deepest subscriber buffer the service allows).\nBLOCKS = {\n",
+    );
     for kind in BlockKind::ALL {
         let info = kind.info();
         let _ = writeln!(
             out,
-            "    {}: (\"{}\", 0x{:016x}, \"{}\"),",
+            "    {}: (\"{}\", 0x{:016x}, \"{}\", {}),",
             info.name,
             kind.service(),
             info.layout_hash(),
-            kind.topic()
+            kind.topic(),
+            kind.qos().buffer
         );
     }
     out.push_str("}\n");

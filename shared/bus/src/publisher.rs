@@ -97,6 +97,11 @@ impl<B: Block> Publisher<B> {
         &self.service.name
     }
 
+    /// Subscribers currently connected to the service.
+    pub fn subscriber_count(&self) -> usize {
+        self.service.data.dynamic_config().number_of_subscribers()
+    }
+
     /// Sequence number of the last sample sent (0 before the first).
     pub fn last_seq(&self) -> u64 {
         self.seq

@@ -1,0 +1,92 @@
+//! Two real processes on real iceoryx2 services: every block type crosses intact, and a binary
+//! with another block layout is refused with both hashes named.
+
+use std::io::{BufRead, BufReader};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use knead_blocks::testing::pattern_mismatch;
+use knead_blocks::{Block, BlockKind, Message, RobotState, as_bytes, with_block};
+use knead_bus::{BusNode, OpenError, PREFIX_ENV, Subscriber};
+use knead_tests::{Guarded, unique_prefix};
+
+const PEER: &str = env!("CARGO_BIN_EXE_knead-test-peer");
+
+trait Check {
+    /// (seq, mismatch) of every buffered sample.
+    fn drain(&self, out: &mut Vec<(u64, Option<String>)>);
+}
+
+impl<B: Block> Check for (BlockKind, Subscriber<B>) {
+    fn drain(&self, out: &mut Vec<(u64, Option<String>)>) {
+        while let Some(s) = self.1.receive().unwrap() {
+            out.push((s.header().seq, pattern_mismatch(self.0, as_bytes::<B>(&s))));
+        }
+    }
+}
+
+#[test]
+fn every_block_type_crosses_processes_with_every_field_intact() {
+    let prefix = unique_prefix("xproc");
+    let node = BusNode::create_on("knead-test", &prefix).unwrap();
+    let subs: Vec<Box<dyn Check>> = BlockKind::ALL
+        .into_iter()
+        .map(|kind| {
+            with_block!(kind, B => {
+                let s = node.subscriber::<B>().every_sample().create().unwrap();
+                Box::new((kind, s)) as Box<dyn Check>
+            })
+        })
+        .collect();
+    const N: u64 = 20;
+    let mut peer = Guarded::spawn(
+        Command::new(PEER)
+            .args(["publish-pattern", &N.to_string(), "1", "1000"])
+            .env(PREFIX_ENV, &prefix)
+            .stdout(Stdio::null()),
+    );
+    let mut got: Vec<Vec<(u64, Option<String>)>> = vec![Vec::new(); subs.len()];
+    let start = Instant::now();
+    while got.iter().any(|g| (g.len() as u64) < N) && start.elapsed() < Duration::from_secs(30) {
+        for (i, s) in subs.iter().enumerate() {
+            s.drain(&mut got[i]);
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    assert!(peer.wait_timeout(Duration::from_secs(10)).expect("peer exits").success());
+    for (kind, samples) in BlockKind::ALL.iter().zip(&got) {
+        let seqs: Vec<u64> = samples.iter().map(|(s, _)| *s).collect();
+        assert_eq!(seqs, (1..=N).collect::<Vec<_>>(), "{kind:?}: every sample, in order");
+        for (seq, mismatch) in samples {
+            assert_eq!(mismatch, &None, "{kind:?} sample {seq}");
+        }
+    }
+}
+
+#[test]
+fn a_binary_with_another_block_layout_is_refused_naming_both_hashes() {
+    let prefix = unique_prefix("layout");
+    let mut peer = Guarded::spawn(
+        Command::new(PEER)
+            .arg("fake-layout")
+            .env(PREFIX_ENV, &prefix)
+            .stdout(Stdio::piped()),
+    );
+    let mut line = String::new();
+    BufReader::new(peer.0.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    assert_eq!(line.trim(), "ready");
+    let node = BusNode::create_on("knead-test", &prefix).unwrap();
+    let err = match node.subscriber::<RobotState>().create() {
+        Err(e) => e,
+        Ok(_) => panic!("must refuse a service with another layout"),
+    };
+    let ours = format!("{:016x}", RobotState::info().layout_hash());
+    assert!(matches!(err, OpenError::LayoutMismatch { .. }), "{err}");
+    let text = err.to_string();
+    assert!(text.contains("0123456789abcdef"), "{text}");
+    assert!(text.contains(&ours), "{text}");
+    assert!(text.contains("knead/robot/state"), "{text}");
+    drop(peer);
+}

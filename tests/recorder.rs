@@ -1,0 +1,203 @@
+//! The recorder as a real process: every sample of every block lands in the MCAP, read back
+//! by the Python `mcap` + `mcap-ros2-support` readers field by field; a `kill -9` mid-run
+//! loses only the open chunk and `knead log recover` keeps every completed one; damaged
+//! files give clear errors, never a panic.
+
+use std::io::{BufRead, BufReader};
+use std::path::Path;
+use std::process::{Command, Output, Stdio};
+use std::time::Duration;
+
+use knead_bus::PREFIX_ENV;
+use knead_tests::{Guarded, unique_prefix, venv_python, workspace_bin, workspace_root};
+use serde_json::Value;
+
+const PEER: &str = env!("CARGO_BIN_EXE_knead-test-peer");
+
+fn start_recorder(prefix: &str, out: &Path, flush_ms: u32) -> Guarded {
+    let mut recorder = Guarded::spawn(
+        Command::new(workspace_bin("knead-recorder"))
+            .arg("--out")
+            .arg(out)
+            .args(["--flush-ms", &flush_ms.to_string()])
+            .env(PREFIX_ENV, prefix)
+            .stderr(Stdio::piped()),
+    );
+    let mut err = BufReader::new(recorder.0.stderr.take().unwrap());
+    let mut line = String::new();
+    err.read_line(&mut line).unwrap();
+    assert!(line.contains("ready"), "recorder did not start: {line}");
+    std::thread::spawn(move || for _ in err.lines() {});
+    recorder
+}
+
+fn knead(args: &[&str]) -> Output {
+    Command::new(workspace_bin("knead")).args(args).output().unwrap()
+}
+
+fn json_of(out: &Output) -> Value {
+    serde_json::from_slice(&out.stdout)
+        .unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&out.stdout)))
+}
+
+#[test]
+fn every_field_of_every_block_reads_back_with_the_python_mcap_reader() {
+    let prefix = unique_prefix("rec");
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("run.mcap");
+    let mut recorder = start_recorder(&prefix, &file, 500);
+    const N: u32 = 12;
+    let mut peer = Guarded::spawn(
+        Command::new(PEER)
+            .args(["publish-pattern", &N.to_string(), "1", "2000"])
+            .env(PREFIX_ENV, &prefix)
+            .stdout(Stdio::null()),
+    );
+    assert!(peer.wait_timeout(Duration::from_secs(30)).unwrap().success());
+    std::thread::sleep(Duration::from_millis(200));
+    recorder.signal(libc::SIGINT);
+    let status = recorder.wait_timeout(Duration::from_secs(20)).expect("recorder exits");
+    assert!(status.success(), "{status}");
+
+    let check = knead(&["log", "check", file.to_str().unwrap(), "--json"]);
+    assert!(check.status.success(), "{}", String::from_utf8_lossy(&check.stdout));
+    let report = json_of(&check);
+    assert_eq!(report["ok"], true);
+    for kind in knead_blocks::BlockKind::ALL {
+        let t = &report["topics"][kind.topic()];
+        assert_eq!(t["count"], N, "{}", kind.topic());
+        assert_eq!(t["gaps"], 0);
+    }
+
+    let read = Command::new(venv_python())
+        .arg(workspace_root().join("tests/python/read_mcap.py"))
+        .arg(&file)
+        .arg(N.to_string())
+        .output()
+        .unwrap();
+    assert!(
+        read.status.success(),
+        "python reader: {}\n{}",
+        String::from_utf8_lossy(&read.stdout),
+        String::from_utf8_lossy(&read.stderr)
+    );
+}
+
+#[test]
+fn a_killed_recorder_loses_only_the_open_chunk_and_recovers() {
+    let prefix = unique_prefix("kill");
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("killed.mcap");
+    let mut recorder = start_recorder(&prefix, &file, 100);
+    let mut peer = Guarded::spawn(
+        Command::new(PEER)
+            .args(["publish-until-killed", "1000"])
+            .env(PREFIX_ENV, &prefix)
+            .stdout(Stdio::piped()),
+    );
+    let mut line = String::new();
+    BufReader::new(peer.0.stdout.take().unwrap()).read_line(&mut line).unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    recorder.signal(libc::SIGKILL);
+    recorder.wait_timeout(Duration::from_secs(5)).expect("killed");
+    drop(peer);
+
+    // The damaged file is reported as such.
+    let check = knead(&["log", "check", file.to_str().unwrap(), "--json"]);
+    assert_eq!(check.status.code(), Some(1), "a truncated file is not ok");
+    assert_eq!(json_of(&check)["complete"], false);
+
+    // An independent streaming reader: how many messages do the completed chunks hold?
+    let stream = |f: &Path| -> Value {
+        let out = Command::new(venv_python())
+            .arg(workspace_root().join("tests/python/stream_count.py"))
+            .arg(f)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let readable = stream(&file)["messages"].as_u64().unwrap();
+    assert!(readable > 1000, "about 1.5 s of 7 streams at 1 kHz were flushed: {readable}");
+
+    let recovered = dir.path().join("recovered.mcap");
+    let out = knead(&[
+        "log",
+        "recover",
+        file.to_str().unwrap(),
+        recovered.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let report = json_of(&out);
+    assert_eq!(report["kept_messages"], readable, "every message of every completed chunk");
+
+    let check = knead(&["log", "check", recovered.to_str().unwrap(), "--json"]);
+    assert!(check.status.success(), "{}", String::from_utf8_lossy(&check.stdout));
+    let checked = json_of(&check);
+    assert_eq!(checked["ok"], true);
+    assert_eq!(checked["messages"], readable);
+    let after = stream(&recovered);
+    assert_eq!(after["complete"], true);
+    assert_eq!(after["messages"], readable);
+}
+
+#[test]
+fn damaged_mcap_files_give_one_clear_error_and_no_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = dir.path().join("good.mcap");
+    record_small_log(&good);
+    let good_bytes = std::fs::read(&good).unwrap();
+    let cases: Vec<(&str, Vec<u8>)> = vec![
+        ("empty.mcap", Vec::new()),
+        ("garbage.mcap", b"PK\x03\x04 definitely not mcap".to_vec()),
+        ("magic-only.mcap", good_bytes[..8].to_vec()),
+        ("half.mcap", good_bytes[..good_bytes.len() / 2].to_vec()),
+        ("flipped.mcap", {
+            let mut b = good_bytes.clone();
+            let mid = b.len() / 3;
+            b[mid] ^= 0xff;
+            b[mid + 1] ^= 0xff;
+            b
+        }),
+    ];
+    for (name, bytes) in cases {
+        let path = dir.path().join(name);
+        std::fs::write(&path, bytes).unwrap();
+        for args in [vec!["log", "check"], vec!["log", "info"]] {
+            let mut a = args.clone();
+            a.push(path.to_str().unwrap());
+            let out = knead(&a);
+            let stderr = String::from_utf8_lossy(&out.stderr);
+            assert!(!stderr.contains("panicked"), "{name} {args:?}: {stderr}");
+            if args[1] == "check" {
+                assert_ne!(out.status.code(), Some(0), "{name}: must not pass");
+            }
+        }
+    }
+    let missing = knead(&["log", "check", "/nonexistent/run.mcap"]);
+    assert_eq!(missing.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("/nonexistent/run.mcap"));
+
+    let out_path = dir.path().join("out.mcap");
+    let garbage = dir.path().join("garbage.mcap");
+    let out = knead(&["log", "recover", garbage.to_str().unwrap(), out_path.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("garbage.mcap"));
+    assert!(!out_path.exists(), "no partial output");
+}
+
+/// Records a small, complete log through the real recorder.
+fn record_small_log(path: &Path) {
+    let prefix = unique_prefix("small");
+    let mut recorder = start_recorder(&prefix, path, 50);
+    let mut peer = Guarded::spawn(
+        Command::new(PEER)
+            .args(["publish-pattern", "30", "1", "500"])
+            .env(PREFIX_ENV, &prefix)
+            .stdout(Stdio::null()),
+    );
+    assert!(peer.wait_timeout(Duration::from_secs(30)).unwrap().success());
+    recorder.signal(libc::SIGINT);
+    assert!(recorder.wait_timeout(Duration::from_secs(20)).unwrap().success());
+}

@@ -1,0 +1,108 @@
+//! A peer process for the integration tests.
+//!
+//! - `publish-pattern COUNT SUBSCRIBERS [PERIOD_US]`: waits until every block service has
+//!   SUBSCRIBERS subscribers, then publishes COUNT samples of every block kind, each filled
+//!   with the test pattern, PERIOD_US apart (default 0), and prints `done`.
+//! - `publish-until-killed PERIOD_US`: publishes the pattern on every kind until killed.
+//! - `fake-layout`: creates `knead/robot/state` with a wrong layout hash and holds it.
+//!
+//! The bus prefix comes from `KNEAD_BUS_PREFIX`.
+
+use std::io::Write;
+use std::time::{Duration, Instant};
+
+use iceoryx2::prelude::*;
+use iceoryx2::service::attribute::{AttributeKey, AttributeValue};
+use knead_blocks::testing::fill_pattern;
+use knead_blocks::{BlockKind, RobotState, with_block};
+use knead_bus::{BusNode, LAYOUT_HASH_KEY};
+
+trait PatternPublisher {
+    fn send(&mut self) -> u64;
+    fn subscribers(&self) -> usize;
+}
+
+impl<B: knead_blocks::Block> PatternPublisher for (BlockKind, knead_bus::Publisher<B>) {
+    fn send(&mut self) -> u64 {
+        let kind = self.0;
+        self.1
+            .publish(|b| {
+                // SAFETY: the slice covers exactly this block, which has no padding.
+                let raw = unsafe {
+                    core::slice::from_raw_parts_mut(b as *mut B as *mut u8, size_of::<B>())
+                };
+                fill_pattern(kind, raw);
+            })
+            .expect("publish")
+            .seq
+    }
+    fn subscribers(&self) -> usize {
+        self.1.subscriber_count()
+    }
+}
+
+fn publishers(node: &BusNode) -> Vec<Box<dyn PatternPublisher>> {
+    BlockKind::ALL
+        .into_iter()
+        .map(|kind| {
+            with_block!(kind, B => {
+                let p = node.publisher::<B>().create().expect("publisher");
+                Box::new((kind, p)) as Box<dyn PatternPublisher>
+            })
+        })
+        .collect()
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let node = BusNode::create("knead-test-peer").expect("node");
+    match args.first().map(String::as_str) {
+        Some("publish-pattern") => {
+            let count: u64 = args[1].parse().expect("COUNT");
+            let subscribers: usize = args[2].parse().expect("SUBSCRIBERS");
+            let period = Duration::from_micros(args.get(3).map_or(0, |a| a.parse().expect("PERIOD_US")));
+            let mut pubs = publishers(&node);
+            let start = Instant::now();
+            while pubs.iter().any(|p| p.subscribers() < subscribers) {
+                assert!(start.elapsed() < Duration::from_secs(20), "subscribers never came");
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            for _ in 0..count {
+                for p in pubs.iter_mut() {
+                    p.send();
+                }
+                std::thread::sleep(period);
+            }
+            println!("done");
+        }
+        Some("publish-until-killed") => {
+            let period = Duration::from_micros(args[1].parse().expect("PERIOD_US"));
+            let mut pubs = publishers(&node);
+            println!("ready");
+            let _ = std::io::stdout().flush();
+            loop {
+                for p in pubs.iter_mut() {
+                    p.send();
+                }
+                std::thread::sleep(period);
+            }
+        }
+        Some("fake-layout") => {
+            let key = AttributeKey::new(LAYOUT_HASH_KEY.as_bytes()).unwrap();
+            let value = AttributeValue::new(b"0123456789abcdef").unwrap();
+            let _service = node
+                .raw()
+                .service_builder(&ServiceName::new("knead/robot/state").unwrap())
+                .publish_subscribe::<RobotState>()
+                .create_with_attributes(&AttributeSpecifier::new().define(&key, &value).unwrap())
+                .expect("create service");
+            println!("ready");
+            let _ = std::io::stdout().flush();
+            std::thread::sleep(Duration::from_secs(30));
+        }
+        _ => {
+            eprintln!("usage: knead-test-peer publish-pattern COUNT SUBSCRIBERS [PERIOD_US] | publish-until-killed PERIOD_US | fake-layout");
+            std::process::exit(2);
+        }
+    }
+}

@@ -1,0 +1,95 @@
+//! Helpers for the integration tests: locating the workspace's binaries and the xtask venv,
+//! unique bus prefixes, child processes that are killed when a test fails.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command};
+use std::time::{Duration, Instant};
+
+/// A bus prefix unique to this test process and `name`.
+pub fn unique_prefix(name: &str) -> String {
+    format!("kt{}_{name}_", std::process::id())
+}
+
+/// `target/<profile>/` of the running test binary.
+pub fn target_profile_dir() -> PathBuf {
+    let exe = std::env::current_exe().expect("current exe");
+    let deps = exe.parent().expect("deps dir");
+    deps.parent().expect("profile dir").to_path_buf()
+}
+
+/// A workspace binary (`knead`, `knead-recorder`) built beside the tests.
+pub fn workspace_bin(name: &str) -> PathBuf {
+    let path = target_profile_dir().join(name);
+    assert!(
+        path.exists(),
+        "{} is not built: run `cargo xtask test` (or `cargo build --workspace --bins` first)",
+        path.display()
+    );
+    path
+}
+
+/// The workspace root.
+pub fn workspace_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("root").to_path_buf()
+}
+
+/// The Python of the xtask venv (`target/venv`).
+pub fn venv_python() -> PathBuf {
+    let target = target_profile_dir().parent().expect("target").to_path_buf();
+    let python = target.join("venv/bin/python");
+    assert!(
+        python.exists(),
+        "{} is missing: `cargo xtask test` creates the venv with the Python test peers",
+        python.display()
+    );
+    python
+}
+
+/// A child process killed (SIGKILL) on drop unless waited for.
+pub struct Guarded(pub Child);
+
+impl Guarded {
+    /// Spawns `cmd`.
+    pub fn spawn(cmd: &mut Command) -> Guarded {
+        Guarded(cmd.spawn().unwrap_or_else(|e| panic!("cannot start {cmd:?}: {e}")))
+    }
+
+    /// Sends `signal`.
+    pub fn signal(&self, signal: i32) {
+        // SAFETY: a signal to our own child.
+        unsafe { libc::kill(self.0.id() as i32, signal) };
+    }
+
+    /// Waits up to `timeout` for the exit status.
+    pub fn wait_timeout(&mut self, timeout: Duration) -> Option<std::process::ExitStatus> {
+        let start = Instant::now();
+        while start.elapsed() < timeout {
+            if let Some(status) = self.0.try_wait().expect("try_wait") {
+                return Some(status);
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        None
+    }
+}
+
+impl Drop for Guarded {
+    fn drop(&mut self) {
+        if let Ok(None) = self.0.try_wait() {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+}
+
+/// Polls `cond` every 5 ms until it holds or `timeout` passes.
+pub fn wait_until(timeout: Duration, mut cond: impl FnMut() -> bool) -> bool {
+    let start = Instant::now();
+    while start.elapsed() < timeout {
+        if cond() {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    cond()
+}
