@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 use knead_blocks::testing::pattern_mismatch;
 use knead_blocks::{Block, BlockKind, Message, RobotState, as_bytes, with_block};
 use knead_bus::{BusNode, OpenError, PREFIX_ENV, Subscriber};
-use knead_tests::{Guarded, unique_prefix};
+use knead_tests::{Guarded, TestBus};
 
 const PEER: &str = env!("CARGO_BIN_EXE_knead-test-peer");
 
@@ -27,7 +27,8 @@ impl<B: Block> Check for (BlockKind, Subscriber<B>) {
 
 #[test]
 fn every_block_type_crosses_processes_with_every_field_intact() {
-    let prefix = unique_prefix("xproc");
+    let bus = TestBus::new("xproc");
+    let prefix = bus.prefix.clone();
     let node = BusNode::create_on("knead-test", &prefix).unwrap();
     let subs: Vec<Box<dyn Check>> = BlockKind::ALL
         .into_iter()
@@ -53,10 +54,18 @@ fn every_block_type_crosses_processes_with_every_field_intact() {
         }
         std::thread::sleep(Duration::from_millis(2));
     }
-    assert!(peer.wait_timeout(Duration::from_secs(10)).expect("peer exits").success());
+    assert!(
+        peer.wait_timeout(Duration::from_secs(10))
+            .expect("peer exits")
+            .success()
+    );
     for (kind, samples) in BlockKind::ALL.iter().zip(&got) {
         let seqs: Vec<u64> = samples.iter().map(|(s, _)| *s).collect();
-        assert_eq!(seqs, (1..=N).collect::<Vec<_>>(), "{kind:?}: every sample, in order");
+        assert_eq!(
+            seqs,
+            (1..=N).collect::<Vec<_>>(),
+            "{kind:?}: every sample, in order"
+        );
         for (seq, mismatch) in samples {
             assert_eq!(mismatch, &None, "{kind:?} sample {seq}");
         }
@@ -65,7 +74,8 @@ fn every_block_type_crosses_processes_with_every_field_intact() {
 
 #[test]
 fn a_binary_with_another_block_layout_is_refused_naming_both_hashes() {
-    let prefix = unique_prefix("layout");
+    let bus = TestBus::new("layout");
+    let prefix = bus.prefix.clone();
     let mut peer = Guarded::spawn(
         Command::new(PEER)
             .arg("fake-layout")

@@ -7,13 +7,14 @@ use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use knead_bus::PREFIX_ENV;
-use knead_tests::{Guarded, unique_prefix, venv_python, workspace_root};
+use knead_tests::{Guarded, TestBus, venv_python, workspace_root};
 
 const PEER: &str = env!("CARGO_BIN_EXE_knead-test-peer");
 
 #[test]
 fn a_python_iceoryx2_subscriber_receives_every_block_from_rust() {
-    let prefix = unique_prefix("py");
+    let bus = TestBus::new("py");
+    let prefix = bus.prefix.clone();
     const N: u32 = 5;
     // The Rust publisher creates the services and waits for one subscriber on each.
     let mut rust = Guarded::spawn(
@@ -34,8 +35,14 @@ fn a_python_iceoryx2_subscriber_receives_every_block_from_rust() {
     let mut line = String::new();
     out.read_line(&mut line).unwrap();
     assert_eq!(line.trim(), "ready", "python subscriber did not start");
-    assert!(rust.wait_timeout(Duration::from_secs(30)).expect("rust peer").success());
-    let status = python.wait_timeout(Duration::from_secs(30)).expect("python exits");
+    assert!(
+        rust.wait_timeout(Duration::from_secs(30))
+            .expect("rust peer")
+            .success()
+    );
+    let status = python
+        .wait_timeout(Duration::from_secs(30))
+        .expect("python exits");
     let mut result = String::new();
     out.read_line(&mut result).unwrap();
     let mut err = String::new();

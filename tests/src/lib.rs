@@ -10,6 +10,28 @@ pub fn unique_prefix(name: &str) -> String {
     format!("kt{}_{name}_", std::process::id())
 }
 
+/// A private bus for one test: a unique prefix whose iceoryx2 resources (including those a
+/// `kill -9`ed child left behind) are removed when the test ends.
+pub struct TestBus {
+    /// The prefix (`KNEAD_BUS_PREFIX` of the test's children).
+    pub prefix: String,
+}
+
+impl TestBus {
+    /// A fresh bus named after the test.
+    pub fn new(name: &str) -> TestBus {
+        TestBus {
+            prefix: unique_prefix(name),
+        }
+    }
+}
+
+impl Drop for TestBus {
+    fn drop(&mut self) {
+        knead_bus::remove_bus_resources(&self.prefix);
+    }
+}
+
 /// `target/<profile>/` of the running test binary.
 pub fn target_profile_dir() -> PathBuf {
     let exe = std::env::current_exe().expect("current exe");
@@ -30,7 +52,10 @@ pub fn workspace_bin(name: &str) -> PathBuf {
 
 /// The workspace root.
 pub fn workspace_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("root").to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("root")
+        .to_path_buf()
 }
 
 /// The Python of the xtask venv (`target/venv`).
@@ -51,7 +76,10 @@ pub struct Guarded(pub Child);
 impl Guarded {
     /// Spawns `cmd`.
     pub fn spawn(cmd: &mut Command) -> Guarded {
-        Guarded(cmd.spawn().unwrap_or_else(|e| panic!("cannot start {cmd:?}: {e}")))
+        Guarded(
+            cmd.spawn()
+                .unwrap_or_else(|e| panic!("cannot start {cmd:?}: {e}")),
+        )
     }
 
     /// Sends `signal`.

@@ -53,14 +53,17 @@ fn main() -> ExitCode {
 fn run(args: Args) -> Result<ExitCode, String> {
     let out = args.out.unwrap_or_else(default_out);
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        std::fs::create_dir_all(dir)
+            .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
     }
     let mut config = RecorderConfig::new(out.clone());
     config.flush_every = Duration::from_millis(args.flush_ms.max(1));
     config.ee_radius = args.ee_radius;
     if let Some(s) = args.duration_s {
         if !(s.is_finite() && s > 0.0) {
-            return Err(format!("--duration-s must be a positive number of seconds, got {s}"));
+            return Err(format!(
+                "--duration-s must be a positive number of seconds, got {s}"
+            ));
         }
         config.duration = Some(Duration::from_secs_f64(s));
     }
@@ -81,7 +84,10 @@ fn run(args: Args) -> Result<ExitCode, String> {
     let node = BusNode::create("knead-recorder").map_err(|e| e.to_string())?;
     let cleanup = node.cleanup_dead_nodes();
     if cleanup.removed > 0 {
-        eprintln!("knead-recorder: removed stale resources of {} dead node(s)", cleanup.removed);
+        eprintln!(
+            "knead-recorder: removed stale resources of {} dead node(s)",
+            cleanup.removed
+        );
     }
     let taps = open_taps(&node).map_err(|e| e.to_string())?;
     if !args.quiet {
@@ -142,6 +148,8 @@ fn git_revision() -> String {
 fn machine() -> String {
     let host = std::fs::read_to_string("/proc/sys/kernel/hostname").unwrap_or_default();
     let kernel = std::fs::read_to_string("/proc/sys/kernel/osrelease").unwrap_or_default();
-    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0);
+    let cores = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(0);
     format!("{} linux {} {cores} cores", host.trim(), kernel.trim())
 }

@@ -269,7 +269,10 @@ impl Block for SimTruth {
             "extreme_points",
         )?;
         finite(&self.centroid, "centroid")?;
-        finite(&[self.top_surface_height, self.top_extreme_height], "heights")?;
+        finite(
+            &[self.top_surface_height, self.top_extreme_height],
+            "heights",
+        )?;
         finite(&self.ee_position, "ee_position")?;
         finite(&self.ee_contact_force, "ee_contact_force")?;
         finite(&[self.realtime_factor], "realtime_factor")

@@ -27,18 +27,18 @@ pub mod plan;
 pub mod python;
 pub mod robot;
 pub mod schema;
-pub mod testing;
 pub mod status;
+pub mod testing;
 pub mod truth;
 
 pub use block::{Block, Qos, RejectReason, Rejection, as_bytes, boxed_zeroed, from_bytes};
 pub use capacity::*;
-pub use schema::{Message, MessageInfo};
 pub use header::{HEADER_FLAG_REPLAYED, Header, InputSlot};
 pub use kind::BlockKind;
 pub use perception::{DeformableState, PointCloud, cloud_mode, deformable_flags};
 pub use plan::{Plan, plan_phase, plan_status};
 pub use robot::{RobotCommand, RobotState, backend, command_kind, robot_error, robot_mode};
+pub use schema::{Message, MessageInfo};
 pub use status::{BridgeStatus, bridge_mode, hold_reason};
 pub use truth::SimTruth;
 

@@ -2,8 +2,17 @@
 //! round-trip tests: leaf `i` (in byte order) of kind `k` holds `pattern(k, i)`, except the
 //! header's `seq` and `stamp_ns`, which the bus sets.
 
+use std::sync::OnceLock;
+
 use crate::kind::BlockKind;
 use crate::schema::{Leaf, Primitive};
+
+/// Every leaf of `kind`, computed once.
+fn leaves(kind: BlockKind) -> &'static [Leaf] {
+    static LEAVES: [OnceLock<Vec<Leaf>>; BlockKind::ALL.len()] =
+        [const { OnceLock::new() }; BlockKind::ALL.len()];
+    LEAVES[kind as usize].get_or_init(|| kind.info().leaves())
+}
 
 /// The raw 8 bytes leaf `index` of `kind` carries in the pattern.
 pub fn pattern_bits(kind: BlockKind, leaf: &Leaf, index: usize) -> [u8; 8] {
@@ -23,7 +32,7 @@ pub fn set_by_bus(leaf: &Leaf) -> bool {
 /// Writes the pattern into the raw bytes of a block of `kind`.
 pub fn fill_pattern(kind: BlockKind, bytes: &mut [u8]) {
     assert_eq!(bytes.len(), kind.size());
-    for (i, leaf) in kind.info().leaves().iter().enumerate() {
+    for (i, leaf) in leaves(kind).iter().enumerate() {
         bytes[leaf.offset..leaf.offset + 8].copy_from_slice(&pattern_bits(kind, leaf, i));
     }
 }
@@ -33,13 +42,18 @@ pub fn pattern_mismatch(kind: BlockKind, bytes: &[u8]) -> Option<String> {
     if bytes.len() != kind.size() {
         return Some(format!("{} bytes, expected {}", bytes.len(), kind.size()));
     }
-    for (i, leaf) in kind.info().leaves().iter().enumerate() {
+    for (i, leaf) in leaves(kind).iter().enumerate() {
         if set_by_bus(leaf) {
             continue;
         }
         let want = pattern_bits(kind, leaf, i);
         if bytes[leaf.offset..leaf.offset + 8] != want {
-            return Some(format!("{}: {:?} != {:?}", leaf.path, &bytes[leaf.offset..leaf.offset + 8], want));
+            return Some(format!(
+                "{}: {:?} != {:?}",
+                leaf.path,
+                &bytes[leaf.offset..leaf.offset + 8],
+                want
+            ));
         }
     }
     None

@@ -26,7 +26,11 @@ fn parse_schema(text: &str) -> Ty {
     for s in sections {
         let s = s.trim_start_matches('\n');
         let (head, body) = s.split_once('\n').unwrap();
-        let name = head.strip_prefix("MSG: ").expect("MSG: header").trim().to_string();
+        let name = head
+            .strip_prefix("MSG: ")
+            .expect("MSG: header")
+            .trim()
+            .to_string();
         defs.insert(name, body.to_string());
     }
     parse_fields(main, &defs)
@@ -41,7 +45,10 @@ fn parse_fields(body: &str, defs: &std::collections::HashMap<String, String>) ->
         }
         let (ty, name) = line.split_once(' ').unwrap();
         let (base, count) = match ty.split_once('[') {
-            Some((b, rest)) => (b, Some(rest.trim_end_matches(']').parse::<usize>().unwrap())),
+            Some((b, rest)) => (
+                b,
+                Some(rest.trim_end_matches(']').parse::<usize>().unwrap()),
+            ),
             None => (ty, None),
         };
         let base_ty = match base {
@@ -70,7 +77,11 @@ fn schema_paths(ty: &Ty, prefix: &str, out: &mut Vec<String>) {
         }
         Ty::Struct(fields) => {
             for (name, t) in fields {
-                let p = if prefix.is_empty() { name.clone() } else { format!("{prefix}.{name}") };
+                let p = if prefix.is_empty() {
+                    name.clone()
+                } else {
+                    format!("{prefix}.{name}")
+                };
                 schema_paths(t, &p, out);
             }
         }
@@ -90,8 +101,20 @@ impl<'de> DeserializeSeed<'de> for Decode<'_> {
             Ty::Prim("f64") => d.deserialize_f64(PrimVisitor(self.out)),
             Ty::Prim("u64") => d.deserialize_u64(PrimVisitor(self.out)),
             Ty::Prim(_) => d.deserialize_i64(PrimVisitor(self.out)),
-            Ty::Array(_, n) => d.deserialize_tuple(*n, SeqVisitor { ty: self.ty, out: self.out }),
-            Ty::Struct(f) => d.deserialize_tuple(f.len(), SeqVisitor { ty: self.ty, out: self.out }),
+            Ty::Array(_, n) => d.deserialize_tuple(
+                *n,
+                SeqVisitor {
+                    ty: self.ty,
+                    out: self.out,
+                },
+            ),
+            Ty::Struct(f) => d.deserialize_tuple(
+                f.len(),
+                SeqVisitor {
+                    ty: self.ty,
+                    out: self.out,
+                },
+            ),
         }
     }
 }
@@ -131,12 +154,18 @@ impl<'de> Visitor<'de> for SeqVisitor<'_> {
         match self.ty {
             Ty::Array(inner, n) => {
                 for _ in 0..*n {
-                    seq.next_element_seed(Decode { ty: inner, out: &mut *self.out })?;
+                    seq.next_element_seed(Decode {
+                        ty: inner,
+                        out: &mut *self.out,
+                    })?;
                 }
             }
             Ty::Struct(fields) => {
                 for (_, t) in fields {
-                    seq.next_element_seed(Decode { ty: t, out: &mut *self.out })?;
+                    seq.next_element_seed(Decode {
+                        ty: t,
+                        out: &mut *self.out,
+                    })?;
                 }
             }
             Ty::Prim(_) => unreachable!(),
@@ -151,11 +180,18 @@ fn decode(kind: BlockKind, bytes: &[u8]) -> (Vec<String>, Vec<[u8; 8]>) {
     schema_paths(&ty, "", &mut paths);
     let mut values = Vec::new();
     let mut de = CdrDeserializer::<byteorder::LittleEndian>::new(bytes);
-    Decode { ty: &ty, out: &mut values }
-        .deserialize(&mut de)
-        .unwrap_or_else(|e| panic!("{kind:?}: {e}"));
+    Decode {
+        ty: &ty,
+        out: &mut values,
+    }
+    .deserialize(&mut de)
+    .unwrap_or_else(|e| panic!("{kind:?}: {e}"));
     let used = de.bytes_consumed();
-    assert_eq!(used, bytes.len(), "{kind:?}: CDR body length equals the block size");
+    assert_eq!(
+        used,
+        bytes.len(),
+        "{kind:?}: CDR body length equals the block size"
+    );
     (paths, values)
 }
 
@@ -175,8 +211,15 @@ fn every_field_of_every_block_decodes_from_its_schema() {
         let leaves = kind.info().leaves();
         assert_eq!(paths.len(), leaves.len(), "{kind:?}");
         for ((path, value), leaf) in paths.iter().zip(&values).zip(&leaves) {
-            assert_eq!(path, &leaf.path, "{kind:?}: schema and layout list fields alike");
-            assert_eq!(value, &bytes[leaf.offset..leaf.offset + 8], "{kind:?} {path}");
+            assert_eq!(
+                path, &leaf.path,
+                "{kind:?}: schema and layout list fields alike"
+            );
+            assert_eq!(
+                value,
+                &bytes[leaf.offset..leaf.offset + 8],
+                "{kind:?} {path}"
+            );
         }
     }
 }

@@ -2,7 +2,10 @@
 
 #[test]
 fn shipped_python_module_is_up_to_date() {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tools/python/knead_blocks.py");
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../tools/python/knead_blocks.py"
+    );
     let shipped = std::fs::read_to_string(path).expect("tools/python/knead_blocks.py exists");
     let generated = knead_blocks::python::ctypes_module();
     assert!(

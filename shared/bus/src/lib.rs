@@ -37,8 +37,7 @@ mod wait;
 pub use error::{NodeError, OpenError, PublishError, ReceiveError, WaitError};
 pub use node::{
     BusNode, Cleanup, DEFAULT_PREFIX, NAMESPACE, PREFIX_ENV, bus_config, bus_config_with_prefix,
-    cleanup_dead_nodes, list_services,
-    service_name,
+    cleanup_dead_nodes, list_services, remove_bus_resources, service_name,
 };
 pub use publisher::{Published, Publisher, PublisherBuilder};
 pub use service::LAYOUT_HASH_KEY;

@@ -142,7 +142,9 @@ pub fn list_services(config: &Config) -> Vec<String> {
     let _ = ipc::Service::list(config, |details| {
         if matches!(
             details.static_details.messaging_pattern(),
-            iceoryx2::service::static_config::messaging_pattern::MessagingPattern::PublishSubscribe(_)
+            iceoryx2::service::static_config::messaging_pattern::MessagingPattern::PublishSubscribe(
+                _
+            )
         ) {
             let name = details.static_details.name().to_string();
             if name.starts_with(&prefix) {
@@ -154,4 +156,30 @@ pub fn list_services(config: &Config) -> Vec<String> {
     out.sort();
     out.dedup();
     out
+}
+
+/// Removes every iceoryx2 resource of the bus with `prefix` (shared memory under /dev/shm,
+/// files under the iceoryx2 root). Only for a bus nobody uses any more: tests and benchmarks
+/// call it on their private prefix when they end.
+pub fn remove_bus_resources(prefix: &str) {
+    let config = bus_config_with_prefix(prefix);
+    cleanup_dead_nodes(&config);
+    let root = std::path::PathBuf::from(config.global.root_path().to_string());
+    for dir in [std::path::PathBuf::from("/dev/shm"), root] {
+        remove_prefixed(&dir, prefix);
+    }
+}
+
+fn remove_prefixed(dir: &std::path::Path, prefix: &str) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let path = entry.path();
+        if entry.file_name().to_string_lossy().starts_with(prefix) {
+            let _ = std::fs::remove_file(&path);
+        } else if entry.file_type().map(|t| t.is_dir()).unwrap_or(false) {
+            remove_prefixed(&path, prefix);
+        }
+    }
 }

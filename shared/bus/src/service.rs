@@ -28,13 +28,11 @@ pub(crate) fn existing_layout_hash(
     node: &BusNode,
     name: &ServiceName,
 ) -> Result<Option<String>, OpenError> {
-    let details =
-        ipc::Service::details(name, &node.config, MessagingPattern::PublishSubscribe).map_err(
-            |e| OpenError::Service {
-                service: name.to_string(),
-                detail: format!("{e:?}"),
-            },
-        )?;
+    let details = ipc::Service::details(name, &node.config, MessagingPattern::PublishSubscribe)
+        .map_err(|e| OpenError::Service {
+            service: name.to_string(),
+            detail: format!("{e:?}"),
+        })?;
     let Some(details) = details else {
         return Ok(None);
     };
@@ -51,7 +49,8 @@ pub(crate) fn existing_layout_hash(
 impl<B: Block> BlockService<B> {
     pub(crate) fn open(node: &BusNode) -> Result<Self, OpenError> {
         let name = service_name(B::SERVICE);
-        let service_name = ServiceName::new(&name).map_err(|_| OpenError::InvalidName(name.clone()))?;
+        let service_name =
+            ServiceName::new(&name).map_err(|_| OpenError::InvalidName(name.clone()))?;
         let ours = layout_hash_text::<B>();
         if let Some(theirs) = existing_layout_hash(node, &service_name)? {
             if theirs != ours {

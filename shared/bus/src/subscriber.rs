@@ -71,16 +71,15 @@ impl<'n, B: Block> SubscriberBuilder<'n, B> {
                 service: service.name.clone(),
                 detail: format!("{e:?}"),
             })?;
-        let listener =
-            service
-                .event
-                .listener_builder()
-                .create()
-                .map_err(|e| OpenError::Port {
-                    port: "listener",
-                    service: service.name.clone(),
-                    detail: format!("{e:?}"),
-                })?;
+        let listener = service
+            .event
+            .listener_builder()
+            .create()
+            .map_err(|e| OpenError::Port {
+                port: "listener",
+                service: service.name.clone(),
+                detail: format!("{e:?}"),
+            })?;
         Ok(Subscriber {
             port,
             listener,

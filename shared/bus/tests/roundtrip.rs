@@ -8,15 +8,29 @@ use iceoryx2::service::attribute::{AttributeKey, AttributeValue};
 use knead_blocks::{Message, Plan, PointCloud, RobotState};
 use knead_bus::{BusNode, Flow, LAYOUT_HASH_KEY, OpenError, WaitExit, WaitLoop, Wake};
 
-fn prefix(test: &str) -> String {
-    format!("kt{}_{test}_", std::process::id())
+/// A private bus prefix whose resources are removed when the guard drops.
+struct Bus(String);
+
+impl Drop for Bus {
+    fn drop(&mut self) {
+        knead_bus::remove_bus_resources(&self.0);
+    }
+}
+
+fn prefix(test: &str) -> Bus {
+    Bus(format!("kt{}_{test}_", std::process::id()))
 }
 
 #[test]
 fn fields_sequence_and_stamps_survive() {
-    let node = BusNode::create_on("roundtrip", &prefix("fields")).unwrap();
+    let bus = prefix("fields");
+    let node = BusNode::create_on("roundtrip", &bus.0).unwrap();
     let mut publisher = node.publisher::<RobotState>().create().unwrap();
-    let subscriber = node.subscriber::<RobotState>().every_sample().create().unwrap();
+    let subscriber = node
+        .subscriber::<RobotState>()
+        .every_sample()
+        .create()
+        .unwrap();
     for i in 0..10 {
         publisher
             .publish(|s| {
@@ -38,7 +52,8 @@ fn fields_sequence_and_stamps_survive() {
 
 #[test]
 fn large_blocks_are_written_in_place() {
-    let node = BusNode::create_on("roundtrip", &prefix("large")).unwrap();
+    let bus = prefix("large");
+    let node = BusNode::create_on("roundtrip", &bus.0).unwrap();
     let mut publisher = node.publisher::<PointCloud>().create().unwrap();
     let subscriber = node.subscriber::<PointCloud>().create().unwrap();
     publisher
@@ -50,13 +65,16 @@ fn large_blocks_are_written_in_place() {
         })
         .unwrap();
     let c = subscriber.latest().unwrap().expect("cloud");
-    assert_eq!(c.points[3 * knead_blocks::MAX_POINTS - 1], (3 * knead_blocks::MAX_POINTS - 1) as f64);
+    assert_eq!(
+        c.points[3 * knead_blocks::MAX_POINTS - 1],
+        (3 * knead_blocks::MAX_POINTS - 1) as f64
+    );
 }
 
 #[test]
 fn a_different_layout_is_refused_naming_both_hashes() {
-    let p = prefix("layout");
-    let node = BusNode::create_on("roundtrip", &p).unwrap();
+    let bus = prefix("layout");
+    let node = BusNode::create_on("roundtrip", &bus.0).unwrap();
     // Another binary created knead/robot/state with a different layout hash.
     let key = AttributeKey::new(LAYOUT_HASH_KEY.as_bytes()).unwrap();
     let value = AttributeValue::new(b"00000000deadbeef").unwrap();
@@ -73,17 +91,24 @@ fn a_different_layout_is_refused_naming_both_hashes() {
     match &err {
         OpenError::LayoutMismatch { theirs, ours, .. } => {
             assert_eq!(theirs, "00000000deadbeef");
-            assert_eq!(ours, &format!("{:016x}", <RobotState as Message>::info().layout_hash()));
+            assert_eq!(
+                ours,
+                &format!("{:016x}", <RobotState as Message>::info().layout_hash())
+            );
         }
         other => panic!("unexpected error {other}"),
     }
     let text = err.to_string();
-    assert!(text.contains("00000000deadbeef") && text.contains("RobotState"), "{text}");
+    assert!(
+        text.contains("00000000deadbeef") && text.contains("RobotState"),
+        "{text}"
+    );
 }
 
 #[test]
 fn wait_loop_wakes_on_data_and_reports_silence() {
-    let p = prefix("wait");
+    let bus = prefix("wait");
+    let p = bus.0.clone();
     let node = BusNode::create_on("roundtrip", &p).unwrap();
     let subscriber = node.subscriber::<Plan>().create().unwrap();
     let mut wait = WaitLoop::new();

@@ -86,7 +86,10 @@ impl LogReport {
     pub fn ok(&self) -> bool {
         self.end.is_complete()
             && self.unknown_channel == 0
-            && self.topics.values().all(|t| t.gaps == 0 && t.undecodable == 0)
+            && self
+                .topics
+                .values()
+                .all(|t| t.gaps == 0 && t.undecodable == 0)
     }
 
     /// Messages in all topics.
@@ -113,12 +116,14 @@ impl Scanner {
             }
             Record::Channel(ch) => {
                 let schema = self.schemas.get(&ch.schema_id).cloned().unwrap_or_default();
-                let kind = BlockKind::from_topic(&ch.topic)
-                    .filter(|k| k.info().schema_name() == schema);
-                self.topics.entry(ch.topic.clone()).or_insert_with(|| TopicReport {
-                    schema,
-                    ..TopicReport::default()
-                });
+                let kind =
+                    BlockKind::from_topic(&ch.topic).filter(|k| k.info().schema_name() == schema);
+                self.topics
+                    .entry(ch.topic.clone())
+                    .or_insert_with(|| TopicReport {
+                        schema,
+                        ..TopicReport::default()
+                    });
                 self.channels.insert(ch.id, (ch.topic.clone(), kind));
             }
             Record::Message { header, data } => {
@@ -126,7 +131,10 @@ impl Scanner {
                     self.unknown_channel += 1;
                     return;
                 };
-                let report = self.topics.get_mut(topic).expect("declared with its channel");
+                let report = self
+                    .topics
+                    .get_mut(topic)
+                    .expect("declared with its channel");
                 match kind {
                     Some(kind) => {
                         let body = data.strip_prefix(&CDR_HEADER[..]);

@@ -46,12 +46,14 @@ pub fn stream_records(
     path: &Path,
     mut on_record: impl FnMut(Record<'_>),
 ) -> Result<StreamEnd, ReadError> {
-    stream(path, false, |opcode, data| match mcap::parse_record(opcode, data) {
-        Ok(record) => {
-            on_record(record);
-            Ok(())
+    stream(path, false, |opcode, data| {
+        match mcap::parse_record(opcode, data) {
+            Ok(record) => {
+                on_record(record);
+                Ok(())
+            }
+            Err(e) => Err(format!("malformed record (opcode 0x{opcode:02x}): {e}")),
         }
-        Err(e) => Err(format!("malformed record (opcode 0x{opcode:02x}): {e}")),
     })
 }
 

@@ -15,25 +15,67 @@ pub const WORLD_FRAME: &str = "world";
 /// of the public Foxglove ROS 2 schemas; comments omitted).
 pub fn scene_update_schema() -> String {
     let sections: [(&str, &str); 19] = [
-        ("", "foxglove_msgs/SceneEntityDeletion[] deletions\nfoxglove_msgs/SceneEntity[] entities\n"),
-        ("foxglove_msgs/SceneEntityDeletion", "builtin_interfaces/Time timestamp\nuint8 MATCHING_ID=0\nuint8 ALL=1\nuint8 type\nstring id\n"),
+        (
+            "",
+            "foxglove_msgs/SceneEntityDeletion[] deletions\nfoxglove_msgs/SceneEntity[] entities\n",
+        ),
+        (
+            "foxglove_msgs/SceneEntityDeletion",
+            "builtin_interfaces/Time timestamp\nuint8 MATCHING_ID=0\nuint8 ALL=1\nuint8 type\nstring id\n",
+        ),
         ("builtin_interfaces/Time", "int32 sec\nuint32 nanosec\n"),
-        ("foxglove_msgs/SceneEntity", "builtin_interfaces/Time timestamp\nstring frame_id\nstring id\nbuiltin_interfaces/Duration lifetime\nbool frame_locked\nfoxglove_msgs/KeyValuePair[] metadata\nfoxglove_msgs/ArrowPrimitive[] arrows\nfoxglove_msgs/CubePrimitive[] cubes\nfoxglove_msgs/SpherePrimitive[] spheres\nfoxglove_msgs/CylinderPrimitive[] cylinders\nfoxglove_msgs/LinePrimitive[] lines\nfoxglove_msgs/TriangleListPrimitive[] triangles\nfoxglove_msgs/TextPrimitive[] texts\nfoxglove_msgs/ModelPrimitive[] models\n"),
+        (
+            "foxglove_msgs/SceneEntity",
+            "builtin_interfaces/Time timestamp\nstring frame_id\nstring id\nbuiltin_interfaces/Duration lifetime\nbool frame_locked\nfoxglove_msgs/KeyValuePair[] metadata\nfoxglove_msgs/ArrowPrimitive[] arrows\nfoxglove_msgs/CubePrimitive[] cubes\nfoxglove_msgs/SpherePrimitive[] spheres\nfoxglove_msgs/CylinderPrimitive[] cylinders\nfoxglove_msgs/LinePrimitive[] lines\nfoxglove_msgs/TriangleListPrimitive[] triangles\nfoxglove_msgs/TextPrimitive[] texts\nfoxglove_msgs/ModelPrimitive[] models\n",
+        ),
         ("builtin_interfaces/Duration", "int32 sec\nuint32 nanosec\n"),
         ("foxglove_msgs/KeyValuePair", "string key\nstring value\n"),
-        ("foxglove_msgs/ArrowPrimitive", "geometry_msgs/Pose pose\nfloat64 shaft_length\nfloat64 shaft_diameter\nfloat64 head_length\nfloat64 head_diameter\nfoxglove_msgs/Color color\n"),
-        ("geometry_msgs/Pose", "geometry_msgs/Point position\ngeometry_msgs/Quaternion orientation\n"),
+        (
+            "foxglove_msgs/ArrowPrimitive",
+            "geometry_msgs/Pose pose\nfloat64 shaft_length\nfloat64 shaft_diameter\nfloat64 head_length\nfloat64 head_diameter\nfoxglove_msgs/Color color\n",
+        ),
+        (
+            "geometry_msgs/Pose",
+            "geometry_msgs/Point position\ngeometry_msgs/Quaternion orientation\n",
+        ),
         ("geometry_msgs/Point", "float64 x\nfloat64 y\nfloat64 z\n"),
-        ("geometry_msgs/Quaternion", "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n"),
-        ("foxglove_msgs/Color", "float64 r\nfloat64 g\nfloat64 b\nfloat64 a\n"),
-        ("foxglove_msgs/CubePrimitive", "geometry_msgs/Pose pose\ngeometry_msgs/Vector3 size\nfoxglove_msgs/Color color\n"),
+        (
+            "geometry_msgs/Quaternion",
+            "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n",
+        ),
+        (
+            "foxglove_msgs/Color",
+            "float64 r\nfloat64 g\nfloat64 b\nfloat64 a\n",
+        ),
+        (
+            "foxglove_msgs/CubePrimitive",
+            "geometry_msgs/Pose pose\ngeometry_msgs/Vector3 size\nfoxglove_msgs/Color color\n",
+        ),
         ("geometry_msgs/Vector3", "float64 x\nfloat64 y\nfloat64 z\n"),
-        ("foxglove_msgs/SpherePrimitive", "geometry_msgs/Pose pose\ngeometry_msgs/Vector3 size\nfoxglove_msgs/Color color\n"),
-        ("foxglove_msgs/CylinderPrimitive", "geometry_msgs/Pose pose\ngeometry_msgs/Vector3 size\nfloat64 bottom_scale\nfloat64 top_scale\nfoxglove_msgs/Color color\n"),
-        ("foxglove_msgs/LinePrimitive", "uint8 LINE_STRIP=0\nuint8 LINE_LOOP=1\nuint8 LINE_LIST=2\nuint8 type\ngeometry_msgs/Pose pose\nfloat64 thickness\nbool scale_invariant\ngeometry_msgs/Point[] points\nfoxglove_msgs/Color color\nfoxglove_msgs/Color[] colors\nuint32[] indices\n"),
-        ("foxglove_msgs/TriangleListPrimitive", "geometry_msgs/Pose pose\ngeometry_msgs/Point[] points\nfoxglove_msgs/Color color\nfoxglove_msgs/Color[] colors\nuint32[] indices\n"),
-        ("foxglove_msgs/TextPrimitive", "geometry_msgs/Pose pose\nbool billboard\nfloat64 font_size\nbool scale_invariant\nfoxglove_msgs/Color color\nstring text\n"),
-        ("foxglove_msgs/ModelPrimitive", "geometry_msgs/Pose pose\ngeometry_msgs/Vector3 scale\nfoxglove_msgs/Color color\nbool override_color\nstring url\nstring media_type\nuint8[] data\n"),
+        (
+            "foxglove_msgs/SpherePrimitive",
+            "geometry_msgs/Pose pose\ngeometry_msgs/Vector3 size\nfoxglove_msgs/Color color\n",
+        ),
+        (
+            "foxglove_msgs/CylinderPrimitive",
+            "geometry_msgs/Pose pose\ngeometry_msgs/Vector3 size\nfloat64 bottom_scale\nfloat64 top_scale\nfoxglove_msgs/Color color\n",
+        ),
+        (
+            "foxglove_msgs/LinePrimitive",
+            "uint8 LINE_STRIP=0\nuint8 LINE_LOOP=1\nuint8 LINE_LIST=2\nuint8 type\ngeometry_msgs/Pose pose\nfloat64 thickness\nbool scale_invariant\ngeometry_msgs/Point[] points\nfoxglove_msgs/Color color\nfoxglove_msgs/Color[] colors\nuint32[] indices\n",
+        ),
+        (
+            "foxglove_msgs/TriangleListPrimitive",
+            "geometry_msgs/Pose pose\ngeometry_msgs/Point[] points\nfoxglove_msgs/Color color\nfoxglove_msgs/Color[] colors\nuint32[] indices\n",
+        ),
+        (
+            "foxglove_msgs/TextPrimitive",
+            "geometry_msgs/Pose pose\nbool billboard\nfloat64 font_size\nbool scale_invariant\nfoxglove_msgs/Color color\nstring text\n",
+        ),
+        (
+            "foxglove_msgs/ModelPrimitive",
+            "geometry_msgs/Pose pose\ngeometry_msgs/Vector3 scale\nfoxglove_msgs/Color color\nbool override_color\nstring url\nstring media_type\nuint8[] data\n",
+        ),
     ];
     let mut out = String::new();
     for (name, fields) in sections {
@@ -91,30 +133,48 @@ pub fn encode_scene_update(buf: &mut Vec<u8>, stamp_unix_ns: u64, frame: &SceneF
         .filter(|(a, b)| *a < frame.vertices.len() && *b < frame.vertices.len())
         .flat_map(|(a, b)| [frame.vertices[*a], frame.vertices[*b]])
         .collect();
-    entity(&mut w, stamp_unix_ns, "dough", |w| {
-        w.sequence(frame.vertices.len());
-        for v in frame.vertices {
-            sphere(w, *v, VERTEX_DIAMETER, VERTEX_COLOR);
-        }
-    }, |w| {
-        if segments.is_empty() {
-            w.sequence(0);
-        } else {
-            w.sequence(1);
-            line(w, 2, &segments, 0.001, JOINT_COLOR);
-        }
-    });
+    entity(
+        &mut w,
+        stamp_unix_ns,
+        "dough",
+        |w| {
+            w.sequence(frame.vertices.len());
+            for v in frame.vertices {
+                sphere(w, *v, VERTEX_DIAMETER, VERTEX_COLOR);
+            }
+        },
+        |w| {
+            if segments.is_empty() {
+                w.sequence(0);
+            } else {
+                w.sequence(1);
+                line(w, 2, &segments, 0.001, JOINT_COLOR);
+            }
+        },
+    );
     if let Some(ee) = frame.ee {
-        entity(&mut w, stamp_unix_ns, "end_effector", |w| {
-            w.sequence(1);
-            sphere(w, ee, 2.0 * frame.ee_radius, EE_COLOR);
-        }, |w| w.sequence(0));
+        entity(
+            &mut w,
+            stamp_unix_ns,
+            "end_effector",
+            |w| {
+                w.sequence(1);
+                sphere(w, ee, 2.0 * frame.ee_radius, EE_COLOR);
+            },
+            |w| w.sequence(0),
+        );
     }
     if frame.plan_path.len() >= 2 {
-        entity(&mut w, stamp_unix_ns, "plan", |w| w.sequence(0), |w| {
-            w.sequence(1);
-            line(w, 0, frame.plan_path, 0.002, PLAN_COLOR);
-        });
+        entity(
+            &mut w,
+            stamp_unix_ns,
+            "plan",
+            |w| w.sequence(0),
+            |w| {
+                w.sequence(1);
+                line(w, 0, frame.plan_path, 0.002, PLAN_COLOR);
+            },
+        );
     }
 }
 

@@ -57,12 +57,13 @@ fn a_complete_log_checks_clean() {
 fn sequence_gaps_are_counted() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("gaps.mcap");
-    let mut w = LogWriter::create(&path, &RunMetadata::default(), &LogWriterOptions::default())
-        .unwrap();
+    let mut w =
+        LogWriter::create(&path, &RunMetadata::default(), &LogWriterOptions::default()).unwrap();
     for seq in [1u64, 2, 3, 7, 8, 10] {
         let mut s = boxed_zeroed::<RobotState>();
         s.header.seq = seq;
-        w.write_block(BlockKind::RobotState, as_bytes(s.as_ref()), seq).unwrap();
+        w.write_block(BlockKind::RobotState, as_bytes(s.as_ref()), seq)
+            .unwrap();
     }
     w.finish().unwrap();
     let report = check(&path).unwrap();
@@ -75,14 +76,15 @@ fn sequence_gaps_are_counted() {
 fn invalid_blocks_are_counted_not_hidden() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("nan.mcap");
-    let mut w = LogWriter::create(&path, &RunMetadata::default(), &LogWriterOptions::default())
-        .unwrap();
+    let mut w =
+        LogWriter::create(&path, &RunMetadata::default(), &LogWriterOptions::default()).unwrap();
     let mut p = boxed_zeroed::<Plan>();
     p.header.seq = 1;
     p.knot_count = 1;
     p.knot_dt_ns = 1;
     p.ee_position[0] = f64::NAN;
-    w.write_block(BlockKind::Plan, as_bytes(p.as_ref()), 1).unwrap();
+    w.write_block(BlockKind::Plan, as_bytes(p.as_ref()), 1)
+        .unwrap();
     w.finish().unwrap();
     assert_eq!(check(&path).unwrap().topics["/knead/plan"].invalid, 1);
 }
@@ -94,11 +96,18 @@ fn a_killed_writer_recovers_every_completed_chunk() {
     write_run(&killed, 300, false);
     // Cut into the last bytes as a kill mid-write would.
     let len = std::fs::metadata(&killed).unwrap().len();
-    let f = std::fs::OpenOptions::new().write(true).open(&killed).unwrap();
+    let f = std::fs::OpenOptions::new()
+        .write(true)
+        .open(&killed)
+        .unwrap();
     f.set_len(len - 7).unwrap();
 
     let before = check(&killed).unwrap();
-    assert!(matches!(before.end, StreamEnd::Truncated { .. }), "{:?}", before.end);
+    assert!(
+        matches!(before.end, StreamEnd::Truncated { .. }),
+        "{:?}",
+        before.end
+    );
     let out = dir.path().join("recovered.mcap");
     let report = recover(&killed, &out).unwrap();
     let after = check(&out).unwrap();
@@ -119,13 +128,21 @@ fn garbage_and_truncated_headers_are_reported_not_panicked() {
         ("empty.mcap", Vec::new()),
         ("garbage.mcap", b"this is not an mcap file at all".to_vec()),
         ("magic-only.mcap", b"\x89MCAP0\r\n".to_vec()),
-        ("random.mcap", (0..4096u32).map(|i| (i.wrapping_mul(2654435761) >> 13) as u8).collect()),
+        (
+            "random.mcap",
+            (0..4096u32)
+                .map(|i| (i.wrapping_mul(2654435761) >> 13) as u8)
+                .collect(),
+        ),
     ] {
         let path = dir.path().join(name);
         std::fs::write(&path, bytes).unwrap();
         let report = check(&path).unwrap();
         assert!(!report.ok(), "{name}");
         assert!(!report.end.is_complete(), "{name}");
-        assert!(recover(&path, &dir.path().join("out.mcap")).is_err(), "{name}");
+        assert!(
+            recover(&path, &dir.path().join("out.mcap")).is_err(),
+            "{name}"
+        );
     }
 }

@@ -60,11 +60,15 @@ fn main() {
         Some("publish-pattern") => {
             let count: u64 = args[1].parse().expect("COUNT");
             let subscribers: usize = args[2].parse().expect("SUBSCRIBERS");
-            let period = Duration::from_micros(args.get(3).map_or(0, |a| a.parse().expect("PERIOD_US")));
+            let period =
+                Duration::from_micros(args.get(3).map_or(0, |a| a.parse().expect("PERIOD_US")));
             let mut pubs = publishers(&node);
             let start = Instant::now();
             while pubs.iter().any(|p| p.subscribers() < subscribers) {
-                assert!(start.elapsed() < Duration::from_secs(20), "subscribers never came");
+                assert!(
+                    start.elapsed() < Duration::from_secs(20),
+                    "subscribers never came"
+                );
                 std::thread::sleep(Duration::from_millis(5));
             }
             for _ in 0..count {
@@ -101,7 +105,9 @@ fn main() {
             std::thread::sleep(Duration::from_secs(30));
         }
         _ => {
-            eprintln!("usage: knead-test-peer publish-pattern COUNT SUBSCRIBERS [PERIOD_US] | publish-until-killed PERIOD_US | fake-layout");
+            eprintln!(
+                "usage: knead-test-peer publish-pattern COUNT SUBSCRIBERS [PERIOD_US] | publish-until-killed PERIOD_US | fake-layout"
+            );
             std::process::exit(2);
         }
     }

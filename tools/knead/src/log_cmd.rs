@@ -69,7 +69,10 @@ fn print_table(report: &LogReport) {
     }
     println!("file: {}", end_text(&report.end));
     if report.unknown_channel > 0 {
-        println!("messages on undeclared channels: {}", report.unknown_channel);
+        println!(
+            "messages on undeclared channels: {}",
+            report.unknown_channel
+        );
     }
     for t in report.topics.values().filter(|t| t.undecodable > 0) {
         println!("undecodable records in {}: {}", t.schema, t.undecodable);

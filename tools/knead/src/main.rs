@@ -26,7 +26,11 @@ impl std::fmt::Display for CliError {
 }
 
 #[derive(Parser, Debug)]
-#[command(name = "knead", version, about = "knead: contact-implicit MPC for dough, its logs and benchmarks")]
+#[command(
+    name = "knead",
+    version,
+    about = "knead: contact-implicit MPC for dough, its logs and benchmarks"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

@@ -51,7 +51,9 @@ impl Peer {
 
     fn wait_ready(&mut self) -> Result<(), String> {
         let mut line = String::new();
-        self.stdout.read_line(&mut line).map_err(|e| e.to_string())?;
+        self.stdout
+            .read_line(&mut line)
+            .map_err(|e| e.to_string())?;
         if line.trim() == "ready" {
             Ok(())
         } else {
@@ -62,7 +64,9 @@ impl Peer {
     fn finish(mut self) -> Result<Value, String> {
         drop(self.child.stdin.take());
         let mut line = String::new();
-        self.stdout.read_line(&mut line).map_err(|e| e.to_string())?;
+        self.stdout
+            .read_line(&mut line)
+            .map_err(|e| e.to_string())?;
         let status = self.child.wait().map_err(|e| e.to_string())?;
         if !status.success() {
             return Err(format!("benchmark peer failed ({status})"));
@@ -301,6 +305,8 @@ pub fn run(options: &BusBenchOptions) -> Result<Value, String> {
             }),
         );
     }
+    drop(node);
+    knead_bus::remove_bus_resources(&prefix);
     let mut report = json!({
         "seconds": options.seconds,
         "transport": transport,
@@ -336,7 +342,11 @@ pub fn print(report: &Value) {
             ("uds", &report["uds_baseline"][name]),
         ];
         for (mode, v) in rows {
-            let f = |k: &str| v[k].as_f64().map(|x| format!("{x:.1}")).unwrap_or("-".into());
+            let f = |k: &str| {
+                v[k].as_f64()
+                    .map(|x| format!("{x:.1}"))
+                    .unwrap_or("-".into())
+            };
             let _ = writeln!(
                 out,
                 "{:<16} {:<10} {:>9} {:>9} {:>9} {:>9} {:>8}",

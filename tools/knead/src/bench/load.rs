@@ -80,7 +80,11 @@ mod tests {
         for m in [1, 3, 10] {
             for kind in BlockKind::ALL {
                 let n: u64 = (0..1000).map(|t| due(kind, t, m)).sum();
-                assert_eq!(n as f64, kind.qos().nominal_rate_hz * m as f64, "{kind:?} ×{m}");
+                assert_eq!(
+                    n as f64,
+                    kind.qos().nominal_rate_hz * m as f64,
+                    "{kind:?} ×{m}"
+                );
             }
         }
         // 30 Hz at ×10 is spread: never more than one cloud per tick.

@@ -24,7 +24,12 @@ fn stop_on_stdin_close() -> Arc<AtomicBool> {
     std::thread::spawn(move || {
         let mut line = String::new();
         let stdin = std::io::stdin();
-        while stdin.lock().read_line(&mut line).map(|n| n > 0).unwrap_or(false) {
+        while stdin
+            .lock()
+            .read_line(&mut line)
+            .map(|n| n > 0)
+            .unwrap_or(false)
+        {
             line.clear();
         }
         flag.store(true, Ordering::Release);
@@ -37,7 +42,11 @@ fn ready() {
     let _ = std::io::stdout().flush();
 }
 
-fn spin(receivers: &[Box<dyn KindReceiver>], lat: &mut [Latency], stop: &AtomicBool) -> Result<(), String> {
+fn spin(
+    receivers: &[Box<dyn KindReceiver>],
+    lat: &mut [Latency],
+    stop: &AtomicBool,
+) -> Result<(), String> {
     let mut idle = 0u32;
     loop {
         let mut got = 0;
@@ -108,7 +117,8 @@ pub fn run(role: &str, prefix: &str, uds: Option<&Path>) -> Result<(), String> {
         }
         "uds" => {
             let path = uds.ok_or("--uds PATH is required for role uds")?;
-            let stream = UnixStream::connect(path).map_err(|e| format!("{}: {e}", path.display()))?;
+            let stream =
+                UnixStream::connect(path).map_err(|e| format!("{}: {e}", path.display()))?;
             ready();
             uds_receive(stream, &mut lat)?;
         }

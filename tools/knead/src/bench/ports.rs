@@ -33,7 +33,10 @@ struct Wrapped<B: Block>(Publisher<B>);
 
 impl<B: Block + Any> KindSender for Wrapped<B> {
     fn send(&mut self) -> Result<(), String> {
-        self.0.publish(|b| fill(b)).map(|_| ()).map_err(|e| e.to_string())
+        self.0
+            .publish(|b| fill(b))
+            .map(|_| ())
+            .map_err(|e| e.to_string())
     }
 }
 
@@ -241,10 +244,11 @@ pub fn uds_receive(mut stream: UnixStream, lat: &mut [Latency]) -> Result<(), St
         if kind >= lat.len() || len > max {
             return Err(format!("bad frame: kind {kind}, {len} bytes"));
         }
-        stream.read_exact(&mut buf[..len]).map_err(|e| e.to_string())?;
+        stream
+            .read_exact(&mut buf[..len])
+            .map_err(|e| e.to_string())?;
         let now = monotonic_ns();
         let stamp = u64::from_le_bytes(buf[8..16].try_into().expect("8"));
         lat[kind].record(now as i64 - stamp as i64);
     }
 }
-

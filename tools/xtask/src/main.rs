@@ -1,0 +1,128 @@
+//! `cargo xtask demo | test | bench`: the two commands of the README (and the benchmarks).
+//!
+//! Each installs what a fresh machine lacks (see [`prereq`]), then builds and runs.
+
+mod prereq;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, ExitCode};
+use std::time::Instant;
+
+/// A failure with the message to print.
+pub struct Fail(pub String);
+
+/// The workspace root (tools/xtask/../..).
+pub fn workspace_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .ancestors()
+        .nth(2)
+        .expect("workspace root")
+        .to_path_buf()
+}
+
+/// Runs a command, inheriting stdio; fails on a non-zero exit.
+pub fn run(cmd: &mut Command) -> Result<(), Fail> {
+    let status = cmd
+        .current_dir(workspace_root())
+        .status()
+        .map_err(|e| Fail(format!("cannot run {cmd:?}: {e}")))?;
+    if status.success() {
+        Ok(())
+    } else {
+        Err(Fail(format!("{cmd:?} failed ({status})")))
+    }
+}
+
+fn cargo() -> Command {
+    Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
+}
+
+fn prerequisites() -> Result<(), Fail> {
+    prereq::ensure_libclang()?;
+    prereq::ensure_venv()
+}
+
+/// `cargo xtask test`: the whole test suite.
+fn test() -> Result<(), Fail> {
+    let start = Instant::now();
+    prerequisites()?;
+    // The integration tests start the workspace's binaries as real processes.
+    run(cargo().args(["build", "--workspace", "--bins", "--locked"]))?;
+    if prereq::has_nextest() {
+        run(cargo().args([
+            "nextest",
+            "run",
+            "--workspace",
+            "--locked",
+            "--no-fail-fast",
+        ]))?;
+        run(cargo().args(["test", "--workspace", "--doc", "--locked"]))?;
+    } else {
+        run(cargo().args(["test", "--workspace", "--locked", "--no-fail-fast"]))?;
+    }
+    eprintln!(
+        "xtask: test suite passed in {:.0} s",
+        start.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+fn release_bin(name: &str) -> PathBuf {
+    workspace_root().join("target/release").join(name)
+}
+
+/// `cargo xtask demo`: build, run the main job on the default scene, print the summary.
+fn demo() -> Result<(), Fail> {
+    prerequisites()?;
+    run(cargo().args(["build", "--release", "--workspace", "--bins", "--locked"]))?;
+    println!(
+        "knead demo: the closed loop on the default flatten scene (sim, estimator, planner,\n\
+         bridge) is not built yet. What exists is the transport and logging layer, so the demo\n\
+         runs `knead bench bus` with the recorder: every block at its nominal rate between two\n\
+         processes over iceoryx2, recorded to MCAP and checked.\n"
+    );
+    let stamp = format!("demo-{}", std::process::id());
+    let dir = workspace_root().join("runs").join(&stamp);
+    std::fs::create_dir_all(&dir)
+        .map_err(|e| Fail(format!("cannot create {}: {e}", dir.display())))?;
+    let mcap = dir.join("run.mcap");
+    run(Command::new(release_bin("knead"))
+        .args(["bench", "bus", "--seconds", "5", "--record"])
+        .arg(&mcap))?;
+    println!();
+    run(Command::new(release_bin("knead"))
+        .args(["log", "check"])
+        .arg(&mcap))?;
+    let latest = workspace_root().join("runs/latest");
+    let _ = std::fs::remove_file(&latest);
+    let _ = std::os::unix::fs::symlink(&stamp, &latest);
+    println!("\nrecorded run: {} (runs/latest)", prereq::rel(&mcap));
+    Ok(())
+}
+
+/// `cargo xtask bench`: the benchmarks, as JSON.
+fn bench() -> Result<(), Fail> {
+    prerequisites()?;
+    run(cargo().args(["build", "--release", "--workspace", "--bins", "--locked"]))?;
+    run(Command::new(release_bin("knead")).args(["bench", "bus", "--json"]))
+}
+
+fn main() -> ExitCode {
+    let task = std::env::args().nth(1);
+    let result = match task.as_deref() {
+        Some("test") => test(),
+        Some("demo") => demo(),
+        Some("bench") => bench(),
+        _ => {
+            eprintln!("usage: cargo xtask demo | test | bench");
+            return ExitCode::from(2);
+        }
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(Fail(msg)) => {
+            eprintln!("xtask: {msg}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,124 @@
+//! What a fresh machine lacks: Debian's libclang-dev (iceoryx2's bindgen) and the Python
+//! venv under target/ with the packages the tests use.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use crate::{Fail, run, workspace_root};
+
+/// True when running as root (apt-get works without sudo).
+fn is_root() -> bool {
+    Command::new("id")
+        .arg("-u")
+        .output()
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim() == "0")
+        .unwrap_or(false)
+}
+
+fn libclang_present() -> bool {
+    let dpkg = Command::new("dpkg-query")
+        .args(["-W", "-f=${Status}", "libclang-dev"])
+        .output()
+        .map(|o| String::from_utf8_lossy(&o.stdout).contains("install ok installed"))
+        .unwrap_or(false);
+    dpkg || std::env::var_os("LIBCLANG_PATH").is_some()
+}
+
+/// Installs Debian packages with apt-get as root, or says exactly what to run.
+fn apt_install(packages: &[&str], why: &str) -> Result<(), Fail> {
+    let list = packages.join(" ");
+    if !is_root() {
+        return Err(Fail(format!(
+            "{why} needs Debian packages that are missing. Run:\n    sudo apt-get update && sudo apt-get install -y {list}\nthen run this command again."
+        )));
+    }
+    eprintln!("xtask: installing {list} ({why})");
+    run(Command::new("apt-get").arg("update").arg("-qq"))?;
+    run(Command::new("apt-get")
+        .args(["install", "-y", "-qq", "--no-install-recommends"])
+        .args(packages)
+        .env("DEBIAN_FRONTEND", "noninteractive"))
+}
+
+/// libclang for iceoryx2's bindgen.
+pub fn ensure_libclang() -> Result<(), Fail> {
+    if libclang_present() {
+        return Ok(());
+    }
+    apt_install(&["libclang-dev"], "iceoryx2's bindgen (libclang)")
+}
+
+/// The venv's Python.
+pub fn venv_python() -> PathBuf {
+    workspace_root().join("target/venv/bin/python")
+}
+
+/// Creates target/venv and installs tools/xtask/requirements.txt when it changed.
+pub fn ensure_venv() -> Result<(), Fail> {
+    let root = workspace_root();
+    let venv = root.join("target/venv");
+    let requirements = root.join("tools/xtask/requirements.txt");
+    let wanted = std::fs::read_to_string(&requirements)
+        .map_err(|e| Fail(format!("cannot read {}: {e}", requirements.display())))?;
+    let stamp = venv.join(".knead-requirements");
+    if venv_python().exists() && std::fs::read_to_string(&stamp).ok().as_deref() == Some(&wanted) {
+        return Ok(());
+    }
+    let python = find_python()?;
+    if !venv_python().exists() {
+        eprintln!("xtask: creating {}", venv.display());
+        if run(Command::new(&python).args(["-m", "venv"]).arg(&venv)).is_err() {
+            apt_install(&["python3-venv"], "the Python test venv")?;
+            run(Command::new(&python).args(["-m", "venv"]).arg(&venv))?;
+        }
+    }
+    eprintln!(
+        "xtask: installing Python test packages into {}",
+        venv.display()
+    );
+    run(Command::new(venv_python())
+        .args([
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--disable-pip-version-check",
+            "-r",
+        ])
+        .arg(&requirements))?;
+    std::fs::write(&stamp, wanted)
+        .map_err(|e| Fail(format!("cannot write {}: {e}", stamp.display())))?;
+    Ok(())
+}
+
+fn find_python() -> Result<PathBuf, Fail> {
+    for candidate in ["python3", "python"] {
+        if Command::new(candidate)
+            .arg("--version")
+            .output()
+            .map(|o| o.status.success())
+            .unwrap_or(false)
+        {
+            return Ok(PathBuf::from(candidate));
+        }
+    }
+    apt_install(&["python3", "python3-venv"], "the Python test venv")?;
+    Ok(PathBuf::from("python3"))
+}
+
+/// True when `cargo nextest` is installed.
+pub fn has_nextest() -> bool {
+    Command::new("cargo")
+        .args(["nextest", "--version"])
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false)
+}
+
+/// A path relative to the workspace root, for messages.
+pub fn rel(path: &Path) -> String {
+    path.strip_prefix(workspace_root())
+        .unwrap_or(path)
+        .display()
+        .to_string()
+}
