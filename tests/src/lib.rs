@@ -58,10 +58,15 @@ pub fn workspace_root() -> PathBuf {
         .to_path_buf()
 }
 
-/// The Python of the xtask venv (`target/venv`).
+/// The Python of the xtask venv (`$KNEAD_VENV_PYTHON`, set by `cargo xtask`, else
+/// `target/venv`).
 pub fn venv_python() -> PathBuf {
-    let target = target_profile_dir().parent().expect("target").to_path_buf();
-    let python = target.join("venv/bin/python");
+    let python = std::env::var_os("KNEAD_VENV_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            let target = target_profile_dir().parent().expect("target").to_path_buf();
+            target.join("venv/bin/python")
+        });
     assert!(
         python.exists(),
         "{} is missing: `cargo xtask test` creates the venv with the Python test peers",

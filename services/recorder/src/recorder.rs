@@ -7,6 +7,10 @@
 //! subscriber buffers (2 s at 1 kHz), and only past that are they overwritten: every such
 //! loss shows as a gap in the producer's sequence numbers, counted per topic in
 //! [`RecorderStats`] and in the file's `knead.recorder` metadata record.
+//!
+//! Discovery: the recorder subscribes to every block service it knows (creating them, as it
+//! starts first), and every few seconds lists the bus for `knead/` services it does not
+//! know, naming each once on stderr, since it cannot decode them.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -195,7 +199,19 @@ pub fn record(
         wait.attach(tap.wakeable());
     }
     let mut last_flush = Instant::now();
+    let mut last_discovery: Option<Instant> = None;
+    let mut reported: Vec<String> = Vec::new();
     let result = wait.run(|wake| {
+        if last_discovery.is_none_or(|t| t.elapsed() >= DISCOVERY_PERIOD) {
+            last_discovery = Some(Instant::now());
+            for unknown in unknown_services(node, &reported) {
+                eprintln!(
+                    "knead-recorder: service `{unknown}` carries no block this recorder knows; \
+                     it is not recorded (is it from a newer build?)"
+                );
+                reported.push(unknown);
+            }
+        }
         match wake {
             Wake::Data(i) => forward(taps[i].as_ref(), &mut stats),
             Wake::Tick | Wake::Deadline(_) => {}
@@ -224,6 +240,21 @@ pub fn record(
     stats.scene_messages = scene_messages;
     result.map_err(RecorderError::Wait)?;
     Ok(stats)
+}
+
+/// How often the recorder looks for knead services it cannot record.
+const DISCOVERY_PERIOD: Duration = Duration::from_secs(5);
+
+/// Services under `knead/` that are no known block's, not yet in `reported`.
+fn unknown_services(node: &BusNode, reported: &[String]) -> Vec<String> {
+    let known: Vec<String> = BlockKind::ALL
+        .iter()
+        .map(|k| knead_bus::service_name(k.service()))
+        .collect();
+    knead_bus::list_services(node.config())
+        .into_iter()
+        .filter(|s| !known.contains(s) && !reported.contains(s))
+        .collect()
 }
 
 fn writer_thread(

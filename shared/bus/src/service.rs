@@ -52,15 +52,15 @@ impl<B: Block> BlockService<B> {
         let service_name =
             ServiceName::new(&name).map_err(|_| OpenError::InvalidName(name.clone()))?;
         let ours = layout_hash_text::<B>();
-        if let Some(theirs) = existing_layout_hash(node, &service_name)? {
-            if theirs != ours {
-                return Err(OpenError::LayoutMismatch {
-                    service: name,
-                    block: B::info().name,
-                    ours,
-                    theirs,
-                });
-            }
+        if let Some(theirs) = existing_layout_hash(node, &service_name)?
+            && theirs != ours
+        {
+            return Err(OpenError::LayoutMismatch {
+                service: name,
+                block: B::info().name,
+                ours,
+                theirs,
+            });
         }
         let key = AttributeKey::new(LAYOUT_HASH_KEY.as_bytes()).expect("valid attribute key");
         let value = AttributeValue::new(ours.as_bytes()).expect("hash fits an attribute value");

@@ -159,10 +159,10 @@ impl<'a> WaitLoop<'a> {
                         flow = on_wake(Wake::Deadline(i));
                     }
                 }
-                if flow == Flow::Continue {
-                    if let Some(budget) = self.poll_after_wake {
-                        flow = self.poll(budget, &mut on_wake);
-                    }
+                if flow == Flow::Continue
+                    && let Some(budget) = self.poll_after_wake
+                {
+                    flow = self.poll(budget, &mut on_wake);
                 }
                 if flow == Flow::Stop {
                     stopped = true;

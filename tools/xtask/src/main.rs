@@ -34,7 +34,9 @@ pub fn run(cmd: &mut Command) -> Result<(), Fail> {
 }
 
 fn cargo() -> Command {
-    Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
+    let mut cmd = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
+    cmd.env("KNEAD_VENV_PYTHON", prereq::venv_python());
+    cmd
 }
 
 fn prerequisites() -> Result<(), Fail> {

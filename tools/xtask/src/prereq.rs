@@ -48,15 +48,22 @@ pub fn ensure_libclang() -> Result<(), Fail> {
     apt_install(&["libclang-dev"], "iceoryx2's bindgen (libclang)")
 }
 
-/// The venv's Python.
+/// Cargo's target directory (`$CARGO_TARGET_DIR` or `target/`).
+pub fn target_dir() -> PathBuf {
+    std::env::var_os("CARGO_TARGET_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| workspace_root().join("target"))
+}
+
+/// The venv's Python; the tests find it through `KNEAD_VENV_PYTHON`.
 pub fn venv_python() -> PathBuf {
-    workspace_root().join("target/venv/bin/python")
+    target_dir().join("venv/bin/python")
 }
 
 /// Creates target/venv and installs tools/xtask/requirements.txt when it changed.
 pub fn ensure_venv() -> Result<(), Fail> {
     let root = workspace_root();
-    let venv = root.join("target/venv");
+    let venv = target_dir().join("venv");
     let requirements = root.join("tools/xtask/requirements.txt");
     let wanted = std::fs::read_to_string(&requirements)
         .map_err(|e| Fail(format!("cannot read {}: {e}", requirements.display())))?;

@@ -162,7 +162,7 @@ fn recorder_ramp(prefix: &str, dir: &Path, level: Duration) -> Result<Value, Str
     let mut best: Option<(f64, f64, u32)> = None;
     let mut cpu_at_nominal = None;
     let mut lost_at_nominal = None;
-    for multiplier in [1u32, 2, 5, 10, 20, 40, 80] {
+    for multiplier in [1u32, 2, 5, 10, 20, 40, 80, 160] {
         let out = dir.join(format!("ramp-{multiplier}.mcap"));
         let stats = dir.join(format!("ramp-{multiplier}.json"));
         let recorder = RecorderProcess::start(prefix, &out, &stats)?;
@@ -175,6 +175,7 @@ fn recorder_ramp(prefix: &str, dir: &Path, level: Duration) -> Result<Value, Str
         let cpu = recorder.cpu_seconds() - cpu0;
         drop(senders);
         let result = recorder.stop()?;
+        let file_bytes = std::fs::metadata(&out).map(|m| m.len()).unwrap_or(0);
         let _ = std::fs::remove_file(&out);
         let missed = result["missed"].as_u64().unwrap_or(u64::MAX);
         let received = result["received"].as_u64().unwrap_or(0);
@@ -185,9 +186,11 @@ fn recorder_ramp(prefix: &str, dir: &Path, level: Duration) -> Result<Value, Str
             "multiple": multiplier,
             "sent": sent,
             "received": received,
-            "lost": missed + sent.saturating_sub(received).saturating_sub(missed),
+            "lost": sent.saturating_sub(received),
+            "seq_gaps": missed,
             "rate_hz": rate,
             "mb_s": mb_s,
+            "file_mb_s": file_bytes as f64 / elapsed / 1e6,
             "recorder_cpu_percent": 100.0 * cpu / elapsed,
             "publisher_kept_schedule": keeps_schedule,
         }));
@@ -363,7 +366,7 @@ pub fn print(report: &Value) {
     let r = &report["recorder"];
     let _ = writeln!(
         out,
-        "recorder: max {:.0} samples/s, {:.1} MB/s with zero loss ({}× nominal {:.0}/s, {:.1} MB/s); lost at nominal {}; CPU at nominal {:.1}%",
+        "recorder: max {:.0} samples/s, {:.1} MB/s of block bytes with zero loss ({}× nominal {:.0}/s, {:.1} MB/s); lost at nominal {}; CPU at nominal {:.1}%",
         r["max_rate_hz"].as_f64().unwrap_or(0.0),
         r["max_mb_s"].as_f64().unwrap_or(0.0),
         r["max_multiple_of_nominal"],

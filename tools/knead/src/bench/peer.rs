@@ -55,7 +55,7 @@ fn spin(
         }
         if got == 0 {
             idle = idle.wrapping_add(1);
-            if idle % 4096 == 0 && stop.load(Ordering::Acquire) {
+            if idle.is_multiple_of(4096) && stop.load(Ordering::Acquire) {
                 // One last sweep so nothing sent before the stop is left out.
                 for (i, r) in receivers.iter().enumerate() {
                     r.drain(&mut lat[i])?;
@@ -83,11 +83,11 @@ pub fn run(role: &str, prefix: &str, uds: Option<&Path>) -> Result<(), String> {
                 attach_all(&mut wait, &receivers);
                 let mut error = None;
                 wait.run(|wake| {
-                    if let Wake::Data(i) = wake {
-                        if let Err(e) = receivers[i].drain(&mut lat[i]) {
-                            error = Some(e);
-                            return Flow::Stop;
-                        }
+                    if let Wake::Data(i) = wake
+                        && let Err(e) = receivers[i].drain(&mut lat[i])
+                    {
+                        error = Some(e);
+                        return Flow::Stop;
                     }
                     if stop.load(Ordering::Acquire) {
                         Flow::Stop
