@@ -1,7 +1,6 @@
 //! Two real processes on real iceoryx2 services: every block type crosses intact, and a binary
 //! with another block layout is refused with both hashes named.
 
-use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -82,11 +81,7 @@ fn a_binary_with_another_block_layout_is_refused_naming_both_hashes() {
             .env(PREFIX_ENV, &prefix)
             .stdout(Stdio::piped()),
     );
-    let mut line = String::new();
-    BufReader::new(peer.0.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    assert_eq!(line.trim(), "ready");
+    assert_eq!(peer.stdout_line(), "ready");
     let node = BusNode::create_on("knead-test", &prefix).unwrap();
     let err = match node.subscriber::<RobotState>().create() {
         Err(e) => e,

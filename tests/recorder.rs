@@ -38,6 +38,19 @@ fn knead(args: &[&str]) -> Output {
         .unwrap()
 }
 
+/// `knead log check FILE --json`, which must pass; its report.
+fn check_passes(file: &Path) -> Value {
+    let check = knead(&["log", "check", file.to_str().unwrap(), "--json"]);
+    assert!(
+        check.status.success(),
+        "{}",
+        String::from_utf8_lossy(&check.stdout)
+    );
+    let report = json_of(&check);
+    assert_eq!(report["ok"], true);
+    report
+}
+
 fn json_of(out: &Output) -> Value {
     serde_json::from_slice(&out.stdout)
         .unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&out.stdout)))
@@ -69,14 +82,7 @@ fn every_field_of_every_block_reads_back_with_the_python_mcap_reader() {
         .expect("recorder exits");
     assert!(status.success(), "{status}");
 
-    let check = knead(&["log", "check", file.to_str().unwrap(), "--json"]);
-    assert!(
-        check.status.success(),
-        "{}",
-        String::from_utf8_lossy(&check.stdout)
-    );
-    let report = json_of(&check);
-    assert_eq!(report["ok"], true);
+    let report = check_passes(&file);
     for kind in knead_blocks::BlockKind::ALL {
         let t = &report["topics"][kind.topic()];
         assert_eq!(t["count"], N, "{}", kind.topic());
@@ -110,10 +116,7 @@ fn a_killed_recorder_loses_only_the_open_chunk_and_recovers() {
             .env(PREFIX_ENV, &prefix)
             .stdout(Stdio::piped()),
     );
-    let mut line = String::new();
-    BufReader::new(peer.0.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
+    assert_eq!(peer.stdout_line(), "ready");
     // Kill only once several chunks are on disk (the recorder flushes every 100 ms).
     let flushed = wait_until(Duration::from_secs(30), || {
         std::fs::metadata(&file)
@@ -168,14 +171,7 @@ fn a_killed_recorder_loses_only_the_open_chunk_and_recovers() {
         "every message of every completed chunk"
     );
 
-    let check = knead(&["log", "check", recovered.to_str().unwrap(), "--json"]);
-    assert!(
-        check.status.success(),
-        "{}",
-        String::from_utf8_lossy(&check.stdout)
-    );
-    let checked = json_of(&check);
-    assert_eq!(checked["ok"], true);
+    let checked = check_passes(&recovered);
     assert_eq!(checked["messages"], readable);
     let after = stream(&recovered);
     assert_eq!(after["complete"], true);

@@ -87,6 +87,17 @@ impl Guarded {
         )
     }
 
+    /// Reads one line of the child's piped stdout (e.g. its `ready`).
+    pub fn stdout_line(&mut self) -> String {
+        use std::io::BufRead;
+        let stdout = self.0.stdout.take().expect("stdout is piped");
+        let mut reader = std::io::BufReader::new(stdout);
+        let mut line = String::new();
+        reader.read_line(&mut line).expect("read child stdout");
+        self.0.stdout = Some(reader.into_inner());
+        line.trim().to_string()
+    }
+
     /// Sends `signal`.
     pub fn signal(&self, signal: i32) {
         // SAFETY: a signal to our own child.

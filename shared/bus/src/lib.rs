@@ -40,7 +40,7 @@ pub use node::{
     cleanup_dead_nodes, list_services, remove_bus_resources, service_name,
 };
 pub use publisher::{Published, Publisher, PublisherBuilder};
-pub use service::LAYOUT_HASH_KEY;
+pub use service::{LAYOUT_HASH_KEY, with_qos};
 pub use subscriber::{Received, Subscriber, SubscriberBuilder};
 pub use wait::{Flow, WaitExit, WaitLoop, Wake, Wakeable};
 

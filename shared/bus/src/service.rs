@@ -46,6 +46,20 @@ pub(crate) fn existing_layout_hash(
     Ok(Some(value))
 }
 
+/// Applies `B::QOS` to a publish-subscribe service builder (also used by benchmarks that
+/// compare against bare iceoryx2 ports configured the same way).
+pub fn with_qos<B: Block>(
+    builder: iceoryx2::service::builder::publish_subscribe::Builder<B, (), ipc::Service>,
+) -> iceoryx2::service::builder::publish_subscribe::Builder<B, (), ipc::Service> {
+    let qos = B::QOS;
+    builder
+        .max_publishers(qos.max_publishers)
+        .max_subscribers(qos.max_subscribers)
+        .subscriber_max_buffer_size(qos.buffer)
+        .history_size(qos.history)
+        .enable_safe_overflow(qos.safe_overflow)
+}
+
 impl<B: Block> BlockService<B> {
     pub(crate) fn open(node: &BusNode) -> Result<Self, OpenError> {
         let name = service_name(B::SERVICE);
@@ -67,35 +81,30 @@ impl<B: Block> BlockService<B> {
         let verifier = AttributeVerifier::new()
             .require(&key, &value)
             .expect("one attribute fits");
-        let qos = B::QOS;
-        let data = node
-            .node
-            .service_builder(&service_name)
-            .publish_subscribe::<B>()
-            .max_publishers(qos.max_publishers)
-            .max_subscribers(qos.max_subscribers)
-            .subscriber_max_buffer_size(qos.buffer)
-            .history_size(qos.history)
-            .enable_safe_overflow(qos.safe_overflow)
-            .open_or_create_with_attributes(&verifier)
-            .map_err(|e| match existing_layout_hash(node, &service_name) {
-                Ok(Some(theirs)) if theirs != ours => OpenError::LayoutMismatch {
-                    service: name.clone(),
-                    block: B::info().name,
-                    ours: ours.clone(),
-                    theirs,
-                },
-                _ => OpenError::Service {
-                    service: name.clone(),
-                    detail: format!("{e:?}"),
-                },
-            })?;
+        let data = with_qos(
+            node.node
+                .service_builder(&service_name)
+                .publish_subscribe::<B>(),
+        )
+        .open_or_create_with_attributes(&verifier)
+        .map_err(|e| match existing_layout_hash(node, &service_name) {
+            Ok(Some(theirs)) if theirs != ours => OpenError::LayoutMismatch {
+                service: name.clone(),
+                block: B::info().name,
+                ours: ours.clone(),
+                theirs,
+            },
+            _ => OpenError::Service {
+                service: name.clone(),
+                detail: format!("{e:?}"),
+            },
+        })?;
         let event = node
             .node
             .service_builder(&service_name)
             .event()
-            .max_listeners(qos.max_subscribers + 2)
-            .max_notifiers(qos.max_publishers + 2)
+            .max_listeners(B::QOS.max_subscribers + 2)
+            .max_notifiers(B::QOS.max_publishers + 2)
             .open_or_create()
             .map_err(|e| OpenError::Event {
                 service: name.clone(),

@@ -92,15 +92,9 @@ pub fn attach_all<'a>(wait: &mut WaitLoop<'a>, receivers: &'a [Box<dyn KindRecei
 fn bare_service<B: Block>(
     node: &Node<ipc::Service>,
 ) -> Result<PortFactory<ipc::Service, B, ()>, String> {
-    let qos = B::QOS;
     let name = format!("knead-bench-bare/{}", B::SERVICE);
-    node.service_builder(&ServiceName::new(&name).map_err(|e| format!("{e:?}"))?)
-        .publish_subscribe::<B>()
-        .max_publishers(qos.max_publishers)
-        .max_subscribers(qos.max_subscribers)
-        .subscriber_max_buffer_size(qos.buffer)
-        .history_size(qos.history)
-        .enable_safe_overflow(qos.safe_overflow)
+    let name = ServiceName::new(&name).map_err(|e| format!("{e:?}"))?;
+    knead_bus::with_qos(node.service_builder(&name).publish_subscribe::<B>())
         .open_or_create()
         .map_err(|e| format!("{e:?}"))
 }
