@@ -15,11 +15,16 @@ use serde_json::Value;
 const PEER: &str = env!("CARGO_BIN_EXE_knead-test-peer");
 
 fn start_recorder(prefix: &str, out: &Path, flush_ms: u32) -> Guarded {
+    start_recorder_with(prefix, out, flush_ms, &[])
+}
+
+fn start_recorder_with(prefix: &str, out: &Path, flush_ms: u32, extra: &[&str]) -> Guarded {
     let mut recorder = Guarded::spawn(
         Command::new(workspace_bin("knead-recorder"))
             .arg("--out")
             .arg(out)
             .args(["--flush-ms", &flush_ms.to_string()])
+            .args(extra)
             .env(PREFIX_ENV, prefix)
             .stderr(Stdio::piped()),
     );
@@ -62,7 +67,9 @@ fn every_field_of_every_block_reads_back_with_the_python_mcap_reader() {
     let prefix = bus.prefix.clone();
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("run.mcap");
-    let mut recorder = start_recorder(&prefix, &file, 500);
+    // The 12 edges of a cube's vertices 0..8 drawn as joints in /scene.
+    let joints = "0-1,2-3,4-5,6-7,0-2,1-3,4-6,5-7,0-4,1-5,2-6,3-7";
+    let mut recorder = start_recorder_with(&prefix, &file, 500, &["--joints", joints]);
     const N: u32 = 12;
     let mut peer = Guarded::spawn(
         Command::new(PEER)
@@ -93,6 +100,7 @@ fn every_field_of_every_block_reads_back_with_the_python_mcap_reader() {
         .arg(workspace_root().join("tests/python/read_mcap.py"))
         .arg(&file)
         .arg(N.to_string())
+        .arg("12")
         .output()
         .unwrap();
     assert!(

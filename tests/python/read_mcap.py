@@ -2,7 +2,7 @@
 field of every block through the ros2msg schema, checks it against the test pattern and
 against the raw CDR body cast to the ctypes mirror, and decodes the /scene channel.
 
-usage: read_mcap.py FILE.mcap EXPECTED_PER_TOPIC
+usage: read_mcap.py FILE.mcap EXPECTED_PER_TOPIC [JOINTS]
 prints one JSON object {topic: count}; exit 1 on any mismatch."""
 
 import json
@@ -16,6 +16,7 @@ from knead_pattern import BY_TOPIC, mismatch, walk
 
 def main():
     path, expected = sys.argv[1], int(sys.argv[2])
+    joints = int(sys.argv[3]) if len(sys.argv) > 3 else None
     counts = {}
     errors = []
     with open(path, "rb") as f:
@@ -26,6 +27,14 @@ def main():
                 ids = [e.id for e in decoded.entities]
                 if "dough" not in ids or any(e.frame_id != "world" for e in decoded.entities):
                     errors.append(f"/scene: unexpected entities {ids}")
+                    continue
+                dough = decoded.entities[ids.index("dough")]
+                if len(dough.spheres) == 0:
+                    errors.append("/scene: no vertex spheres")
+                if joints is not None:
+                    drawn = len(dough.lines[0].points) // 2 if dough.lines else 0
+                    if drawn != joints:
+                        errors.append(f"/scene: {drawn} joints drawn, expected {joints}")
                 continue
             kind_index, cls = BY_TOPIC[channel.topic]
             if schema.name != f"knead_msgs/msg/{cls.__name__}" or schema.encoding != "ros2msg":

@@ -34,6 +34,9 @@ struct Args {
     /// EE sphere radius drawn in /scene (m).
     #[arg(long, default_value_t = 0.02)]
     ee_radius: f64,
+    /// Network joints drawn in /scene as vertex index pairs, e.g. `0-1,1-3,2-3`.
+    #[arg(long, value_parser = parse_joints)]
+    joints: Option<Joints>,
     /// Print a line when ready (all services open).
     #[arg(long)]
     quiet: bool,
@@ -59,6 +62,7 @@ fn run(args: Args) -> Result<ExitCode, String> {
     let mut config = RecorderConfig::new(out.clone());
     config.flush_every = Duration::from_millis(args.flush_ms.max(1));
     config.ee_radius = args.ee_radius;
+    config.joints = args.joints.map(|j| j.0).unwrap_or_default();
     if let Some(s) = args.duration_s {
         if !(s.is_finite() && s > 0.0) {
             return Err(format!(
@@ -107,6 +111,34 @@ fn run(args: Args) -> Result<ExitCode, String> {
         out.display()
     );
     Ok(ExitCode::SUCCESS)
+}
+
+/// `--joints` pairs.
+#[derive(Debug, Clone)]
+struct Joints(Vec<(usize, usize)>);
+
+fn parse_joints(text: &str) -> Result<Joints, String> {
+    let mut out = Vec::new();
+    for (i, pair) in text
+        .split(',')
+        .map(str::trim)
+        .filter(|p| !p.is_empty())
+        .enumerate()
+    {
+        let parsed = pair
+            .split_once('-')
+            .and_then(|(a, b)| Some((a.trim().parse().ok()?, b.trim().parse().ok()?)));
+        match parsed {
+            Some((a, b)) if a != b => out.push((a, b)),
+            _ => {
+                return Err(format!(
+                    "joint {} `{pair}`: expected two different vertex indices `A-B`",
+                    i + 1
+                ));
+            }
+        }
+    }
+    Ok(Joints(out))
 }
 
 fn default_out() -> PathBuf {

@@ -83,7 +83,7 @@ fn demo() -> Result<(), Fail> {
          runs `knead bench bus` with the recorder: every block at its nominal rate between two\n\
          processes over iceoryx2, recorded to MCAP and checked.\n"
     );
-    let stamp = format!("demo-{}", std::process::id());
+    let stamp = utc_stamp();
     let dir = workspace_root().join("runs").join(&stamp);
     std::fs::create_dir_all(&dir)
         .map_err(|e| Fail(format!("cannot create {}: {e}", dir.display())))?;
@@ -100,6 +100,17 @@ fn demo() -> Result<(), Fail> {
     let _ = std::os::unix::fs::symlink(&stamp, &latest);
     println!("\nrecorded run: {} (runs/latest)", prereq::rel(&mcap));
     Ok(())
+}
+
+/// `YYYYMMDD-HHMMSS` (UTC), the name of a run folder.
+fn utc_stamp() -> String {
+    Command::new("date")
+        .args(["-u", "+%Y%m%d-%H%M%S"])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+        .unwrap_or_else(|| format!("run-{}", std::process::id()))
 }
 
 /// `cargo xtask bench`: the benchmarks, as JSON.

@@ -8,8 +8,8 @@ use knead_blocks::{Block, BlockKind, PointCloud};
 /// Points per cloud in the benchmark: the default scene's particle count (≈ 3.4k).
 pub const BENCH_POINTS: usize = 3456;
 
-/// Fills a block with representative content (clouds carry `BENCH_POINTS` points; every
-/// other block keeps its zeros apart from unit quaternions).
+/// Fills a block with representative, valid content (clouds carry `BENCH_POINTS` points,
+/// plans 10 knots; every other block keeps its zeros apart from unit quaternions).
 pub fn fill<B: Block + Any>(block: &mut B) {
     let any = block as &mut dyn Any;
     if let Some(cloud) = any.downcast_mut::<PointCloud>() {
@@ -21,6 +21,9 @@ pub fn fill<B: Block + Any>(block: &mut B) {
         s.ee_orientation = [0.0, 0.0, 0.0, 1.0];
     } else if let Some(c) = any.downcast_mut::<knead_blocks::RobotCommand>() {
         c.target_orientation = [0.0, 0.0, 0.0, 1.0];
+    } else if let Some(p) = any.downcast_mut::<knead_blocks::Plan>() {
+        p.knot_count = 10;
+        p.knot_dt_ns = 20_000_000;
     }
 }
 
