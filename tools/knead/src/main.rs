@@ -1,6 +1,7 @@
 //! `knead`: the user's command line.
 
 mod bench;
+mod lcp_cmd;
 mod log_cmd;
 
 use std::path::PathBuf;
@@ -48,6 +49,11 @@ enum Command {
         #[command(subcommand)]
         command: bench::BenchCommand,
     },
+    /// Linear complementarity problems.
+    Lcp {
+        #[command(subcommand)]
+        command: LcpCommand,
+    },
     /// Block schemas and generated bindings.
     Blocks {
         #[command(subcommand)]
@@ -86,6 +92,21 @@ enum LogCommand {
 }
 
 #[derive(Subcommand, Debug)]
+enum LcpCommand {
+    /// Solve the LCP in a Siconos .dat file.
+    Solve {
+        /// The .dat file.
+        file: PathBuf,
+        /// Pivot cap per Lemke run (default max(1000, 20 n)).
+        #[arg(long)]
+        max_pivots: Option<usize>,
+        /// Print one JSON object: status, z, w, residual, pivots, time_us.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Subcommand, Debug)]
 enum BlocksCommand {
     /// Print the Python ctypes module (tools/python/knead_blocks.py).
     Python,
@@ -114,6 +135,14 @@ fn main() -> ExitCode {
             }
         },
         Command::Bench { command } => bench::run(command),
+        Command::Lcp {
+            command:
+                LcpCommand::Solve {
+                    file,
+                    max_pivots,
+                    json,
+                },
+        } => lcp_cmd::solve(&file, max_pivots, json),
         Command::Blocks { command } => {
             match command {
                 BlocksCommand::Python => print!("{}", knead_blocks::python::ctypes_module()),
