@@ -10,6 +10,7 @@
 pub mod dat;
 mod error;
 pub mod feasibility;
+pub mod generate;
 pub mod lemke;
 mod lu;
 mod problem;

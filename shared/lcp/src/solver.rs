@@ -436,12 +436,12 @@ impl LcpSolver {
         }
     }
 
+    /// Keeps the trial solution and the basis it was solved on (a non-singular basis, so
+    /// it warm-starts exactly; degenerate basic variables at zero stay in it).
     fn commit(&mut self, n: usize) {
         self.z[..n].copy_from_slice(&self.trial_z[..n]);
         self.w[..n].copy_from_slice(&self.trial_w[..n]);
-        for i in 0..n {
-            self.basic[i] = self.trial_z[i] > 0.0;
-        }
+        self.basic[..n].copy_from_slice(&self.trial_basic[..n]);
     }
 }
 
