@@ -218,6 +218,11 @@ impl LcpSolver {
         })
     }
 
+    /// Largest n this solver takes.
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+
     /// The settings.
     pub fn settings(&self) -> &LcpSettings {
         &self.settings

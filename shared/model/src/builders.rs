@@ -1,0 +1,209 @@
+//! Builders of common bodies: the paper's 8-vertex / 18-joint cube (a 5-tetrahedron split:
+//! 12 edges + 6 face diagonals) and n × n × n lattices of such cells, with alternating cell
+//! parity so neighbouring cells share their face diagonals.
+//!
+//! Vertex numbering of a cell: index = x + 2y + 4z with x, y, z ∈ {0, 1}; in the cube this is
+//! also the extreme-point direction [2x−1, 2y−1, 2z−1] of paper Fig. 3.
+
+use std::collections::BTreeMap;
+
+use crate::network::{Element, Joint, Network};
+use crate::stiffness::{TET_EDGES, tet_spring_constants, tet_volume, yield_force};
+
+/// Material constants (SI).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Material {
+    /// Young's modulus E (Pa).
+    pub youngs_modulus: f64,
+    /// Poisson ratio ν (used by the spring fit; a spring network itself has ν = 1/4).
+    pub poisson_ratio: f64,
+    /// Uniaxial yield stress σ_y (Pa).
+    pub yield_stress: f64,
+    /// Density (kg/m³).
+    pub density: f64,
+    /// For `hardening` elements: k₂ = ratio · k.
+    pub hardening_ratio: f64,
+}
+
+/// Building a network failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BuildError {
+    /// A tetrahedron has (numerically) zero volume.
+    #[error("tetrahedron {index} {vertices:?} has zero volume")]
+    DegenerateTetrahedron {
+        /// Index in the list.
+        index: usize,
+        /// Its vertices.
+        vertices: [usize; 4],
+    },
+    /// A tetrahedron names a vertex that does not exist.
+    #[error("tetrahedron {index} names vertex {vertex}, but there are {count} vertices")]
+    NoSuchVertex {
+        /// Index in the list.
+        index: usize,
+        /// The vertex.
+        vertex: usize,
+        /// Vertices there are.
+        count: usize,
+    },
+}
+
+/// The 5-tetrahedron split of a cell with the given parity (local vertex indices).
+pub fn cell_tetrahedra(odd: bool) -> [[usize; 4]; 5] {
+    if odd {
+        [[1, 2, 4, 7], [0, 1, 2, 4], [3, 1, 2, 7], [5, 1, 4, 7], [6, 2, 4, 7]]
+    } else {
+        [[0, 3, 5, 6], [1, 0, 3, 5], [2, 0, 3, 6], [4, 0, 5, 6], [7, 3, 5, 6]]
+    }
+}
+
+/// A network from tetrahedra: edges become joints of type `element` with the summed
+/// least-squares spring constants, eq. (8) yield forces, rest lengths of the given
+/// positions; each tetrahedron's mass (density × volume) goes a quarter to each vertex.
+pub fn from_tetrahedra(
+    vertices: Vec<[f64; 3]>,
+    tets: &[[usize; 4]],
+    element: Element,
+    material: &Material,
+) -> Result<Network, BuildError> {
+    let n = vertices.len();
+    let mut masses = vec![0.0; n];
+    let mut edges: BTreeMap<(usize, usize), f64> = BTreeMap::new();
+    for (index, tet) in tets.iter().enumerate() {
+        if let Some(&vertex) = tet.iter().find(|&&v| v >= n) {
+            return Err(BuildError::NoSuchVertex {
+                index,
+                vertex,
+                count: n,
+            });
+        }
+        let x = [vertices[tet[0]], vertices[tet[1]], vertices[tet[2]], vertices[tet[3]]];
+        let k = tet_spring_constants(&x, material.youngs_modulus, material.poisson_ratio)
+            .ok_or(BuildError::DegenerateTetrahedron {
+                index,
+                vertices: *tet,
+            })?;
+        let mass = material.density * tet_volume(&x) / 4.0;
+        for &v in tet {
+            masses[v] += mass;
+        }
+        for (e, &(i, j)) in TET_EDGES.iter().enumerate() {
+            let (a, b) = (tet[i].min(tet[j]), tet[i].max(tet[j]));
+            *edges.entry((a, b)).or_insert(0.0) += k[e];
+        }
+    }
+    let joints = edges
+        .into_iter()
+        .map(|((a, b), k)| {
+            let l = distance(vertices[a], vertices[b]);
+            Joint {
+                a,
+                b,
+                element,
+                k,
+                k2: if element == Element::Hardening {
+                    material.hardening_ratio * k
+                } else {
+                    0.0
+                },
+                yield_force: yield_force(k, l, material.yield_stress, material.youngs_modulus),
+                rest_length: l,
+            }
+        })
+        .collect();
+    Ok(Network {
+        vertices,
+        masses,
+        joints,
+    })
+}
+
+/// Distance between two points.
+pub fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+/// An axis-aligned box `size` with its minimum corner at `min_corner`, `per_axis` vertices
+/// along each axis (2: the paper's 8-vertex cube; 3: 27 vertices; 4: 64), split into
+/// tetrahedra. Vertex index = i + per_axis·(j + per_axis·k).
+pub fn lattice(
+    per_axis: usize,
+    size: [f64; 3],
+    min_corner: [f64; 3],
+    element: Element,
+    material: &Material,
+) -> Result<Network, BuildError> {
+    assert!(per_axis >= 2, "a lattice needs at least 2 vertices per axis");
+    let c = per_axis - 1;
+    let id = |i: usize, j: usize, k: usize| i + per_axis * (j + per_axis * k);
+    let mut vertices = Vec::with_capacity(per_axis.pow(3));
+    for k in 0..per_axis {
+        for j in 0..per_axis {
+            for i in 0..per_axis {
+                vertices.push([
+                    min_corner[0] + size[0] * i as f64 / c as f64,
+                    min_corner[1] + size[1] * j as f64 / c as f64,
+                    min_corner[2] + size[2] * k as f64 / c as f64,
+                ]);
+            }
+        }
+    }
+    let mut tets = Vec::new();
+    for k in 0..c {
+        for j in 0..c {
+            for i in 0..c {
+                let local = |v: usize| id(i + (v & 1), j + ((v >> 1) & 1), k + ((v >> 2) & 1));
+                for t in cell_tetrahedra((i + j + k) % 2 == 1) {
+                    tets.push([local(t[0]), local(t[1]), local(t[2]), local(t[3])]);
+                }
+            }
+        }
+    }
+    from_tetrahedra(vertices, &tets, element, material)
+}
+
+/// The paper's 8-vertex, 18-joint cube.
+pub fn cube(
+    size: [f64; 3],
+    min_corner: [f64; 3],
+    element: Element,
+    material: &Material,
+) -> Result<Network, BuildError> {
+    lattice(2, size, min_corner, element, material)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn dough() -> Material {
+        Material {
+            youngs_modulus: 8000.0,
+            poisson_ratio: 0.3,
+            yield_stress: 800.0,
+            density: 1200.0,
+            hardening_ratio: 0.0,
+        }
+    }
+
+    #[test]
+    fn the_cube_has_8_vertices_18_joints_and_its_mass() {
+        let net = cube([0.06, 0.06, 0.04], [0.0; 3], Element::Series, &dough()).unwrap();
+        assert_eq!(net.len(), 8);
+        assert_eq!(net.joints.len(), 18);
+        let mass = 1200.0 * 0.06 * 0.06 * 0.04;
+        assert!((net.total_mass() - mass).abs() < 1e-12 * mass);
+        assert!(net.joints.iter().all(|j| j.k > 0.0 && j.yield_force > 0.0));
+    }
+
+    #[test]
+    fn lattices_share_face_diagonals() {
+        let net = lattice(3, [0.06; 3], [0.0; 3], Element::Spring, &dough()).unwrap();
+        assert_eq!(net.len(), 27);
+        // 54 cell edges on the grid lines + 36 face diagonals + 8 cells × 0 interior = 90.
+        assert_eq!(net.joints.len(), 54 + 36);
+        let net4 = lattice(4, [0.06; 3], [0.0; 3], Element::Spring, &dough()).unwrap();
+        assert_eq!(net4.len(), 64);
+        assert!((net4.total_mass() - 1200.0 * 0.06f64.powi(3)).abs() < 1e-12);
+    }
+}

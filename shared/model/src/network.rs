@@ -1,0 +1,132 @@
+//! A nodal network: point masses joined by elastoplastic elements (paper §IV, Fig. 2).
+
+/// The element joining two vertices.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Element {
+    /// A linear spring k.
+    Spring,
+    /// A rigid–perfectly plastic slider: no motion along the joint until |F| = F_y.
+    Slider,
+    /// Spring ∥ slider.
+    Parallel,
+    /// Spring in series with a slider: a compliant slider whose plastic slip is one extra
+    /// state of the joint (paper §IV-B).
+    Series,
+    /// A series element ∥ a second spring k₂: linear kinematic hardening.
+    Hardening,
+}
+
+impl Element {
+    /// Parses the scene-file name.
+    pub fn from_name(name: &str) -> Option<Element> {
+        Some(match name {
+            "spring" => Element::Spring,
+            "slider" => Element::Slider,
+            "parallel" => Element::Parallel,
+            "series" => Element::Series,
+            "hardening" => Element::Hardening,
+            _ => return None,
+        })
+    }
+
+    /// The scene-file name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Element::Spring => "spring",
+            Element::Slider => "slider",
+            Element::Parallel => "parallel",
+            Element::Series => "series",
+            Element::Hardening => "hardening",
+        }
+    }
+
+    /// Has a plastic slider (and so a complementarity pair σ, γ).
+    pub fn is_plastic(self) -> bool {
+        !matches!(self, Element::Spring)
+    }
+
+    /// Has an implicit spring acting directly between the vertices (in M + h²K): the spring
+    /// of `spring` and `parallel`, the k₂ of `hardening`.
+    pub fn has_direct_spring(self) -> bool {
+        matches!(self, Element::Spring | Element::Parallel | Element::Hardening)
+    }
+
+    /// Carries a plastic slip state (series and hardening).
+    pub fn has_slip(self) -> bool {
+        matches!(self, Element::Series | Element::Hardening)
+    }
+}
+
+/// One joint.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Joint {
+    /// First vertex.
+    pub a: usize,
+    /// Second vertex.
+    pub b: usize,
+    /// Element type.
+    pub element: Element,
+    /// Stiffness of the element's main spring (N/m): the spring of `spring`/`parallel`, the
+    /// series spring of `series`/`hardening`.
+    pub k: f64,
+    /// Stiffness of the parallel spring of `hardening` (N/m); 0 otherwise.
+    pub k2: f64,
+    /// Yield force of the slider (N).
+    pub yield_force: f64,
+    /// Rest length (m).
+    pub rest_length: f64,
+}
+
+impl Joint {
+    /// Stiffness of the spring acting directly between the vertices.
+    pub fn direct_stiffness(&self) -> f64 {
+        match self.element {
+            Element::Spring | Element::Parallel => self.k,
+            Element::Hardening => self.k2,
+            Element::Slider | Element::Series => 0.0,
+        }
+    }
+}
+
+/// Vertices (with masses) and joints.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Network {
+    /// Rest positions (m).
+    pub vertices: Vec<[f64; 3]>,
+    /// Vertex masses (kg).
+    pub masses: Vec<f64>,
+    /// Joints.
+    pub joints: Vec<Joint>,
+}
+
+impl Network {
+    /// Number of vertices.
+    pub fn len(&self) -> usize {
+        self.vertices.len()
+    }
+
+    /// True without vertices.
+    pub fn is_empty(&self) -> bool {
+        self.vertices.is_empty()
+    }
+
+    /// Indices of the joints that carry a slip state, in order: slip state i belongs to
+    /// joint `slip_joints()[i]`.
+    pub fn slip_joints(&self) -> Vec<usize> {
+        (0..self.joints.len())
+            .filter(|&j| self.joints[j].element.has_slip())
+            .collect()
+    }
+
+    /// Indices of the plastic joints (each one σ pair and one γ in the LCP).
+    pub fn plastic_joints(&self) -> Vec<usize> {
+        (0..self.joints.len())
+            .filter(|&j| self.joints[j].element.is_plastic())
+            .collect()
+    }
+
+    /// Total mass.
+    pub fn total_mass(&self) -> f64 {
+        self.masses.iter().sum()
+    }
+}
