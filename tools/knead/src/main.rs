@@ -1,8 +1,10 @@
 //! `knead`: the user's command line.
 
 mod bench;
+mod fig2_cmd;
 mod lcp_cmd;
 mod log_cmd;
+mod plot;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -54,6 +56,8 @@ enum Command {
         #[command(subcommand)]
         command: LcpCommand,
     },
+    /// Paper Fig. 2: force–displacement loops of the joint topologies (CSV, PNG).
+    Fig2(fig2_cmd::Fig2Args),
     /// Block schemas and generated bindings.
     Blocks {
         #[command(subcommand)]
@@ -135,6 +139,7 @@ fn main() -> ExitCode {
             }
         },
         Command::Bench { command } => bench::run(command),
+        Command::Fig2(args) => fig2_cmd::run(args).map(|_| ExitCode::SUCCESS),
         Command::Lcp {
             command:
                 LcpCommand::Solve {

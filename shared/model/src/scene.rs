@@ -1,0 +1,388 @@
+//! Scene files (TOML): the model part of a scene — material, network, end effector, table,
+//! contact and time step. Unknown keys, wrong types and out-of-range values are errors that
+//! name the file, the line (for syntax and type errors) and the field.
+//!
+//! ```toml
+//! [material]
+//! youngs_modulus = 8000.0   # E (Pa)
+//! poisson_ratio = 0.3       # ν (the spring fit uses it; a spring network has ν = 1/4)
+//! yield_stress = 800.0      # uniaxial σ_y (Pa)
+//! density = 1200.0          # kg/m³
+//!
+//! [network]
+//! shape = "lattice"          # "lattice" (builder) or "explicit"
+//! vertices_per_axis = 2      # 2: the paper's 8-vertex / 18-joint cube
+//! size = [0.06, 0.06, 0.04]  # m
+//! min_corner = [-0.03, -0.03, 0.0]
+//! element = "series"         # spring | slider | parallel | series | hardening
+//! hardening_ratio = 0.2      # k₂ / k for hardening elements
+//! # shape = "explicit": vertices = [[x, y, z], …] and tetrahedra = [[a, b, c, d], …]
+//!
+//! [end_effector]
+//! radius = 0.02
+//! mass = 1.0
+//! position = [0.0, 0.0, 0.08]
+//!
+//! [table]
+//! height = 0.0
+//! friction = 0.3
+//!
+//! [contact]
+//! end_effector_friction = 0.2
+//! friction_directions = 4
+//!
+//! [dynamics]
+//! dt = 0.01
+//! gravity = [0.0, 0.0, -9.81]
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use crate::builders::{BuildError, Material, from_tetrahedra, lattice};
+use crate::network::Element;
+use crate::world::World;
+
+/// A scene file that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    /// The file cannot be read.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// OS error.
+        source: std::io::Error,
+    },
+    /// TOML syntax, an unknown key or a wrong type.
+    #[error("{path}:{line}: {message}")]
+    Syntax {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line.
+        line: usize,
+        /// The parser's message (names the key).
+        message: String,
+    },
+    /// A value out of range or inconsistent.
+    #[error("{path}: {field}: {message}")]
+    Field {
+        /// The file.
+        path: PathBuf,
+        /// Dotted field name.
+        field: String,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+/// `[material]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MaterialSpec {
+    /// E (Pa).
+    pub youngs_modulus: f64,
+    /// ν.
+    pub poisson_ratio: f64,
+    /// σ_y (Pa).
+    pub yield_stress: f64,
+    /// kg/m³.
+    pub density: f64,
+}
+
+/// `[network]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NetworkSpec {
+    /// "lattice" or "explicit".
+    pub shape: String,
+    /// Lattice: vertices per axis (2 = cube).
+    pub vertices_per_axis: Option<usize>,
+    /// Lattice: box size (m).
+    pub size: Option<[f64; 3]>,
+    /// Lattice: minimum corner (m).
+    pub min_corner: Option<[f64; 3]>,
+    /// Element type of every joint.
+    pub element: String,
+    /// k₂ / k of hardening elements.
+    #[serde(default)]
+    pub hardening_ratio: f64,
+    /// Explicit: vertex positions (m).
+    pub vertices: Option<Vec<[f64; 3]>>,
+    /// Explicit: tetrahedra as vertex indices.
+    pub tetrahedra: Option<Vec<[usize; 4]>>,
+}
+
+/// `[end_effector]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EndEffectorSpec {
+    /// Sphere radius (m).
+    pub radius: f64,
+    /// Effective mass (kg).
+    pub mass: f64,
+    /// Initial centre (m).
+    pub position: [f64; 3],
+}
+
+/// `[table]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TableSpec {
+    /// Plane height (m).
+    pub height: f64,
+    /// Friction coefficient.
+    pub friction: f64,
+}
+
+/// `[contact]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ContactSpec {
+    /// EE–dough friction coefficient.
+    pub end_effector_friction: f64,
+    /// Friction directions per contact (even, ≥ 2).
+    pub friction_directions: usize,
+}
+
+/// `[dynamics]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DynamicsSpec {
+    /// Model time step (s).
+    pub dt: f64,
+    /// Gravity (m/s²).
+    pub gravity: [f64; 3],
+}
+
+/// The model sections of a scene file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneSpec {
+    /// Material.
+    pub material: MaterialSpec,
+    /// Network.
+    pub network: NetworkSpec,
+    /// End effector.
+    pub end_effector: EndEffectorSpec,
+    /// Table.
+    pub table: TableSpec,
+    /// Contact.
+    pub contact: ContactSpec,
+    /// Dynamics.
+    pub dynamics: DynamicsSpec,
+}
+
+/// Largest network a scene may ask for (the blocks' MAX_VERTICES is 64).
+pub const MAX_SCENE_VERTICES: usize = 64;
+
+/// A loaded scene.
+#[derive(Debug, Clone)]
+pub struct Scene {
+    /// The parsed file.
+    pub spec: SceneSpec,
+    /// The physics built from it.
+    pub world: World,
+    /// Initial EE position.
+    pub ee_start: [f64; 3],
+    /// Where it came from.
+    pub path: PathBuf,
+}
+
+/// Reads and validates a scene file.
+pub fn load_scene(path: &Path) -> Result<Scene, SceneError> {
+    let text = std::fs::read_to_string(path).map_err(|source| SceneError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    parse_scene(&text, path)
+}
+
+/// Parses scene text (`path` names it in errors).
+pub fn parse_scene(text: &str, path: &Path) -> Result<Scene, SceneError> {
+    let spec: SceneSpec = toml::from_str(text).map_err(|e| {
+        let line = e
+            .span()
+            .map(|s| text[..s.start.min(text.len())].lines().count().max(1))
+            .unwrap_or(1);
+        let message = match key_at(text, line) {
+            Some(key) => format!("{key}: {}", e.message()),
+            None => e.message().to_string(),
+        };
+        SceneError::Syntax {
+            path: path.to_path_buf(),
+            line,
+            message,
+        }
+    })?;
+    let field = |field: &str, message: String| SceneError::Field {
+        path: path.to_path_buf(),
+        field: field.to_string(),
+        message,
+    };
+    let positive = |name: &str, v: f64| {
+        if v.is_finite() && v > 0.0 {
+            Ok(())
+        } else {
+            Err(field(name, format!("expected a positive number, got {v}")))
+        }
+    };
+    let non_negative = |name: &str, v: f64| {
+        if v.is_finite() && v >= 0.0 {
+            Ok(())
+        } else {
+            Err(field(name, format!("expected a number ≥ 0, got {v}")))
+        }
+    };
+    let finite3 = |name: &str, v: [f64; 3]| {
+        if v.iter().all(|x| x.is_finite()) {
+            Ok(())
+        } else {
+            Err(field(name, format!("expected three finite numbers, got {v:?}")))
+        }
+    };
+    let m = &spec.material;
+    positive("material.youngs_modulus", m.youngs_modulus)?;
+    if !(m.poisson_ratio.is_finite() && m.poisson_ratio > -1.0 && m.poisson_ratio < 0.5) {
+        return Err(field(
+            "material.poisson_ratio",
+            format!("expected a number in (−1, 0.5), got {}", m.poisson_ratio),
+        ));
+    }
+    non_negative("material.yield_stress", m.yield_stress)?;
+    positive("material.density", m.density)?;
+    let net = &spec.network;
+    let element = Element::from_name(&net.element).ok_or_else(|| {
+        field(
+            "network.element",
+            format!(
+                "expected spring, slider, parallel, series or hardening, got `{}`",
+                net.element
+            ),
+        )
+    })?;
+    non_negative("network.hardening_ratio", net.hardening_ratio)?;
+    let material = Material {
+        youngs_modulus: m.youngs_modulus,
+        poisson_ratio: m.poisson_ratio,
+        yield_stress: m.yield_stress,
+        density: m.density,
+        hardening_ratio: net.hardening_ratio,
+    };
+    let build_err = |e: BuildError| field("network.tetrahedra", e.to_string());
+    let network = match net.shape.as_str() {
+        "lattice" => {
+            let per_axis = net
+                .vertices_per_axis
+                .ok_or_else(|| field("network.vertices_per_axis", "required for shape = \"lattice\"".into()))?;
+            if !(2..=4).contains(&per_axis) {
+                return Err(field(
+                    "network.vertices_per_axis",
+                    format!("expected 2, 3 or 4 (at most {MAX_SCENE_VERTICES} vertices), got {per_axis}"),
+                ));
+            }
+            let size = net
+                .size
+                .ok_or_else(|| field("network.size", "required for shape = \"lattice\"".into()))?;
+            for (i, s) in size.iter().enumerate() {
+                positive(&format!("network.size[{i}]"), *s)?;
+            }
+            let corner = net.min_corner.unwrap_or([0.0; 3]);
+            finite3("network.min_corner", corner)?;
+            lattice(per_axis, size, corner, element, &material).map_err(build_err)?
+        }
+        "explicit" => {
+            let vertices = net
+                .vertices
+                .clone()
+                .ok_or_else(|| field("network.vertices", "required for shape = \"explicit\"".into()))?;
+            if vertices.is_empty() || vertices.len() > MAX_SCENE_VERTICES {
+                return Err(field(
+                    "network.vertices",
+                    format!("expected 1..={MAX_SCENE_VERTICES} vertices, got {}", vertices.len()),
+                ));
+            }
+            for (i, v) in vertices.iter().enumerate() {
+                finite3(&format!("network.vertices[{i}]"), *v)?;
+            }
+            let tets = net
+                .tetrahedra
+                .clone()
+                .ok_or_else(|| field("network.tetrahedra", "required for shape = \"explicit\"".into()))?;
+            for (i, t) in tets.iter().enumerate() {
+                let mut s = *t;
+                s.sort();
+                if s.windows(2).any(|w| w[0] == w[1]) {
+                    return Err(field(
+                        &format!("network.tetrahedra[{i}]"),
+                        format!("repeats a vertex: {t:?}"),
+                    ));
+                }
+            }
+            from_tetrahedra(vertices, &tets, element, &material).map_err(build_err)?
+        }
+        other => {
+            return Err(field(
+                "network.shape",
+                format!("expected \"lattice\" or \"explicit\", got `{other}`"),
+            ));
+        }
+    };
+    let ee = &spec.end_effector;
+    positive("end_effector.radius", ee.radius)?;
+    positive("end_effector.mass", ee.mass)?;
+    finite3("end_effector.position", ee.position)?;
+    if !spec.table.height.is_finite() {
+        return Err(field("table.height", "expected a finite number".into()));
+    }
+    non_negative("table.friction", spec.table.friction)?;
+    non_negative("contact.end_effector_friction", spec.contact.end_effector_friction)?;
+    let nf = spec.contact.friction_directions;
+    if nf < 2 || nf % 2 != 0 || nf > 16 {
+        return Err(field(
+            "contact.friction_directions",
+            format!("expected an even number in 2..=16, got {nf}"),
+        ));
+    }
+    positive("dynamics.dt", spec.dynamics.dt)?;
+    if spec.dynamics.dt > 1.0 {
+        return Err(field("dynamics.dt", format!("expected at most 1 s, got {}", spec.dynamics.dt)));
+    }
+    finite3("dynamics.gravity", spec.dynamics.gravity)?;
+    let world = World {
+        network,
+        ee_radius: ee.radius,
+        ee_mass: ee.mass,
+        table_height: spec.table.height,
+        table_friction: spec.table.friction,
+        ee_friction: spec.contact.end_effector_friction,
+        friction_directions: nf,
+        gravity: spec.dynamics.gravity,
+        dt: spec.dynamics.dt,
+    };
+    Ok(Scene {
+        ee_start: ee.position,
+        spec,
+        world,
+        path: path.to_path_buf(),
+    })
+}
+
+/// The dotted key assigned on 1-based `line` (`section.key`), for error messages.
+fn key_at(text: &str, line: usize) -> Option<String> {
+    let lines: Vec<&str> = text.lines().collect();
+    let here = lines.get(line.checked_sub(1)?)?;
+    let key = here.split_once('=')?.0.trim();
+    if key.is_empty() || key.starts_with('#') {
+        return None;
+    }
+    let section = lines[..line - 1]
+        .iter()
+        .rev()
+        .find_map(|l| l.trim().strip_prefix('[').and_then(|r| r.split_once(']')).map(|(s, _)| s.trim()));
+    Some(match section {
+        Some(s) => format!("{s}.{key}"),
+        None => key.to_string(),
+    })
+}

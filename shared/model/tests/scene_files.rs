@@ -1,0 +1,43 @@
+//! Scene files: the shipped default loads; every bad file gives one clear error naming the
+//! file and the field, never a panic.
+
+use std::path::PathBuf;
+
+use knead_model::load_scene;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+#[test]
+fn the_default_scene_is_the_papers_cube() {
+    let scene = load_scene(&root().join("shared/scenes/flatten.toml")).unwrap();
+    assert_eq!(scene.world.network.len(), 8);
+    assert_eq!(scene.world.network.joints.len(), 18);
+    let mass = 1200.0 * 0.06 * 0.06 * 0.04;
+    assert!((scene.world.network.total_mass() - mass).abs() < 1e-12);
+}
+
+#[test]
+fn bad_scene_files_name_file_and_field() {
+    let expect = [
+        ("scene_unknown_key.toml", "colour"),
+        ("scene_wrong_type.toml", "youngs_modulus"),
+        ("scene_nan.toml", "material.yield_stress"),
+        ("scene_negative_mass.toml", "end_effector.mass"),
+        ("scene_negative_stiffness.toml", "material.youngs_modulus"),
+        ("scene_absurd_size.toml", "network.vertices_per_axis"),
+        ("scene_truncated.toml", "scene_truncated.toml"),
+        ("scene_zero_volume_tet.toml", "zero volume"),
+        ("scene_duplicate_vertex_in_tet.toml", "network.tetrahedra[0]"),
+        ("scene_unknown_element.toml", "network.element"),
+        ("scene_odd_friction_directions.toml", "contact.friction_directions"),
+        ("scene_missing_section.toml", "table"),
+    ];
+    for (file, needle) in expect {
+        let path = root().join("tests/data/bad").join(file);
+        let err = load_scene(&path).expect_err(file).to_string();
+        assert!(err.contains(file), "{file}: error does not name the file: {err}");
+        assert!(err.contains(needle), "{file}: error does not name `{needle}`: {err}");
+    }
+}
