@@ -158,3 +158,18 @@ mod tests {
         assert!(e.contains("M[1][1]"), "{e}");
     }
 }
+
+/// Writes an LCP in the `.dat` format [`read_dat`] reads (column-major M, then q), with
+/// round-trip exact floats.
+pub fn write_dat(path: &Path, n: usize, m: &[f64], q: &[f64], comment: &str) -> std::io::Result<()> {
+    use std::fmt::Write as _;
+    let mut out = String::new();
+    let _ = writeln!(out, "{n}\n0\n{n}\n{n}\n{n}\t{n}");
+    for col in 0..n {
+        let line: Vec<String> = (0..n).map(|row| format!("{:e}", m[row * n + col])).collect();
+        let _ = writeln!(out, "{}", line.join(" "));
+    }
+    let line: Vec<String> = q.iter().map(|v| format!("{v:e}")).collect();
+    let _ = writeln!(out, "{}\n\n{comment}", line.join(" "));
+    std::fs::write(path, out)
+}

@@ -61,6 +61,8 @@ impl Lemke {
             .map(|i| m[i * n..(i + 1) * n].iter().map(|v| v.abs()).sum::<f64>())
             .fold(1.0f64, f64::max);
         let piv_tol = (n as f64 * 10.0 * f64::EPSILON * m_norm).max(1e-300);
+        let q_norm = q[..n].iter().fold(1.0f64, |a, v| a.max(v.abs()));
+        let b_tol = n as f64 * 10.0 * f64::EPSILON * q_norm;
         // Tableau [I | -M | -e], rhs q.
         for i in 0..n {
             let row = &mut self.t[i * width..(i + 1) * width];
@@ -73,10 +75,12 @@ impl Lemke {
             self.b[i] = q[i];
             self.basis[i] = i;
         }
-        // q ≥ 0: z = 0 solves it.
+        // q ≥ 0: z = 0 solves it. Otherwise the artificial variable enters and the row with
+        // the most negative q_i/e_i leaves; ties go to the largest index, as the
+        // lexicographic perturbation q + (ε, ε², …, εⁿ) decides.
         let mut r = match (0..n)
             .filter(|&i| q[i] < 0.0)
-            .max_by(|&a, &b| (-q[a] / cover[a]).total_cmp(&(-q[b] / cover[b])).then(b.cmp(&a)))
+            .max_by(|&a, &b| (-q[a] / cover[a]).total_cmp(&(-q[b] / cover[b])).then(a.cmp(&b)))
         {
             None => return LemkeEnd::Complementary,
             Some(r) => r,
@@ -93,7 +97,7 @@ impl Lemke {
             if self.pivots >= max_pivots {
                 return LemkeEnd::Cap;
             }
-            match self.ratio_test(n, entering, piv_tol) {
+            match self.ratio_test(n, entering, piv_tol, b_tol) {
                 Some(row) => r = row,
                 None => return LemkeEnd::Ray,
             }
@@ -125,7 +129,7 @@ impl Lemke {
     }
 
     /// Leaving row for `entering`, or None on ray termination.
-    fn ratio_test(&mut self, n: usize, entering: usize, piv_tol: f64) -> Option<usize> {
+    fn ratio_test(&mut self, n: usize, entering: usize, piv_tol: f64, b_tol: f64) -> Option<usize> {
         let width = 2 * n + 1;
         let art = 2 * n;
         let mut theta = f64::INFINITY;
@@ -136,13 +140,17 @@ impl Lemke {
             }
         }
         if !theta.is_finite() {
+            if std::env::var_os("KNEAD_LEMKE_DEBUG").is_some() {
+                let dmax = (0..n).map(|i| self.t[i * width + entering]).fold(f64::MIN, f64::max);
+                eprintln!("ray: entering {entering}, max d {dmax:e}, tol {piv_tol:e}");
+            }
             return None;
         }
-        let tie = 1e-12 * theta.abs().max(1e-12);
+        // Rows whose ratio equals θ up to rounding of b (b_i − θ d_i within b_tol) tie.
         self.ties.clear();
         for i in 0..n {
             let d = self.t[i * width + entering];
-            if d > piv_tol && self.b[i].max(0.0) / d <= theta + tie {
+            if d > piv_tol && self.b[i].max(0.0) - theta * d <= b_tol {
                 self.ties.push(i);
             }
         }

@@ -16,7 +16,7 @@ mod lu;
 mod problem;
 pub mod solver;
 
-pub use dat::{DatError, parse_dat, read_dat};
+pub use dat::{DatError, parse_dat, read_dat, write_dat};
 pub use error::ProblemError;
 pub use feasibility::{Feasibility, feasibility};
 pub use problem::{Lcp, residual, w_of};

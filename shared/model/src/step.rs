@@ -120,6 +120,11 @@ impl Stepper {
             .solve_raw(n, &self.m, &self.q, warm)
             .expect("capacity checked");
         if lcp.status != LcpStatus::Solved {
+            // For diagnosis: KNEAD_DUMP_FAILED_LCP=DIR writes the problem as a .dat file.
+            if let Some(dir) = std::env::var_os("KNEAD_DUMP_FAILED_LCP") {
+                let path = std::path::Path::new(&dir).join(format!("step-lcp-{n}-{}.dat", lcp.pivots));
+                let _ = knead_lcp::write_dat(&path, n, &self.m, &self.q, &format!("{}", lcp.status));
+            }
             return Err(StepError::Lcp {
                 n,
                 status: lcp.status,
