@@ -39,6 +39,10 @@ pub struct LcpSettings {
     pub certify: bool,
     /// Enumerate all bases up to this n (default 12).
     pub enumeration_max_n: usize,
+    /// Solve the symmetrically scaled problem D M D z̃ + D q (D_ii = 1/√M_ii where M_ii > 0),
+    /// then verify z = D z̃ on the original (default true): pivot tolerances relative to ‖M‖
+    /// then fit rows of very different scale, e.g. stiff series compliance next to contacts.
+    pub scale: bool,
 }
 
 impl Default for LcpSettings {
@@ -49,6 +53,7 @@ impl Default for LcpSettings {
             fallbacks: true,
             certify: true,
             enumeration_max_n: 12,
+            scale: true,
         }
     }
 }
@@ -191,6 +196,11 @@ pub struct LcpSolver {
     ones: Vec<f64>,
     cover: Vec<f64>,
     m_reg: Vec<f64>,
+    m_scaled: Vec<f64>,
+    q_scaled: Vec<f64>,
+    d: Vec<f64>,
+    check_z: Vec<f64>,
+    check_w: Vec<f64>,
 }
 
 impl LcpSolver {
@@ -215,6 +225,11 @@ impl LcpSolver {
             ones: vec![1.0; capacity],
             cover: vec![1.0; capacity],
             m_reg: vec![0.0; capacity * capacity],
+            m_scaled: vec![0.0; capacity * capacity],
+            q_scaled: vec![0.0; capacity],
+            d: vec![1.0; capacity],
+            check_z: vec![0.0; capacity],
+            check_w: vec![0.0; capacity],
         })
     }
 
@@ -276,6 +291,61 @@ impl LcpSolver {
                 capacity: self.capacity,
             });
         }
+        if !self.settings.scale {
+            return self.solve_unscaled(n, m, q, warm, None);
+        }
+        let start = Instant::now();
+        for i in 0..n {
+            let diag = m[i * n + i];
+            self.d[i] = if diag > 0.0 { 1.0 / diag.sqrt() } else { 1.0 };
+        }
+        let mut m_scaled = std::mem::take(&mut self.m_scaled);
+        let mut q_scaled = std::mem::take(&mut self.q_scaled);
+        for i in 0..n {
+            for j in 0..n {
+                m_scaled[i * n + j] = self.d[i] * m[i * n + j] * self.d[j];
+            }
+            q_scaled[i] = self.d[i] * q[i];
+        }
+        let report =
+            self.solve_unscaled(n, &m_scaled[..n * n], &q_scaled[..n], warm, Some((m, q)));
+        self.m_scaled = m_scaled;
+        self.q_scaled = q_scaled;
+        let mut report = report?;
+        // Back to the original variables; verified on the original problem. The basis found
+        // is solved exactly on the original M first (scaling changes the residual's units).
+        for i in 0..n {
+            self.z[i] *= self.d[i];
+        }
+        w_of(n, m, q, &self.z[..n], &mut self.w[..n]);
+        report.residual = residual(&self.z[..n], &self.w[..n], q);
+        if report.status == LcpStatus::Solved && report.residual > self.settings.tolerance {
+            self.trial_basic[..n].copy_from_slice(&self.basic[..n]);
+            if self.polish(n, m, q, None) {
+                report.residual = residual(&self.z[..n], &self.w[..n], q);
+            }
+        }
+        report.time = start.elapsed();
+        if report.status == LcpStatus::Solved && report.residual > self.settings.tolerance {
+            // Scaling hurt the accuracy: solve the original problem as given.
+            let mut unscaled = self.solve_unscaled(n, m, q, warm, None)?;
+            unscaled.pivots += report.pivots;
+            unscaled.time = start.elapsed();
+            return Ok(unscaled);
+        }
+        Ok(report)
+    }
+
+    /// The fallback chain on (m, q); with `original`, (m, q) is the scaled problem and every
+    /// candidate is verified on the original after unscaling.
+    fn solve_unscaled(
+        &mut self,
+        n: usize,
+        m: &[f64],
+        q: &[f64],
+        warm: Option<&[bool]>,
+        original: Option<(&[f64], &[f64])>,
+    ) -> Result<LcpReport, ProblemError> {
         let start = Instant::now();
         self.n = n;
         let cap = self.settings.max_pivots.unwrap_or_else(|| default_pivot_cap(n));
@@ -292,7 +362,7 @@ impl LcpSolver {
 
         if let Some(guess) = warm.filter(|g| g.len() == n) {
             self.trial_basic[..n].copy_from_slice(guess);
-            if self.polish(n, m, q) {
+            if self.polish(n, m, q, original) {
                 return done(self, Method::WarmStart, 0);
             }
         }
@@ -305,7 +375,7 @@ impl LcpSolver {
 
         let first = self.lemke.run(n, m, q, &self.ones[..n], cap);
         pivots += self.lemke.pivots;
-        if first == LemkeEnd::Complementary && self.accept_lemke(n, m, q) {
+        if first == LemkeEnd::Complementary && self.accept_lemke(n, m, q, original) {
             return done(self, Method::Lemke, pivots);
         }
         let mut checked_feasibility = false;
@@ -322,7 +392,7 @@ impl LcpSolver {
             }
             let end = self.lemke.run(n, m, q, &self.cover[..n], cap);
             pivots += self.lemke.pivots;
-            if end == LemkeEnd::Complementary && self.accept_lemke(n, m, q) {
+            if end == LemkeEnd::Complementary && self.accept_lemke(n, m, q, original) {
                 return done(self, Method::AlternateCover, pivots);
             }
             let m_norm = (0..n)
@@ -341,7 +411,7 @@ impl LcpSolver {
                 if end == LemkeEnd::Complementary {
                     self.lemke
                         .z_basic(n, &mut self.trial_basic, &mut self.trial_z);
-                    if self.polish(n, m, q) {
+                    if self.polish(n, m, q, original) {
                         return done(self, Method::Regularised { alpha }, pivots);
                     }
                 }
@@ -351,7 +421,7 @@ impl LcpSolver {
                     for i in 0..n {
                         self.trial_basic[i] = mask & (1 << i) != 0;
                     }
-                    if self.polish(n, m, q) {
+                    if self.polish(n, m, q, original) {
                         return done(self, Method::Enumeration, pivots);
                     }
                 }
@@ -391,14 +461,20 @@ impl LcpSolver {
 
     /// Accepts a complementary Lemke basis: polished if the LU solve verifies, else the
     /// tableau's own values if they verify.
-    fn accept_lemke(&mut self, n: usize, m: &[f64], q: &[f64]) -> bool {
+    fn accept_lemke(
+        &mut self,
+        n: usize,
+        m: &[f64],
+        q: &[f64],
+        original: Option<(&[f64], &[f64])>,
+    ) -> bool {
         self.lemke.z_basic(n, &mut self.trial_basic, &mut self.trial_z);
-        if self.polish(n, m, q) {
+        if self.polish(n, m, q, original) {
             return true;
         }
         self.lemke.z_basic(n, &mut self.trial_basic, &mut self.trial_z);
         w_of(n, m, q, &self.trial_z[..n], &mut self.trial_w[..n]);
-        if residual(&self.trial_z[..n], &self.trial_w[..n], q) <= self.settings.tolerance {
+        if self.verifies(n, q, original) {
             self.commit(n);
             return true;
         }
@@ -407,7 +483,7 @@ impl LcpSolver {
 
     /// Solves the basis `trial_basic` exactly: M_JJ z_J = −q_J, z elsewhere 0. Commits and
     /// returns true if the result verifies.
-    fn polish(&mut self, n: usize, m: &[f64], q: &[f64]) -> bool {
+    fn polish(&mut self, n: usize, m: &[f64], q: &[f64], original: Option<(&[f64], &[f64])>) -> bool {
         let mut k = 0;
         for i in 0..n {
             if self.trial_basic[i] {
@@ -433,11 +509,26 @@ impl LcpSolver {
             self.trial_z[i] = self.lu_rhs[a].max(0.0);
         }
         w_of(n, m, q, &self.trial_z[..n], &mut self.trial_w[..n]);
-        if residual(&self.trial_z[..n], &self.trial_w[..n], q) <= self.settings.tolerance {
+        if self.verifies(n, q, original) {
             self.commit(n);
             true
         } else {
             false
+        }
+    }
+
+    /// Whether the trial (z, w) of (·, q) passes the tolerance — on the original problem
+    /// (after unscaling z by D) when `original` is given.
+    fn verifies(&mut self, n: usize, q: &[f64], original: Option<(&[f64], &[f64])>) -> bool {
+        match original {
+            None => residual(&self.trial_z[..n], &self.trial_w[..n], q) <= self.settings.tolerance,
+            Some((m0, q0)) => {
+                for i in 0..n {
+                    self.check_z[i] = self.trial_z[i] * self.d[i];
+                }
+                w_of(n, m0, q0, &self.check_z[..n], &mut self.check_w[..n]);
+                residual(&self.check_z[..n], &self.check_w[..n], q0) <= self.settings.tolerance
+            }
         }
     }
 

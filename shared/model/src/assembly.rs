@@ -74,16 +74,6 @@ pub enum AssemblyError {
         /// Index.
         index: usize,
     },
-    /// Two vertices of a joint coincide, so the joint has no direction.
-    #[error("joint {joint} ({a}–{b}) has zero length")]
-    ZeroLength {
-        /// Joint.
-        joint: usize,
-        /// Vertex a.
-        a: usize,
-        /// Vertex b.
-        b: usize,
-    },
     /// Ĥ is not positive definite (a non-positive mass).
     #[error("the implicit mass matrix is not positive definite")]
     NotPositiveDefinite,
@@ -157,14 +147,14 @@ impl Assembly {
         for (ji, joint) in net.joints.iter().enumerate() {
             let d = vec3(q, joint.b) - vec3(q, joint.a);
             let l = d.norm();
-            if !(l > 1e-12 * joint.rest_length.max(1e-9)) {
-                return Err(AssemblyError::ZeroLength {
-                    joint: ji,
-                    a: joint.a,
-                    b: joint.b,
-                });
-            }
-            let nrm = d / l;
+            // Coincident vertices (a fully flowed zero-yield network) have no direction; +z
+            // keeps the step defined.
+            let nrm = if l > 1e-12 * joint.rest_length.max(1e-9) {
+                d / l
+            } else {
+                Vector3::z()
+            };
+            let l = l.max(1e-12 * joint.rest_length.max(1e-9));
             let kd = joint.direct_stiffness();
             if kd > 0.0 {
                 let f = kd * (l - joint.rest_length);
