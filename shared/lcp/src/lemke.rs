@@ -27,6 +27,13 @@ pub struct Lemke {
     basis: Vec<usize>,
     ties: Vec<usize>,
     prow: Vec<f64>,
+    lu: Vec<f64>,
+    lu_piv: Vec<usize>,
+    column: Vec<f64>,
+    /// Recompute the tableau from the basis with an LU every this many pivots (None: never).
+    /// Explicit tableau updates accumulate rounding over long pivot paths; refactoring keeps
+    /// the path exact to working precision at O(n³) per refactorisation.
+    pub refactor_every: Option<usize>,
     /// Pivots of the last run.
     pub pivots: usize,
 }
@@ -41,6 +48,10 @@ impl Lemke {
             basis: vec![0; capacity],
             ties: Vec::with_capacity(capacity),
             prow: vec![0.0; 2 * capacity + 1],
+            lu: vec![0.0; capacity * capacity],
+            lu_piv: vec![0; capacity],
+            column: vec![0.0; capacity],
+            refactor_every: None,
             pivots: 0,
         }
     }
@@ -97,6 +108,9 @@ impl Lemke {
             if self.pivots >= max_pivots {
                 return LemkeEnd::Cap;
             }
+            if self.refactor_every.is_some_and(|k| self.pivots % k == 0) {
+                self.refactor(n, m, q, cover);
+            }
             match self.ratio_test(n, entering, piv_tol, b_tol) {
                 Some(row) => r = row,
                 None => return LemkeEnd::Ray,
@@ -126,6 +140,41 @@ impl Lemke {
             }
         }
         self.basis[r] = col;
+    }
+
+    /// Rebuilds T = B⁻¹[I | −M | −e] and b = B⁻¹q from the current basis (columns of
+    /// [I | −M | −e]) with an LU of B. Keeps the old tableau if B is singular.
+    fn refactor(&mut self, n: usize, m: &[f64], q: &[f64], cover: &[f64]) {
+        let width = 2 * n + 1;
+        let col_of = |var: usize, row: usize| -> f64 {
+            if var < n {
+                if row == var { 1.0 } else { 0.0 }
+            } else if var < 2 * n {
+                -m[row * n + (var - n)]
+            } else {
+                -cover[row]
+            }
+        };
+        for row in 0..n {
+            for r in 0..n {
+                self.lu[row * n + r] = col_of(self.basis[r], row);
+            }
+        }
+        if crate::lu::factor(&mut self.lu[..n * n], n, &mut self.lu_piv[..n]).is_err() {
+            return;
+        }
+        for var in 0..width {
+            for row in 0..n {
+                self.column[row] = col_of(var, row);
+            }
+            crate::lu::solve(&self.lu[..n * n], n, &self.lu_piv[..n], &mut self.column[..n]);
+            for row in 0..n {
+                self.t[row * width + var] = self.column[row];
+            }
+        }
+        self.column[..n].copy_from_slice(&q[..n]);
+        crate::lu::solve(&self.lu[..n * n], n, &self.lu_piv[..n], &mut self.column[..n]);
+        self.b[..n].copy_from_slice(&self.column[..n]);
     }
 
     /// Leaving row for `entering`, or None on ray termination.

@@ -12,7 +12,7 @@ mod error;
 pub mod feasibility;
 pub mod generate;
 pub mod lemke;
-mod lu;
+pub(crate) mod lu;
 mod problem;
 pub mod solver;
 

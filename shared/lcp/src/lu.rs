@@ -7,10 +7,10 @@
 pub struct Singular;
 
 /// Factors the k × k row-major `a` in place (L unit-lower below the diagonal, U on and above)
-/// with row pivots in `piv`. A pivot below `1e-13 · max|a|` counts as singular.
+/// with row pivots in `piv`. A pivot below `k · ε · max|a|` counts as singular.
 pub fn factor(a: &mut [f64], k: usize, piv: &mut [usize]) -> Result<(), Singular> {
     let scale = a[..k * k].iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    let tol = 1e-13 * scale.max(f64::MIN_POSITIVE);
+    let tol = k as f64 * f64::EPSILON * scale.max(f64::MIN_POSITIVE);
     for col in 0..k {
         let (mut best, mut best_row) = (0.0, col);
         for row in col..k {

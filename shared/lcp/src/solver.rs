@@ -39,9 +39,11 @@ pub struct LcpSettings {
     pub certify: bool,
     /// Enumerate all bases up to this n (default 12).
     pub enumeration_max_n: usize,
-    /// Solve the symmetrically scaled problem D M D z̃ + D q (D_ii = 1/√M_ii where M_ii > 0),
-    /// then verify z = D z̃ on the original (default true): pivot tolerances relative to ‖M‖
-    /// then fit rows of very different scale, e.g. stiff series compliance next to contacts.
+    /// Also run Lemke on the symmetrically scaled problem D M D z̃ + D q (D_ii = 1/√M_ii where
+    /// M_ii > 0), verifying z = D z̃ on the original (default true): pivot tolerances relative
+    /// to ‖M‖ then fit rows of very different scale, e.g. stiff series compliance next to
+    /// contacts at Δt = 10⁻⁴. Tried first where the diagonal spans more than 10³, second
+    /// otherwise, before the rest of the fallback chain.
     pub scale: bool,
 }
 
@@ -127,6 +129,8 @@ pub enum Method {
     Trivial,
     /// Lemke, covering vector e = 1.
     Lemke,
+    /// Lemke refactoring its tableau every few pivots.
+    Refactored,
     /// Lemke with the alternative covering vector.
     AlternateCover,
     /// Lemke on M + αI, polished with M.
@@ -144,6 +148,7 @@ impl fmt::Display for Method {
             Method::WarmStart => f.write_str("warm_start"),
             Method::Trivial => f.write_str("trivial"),
             Method::Lemke => f.write_str("lemke"),
+            Method::Refactored => f.write_str("lemke_refactored"),
             Method::AlternateCover => f.write_str("lemke_alternate_cover"),
             Method::Regularised { alpha } => write!(f, "regularised(alpha={alpha:e})"),
             Method::Enumeration => f.write_str("enumeration"),
@@ -201,7 +206,14 @@ pub struct LcpSolver {
     d: Vec<f64>,
     check_z: Vec<f64>,
     check_w: Vec<f64>,
+    raw_z: Vec<f64>,
 }
+
+/// Diagonal spread (max/min positive M_ii) above which the problem is scaled.
+const SCALE_SPREAD: f64 = 1e3;
+
+/// Principal-pivot refinements of a basis before it is given up.
+const POLISH_ROUNDS: usize = 6;
 
 impl LcpSolver {
     /// A solver for problems up to `capacity` unknowns.
@@ -230,6 +242,7 @@ impl LcpSolver {
             d: vec![1.0; capacity],
             check_z: vec![0.0; capacity],
             check_w: vec![0.0; capacity],
+            raw_z: vec![0.0; capacity],
         })
     }
 
@@ -291,10 +304,68 @@ impl LcpSolver {
                 capacity: self.capacity,
             });
         }
+        let start = Instant::now();
         if !self.settings.scale {
             return self.solve_unscaled(n, m, q, warm, None);
         }
-        let start = Instant::now();
+        // Lemke on the problem as given and on its diagonally scaled form (the scaled one first
+        // where the diagonal spans orders of magnitude), then the full fallback chain.
+        let (lo, hi) = (0..n)
+            .map(|i| m[i * n + i])
+            .filter(|d| *d > 0.0)
+            .fold((f64::INFINITY, 0.0f64), |(lo, hi), d| (lo.min(d), hi.max(d)));
+        let scaled_first = hi > SCALE_SPREAD * lo;
+        if !self.settings.fallbacks {
+            // No fallbacks asked for: one Lemke run, on the better-scaled form.
+            return if scaled_first {
+                self.solve_scaled(n, m, q, warm)
+            } else {
+                self.solve_unscaled(n, m, q, warm, None)
+            };
+        }
+        let saved = self.settings.clone();
+        self.settings.fallbacks = false;
+        self.settings.certify = false;
+        let mut pivots = 0;
+        for scaled in [scaled_first, !scaled_first] {
+            let report = if scaled {
+                self.solve_scaled(n, m, q, warm)
+            } else {
+                self.solve_unscaled(n, m, q, warm, None)
+            };
+            let report = match report {
+                Ok(r) => r,
+                Err(e) => {
+                    self.settings = saved;
+                    return Err(e);
+                }
+            };
+            pivots += report.pivots;
+            if report.status == LcpStatus::Solved {
+                self.settings = saved;
+                return Ok(LcpReport {
+                    pivots,
+                    time: start.elapsed(),
+                    ..report
+                });
+            }
+        }
+        self.settings = saved;
+        let mut report = self.solve_unscaled(n, m, q, None, None)?;
+        report.pivots += pivots;
+        report.time = start.elapsed();
+        Ok(report)
+    }
+
+    /// Lemke on D M D z̃ + D q (D_ii = 1/√M_ii where M_ii > 0); every candidate verified on the
+    /// original problem.
+    fn solve_scaled(
+        &mut self,
+        n: usize,
+        m: &[f64],
+        q: &[f64],
+        warm: Option<&[bool]>,
+    ) -> Result<LcpReport, ProblemError> {
         for i in 0..n {
             let diag = m[i * n + i];
             self.d[i] = if diag > 0.0 { 1.0 / diag.sqrt() } else { 1.0 };
@@ -312,26 +383,14 @@ impl LcpSolver {
         self.m_scaled = m_scaled;
         self.q_scaled = q_scaled;
         let mut report = report?;
-        // Back to the original variables; verified on the original problem. The basis found
-        // is solved exactly on the original M first (scaling changes the residual's units).
         for i in 0..n {
             self.z[i] *= self.d[i];
         }
         w_of(n, m, q, &self.z[..n], &mut self.w[..n]);
         report.residual = residual(&self.z[..n], &self.w[..n], q);
         if report.status == LcpStatus::Solved && report.residual > self.settings.tolerance {
-            self.trial_basic[..n].copy_from_slice(&self.basic[..n]);
-            if self.polish(n, m, q, None) {
-                report.residual = residual(&self.z[..n], &self.w[..n], q);
-            }
-        }
-        report.time = start.elapsed();
-        if report.status == LcpStatus::Solved && report.residual > self.settings.tolerance {
-            // Scaling hurt the accuracy: solve the original problem as given.
-            let mut unscaled = self.solve_unscaled(n, m, q, warm, None)?;
-            unscaled.pivots += report.pivots;
-            unscaled.time = start.elapsed();
-            return Ok(unscaled);
+            report.status = LcpStatus::NotProcessable;
+            report.method = None;
         }
         Ok(report)
     }
@@ -386,6 +445,15 @@ impl LcpSolver {
             }
         }
         if self.settings.fallbacks {
+            // The same pivot rule, refactoring the tableau every 8 pivots: long paths through
+            // degenerate or badly scaled problems stray when rounding accumulates.
+            self.lemke.refactor_every = Some(8);
+            let end = self.lemke.run(n, m, q, &self.ones[..n], cap);
+            self.lemke.refactor_every = None;
+            pivots += self.lemke.pivots;
+            if end == LemkeEnd::Complementary && self.accept_lemke(n, m, q, original) {
+                return done(self, Method::Refactored, pivots);
+            }
             let qn = q.iter().fold(0.0f64, |a, v| a.max(v.abs()));
             for i in 0..n {
                 self.cover[i] = 1.0 + q[i].abs() / (1.0 + qn) + 1e-3 * i as f64 / n as f64;
@@ -482,8 +550,54 @@ impl LcpSolver {
     }
 
     /// Solves the basis `trial_basic` exactly: M_JJ z_J = −q_J, z elsewhere 0. Commits and
-    /// returns true if the result verifies.
+    /// returns true if the result verifies. A basis that is feasible only to rounding (Lemke
+    /// ending on a degenerate vertex with a basic z or a non-basic w a hair below zero) is
+    /// refined by a few principal pivots: basic z < 0 leave J, non-basic w < 0 join it.
     fn polish(&mut self, n: usize, m: &[f64], q: &[f64], original: Option<(&[f64], &[f64])>) -> bool {
+        for _ in 0..POLISH_ROUNDS {
+            if self.solve_basis(n, m, q).is_none() {
+                return false;
+            }
+            // Prefer z clipped at 0 (exactly feasible); a degenerate basic z a rounding error
+            // below 0 is kept unclipped when clipping it would move w by more than the
+            // tolerance (the residual counts it either way).
+            if self.verifies(n, q, original) {
+                self.commit(n);
+                return true;
+            }
+            for i in 0..n {
+                self.trial_z[i] = if self.trial_basic[i] { self.raw_z[i] } else { 0.0 };
+            }
+            w_of(n, m, q, &self.trial_z[..n], &mut self.trial_w[..n]);
+            if self.verifies(n, q, original) {
+                self.commit(n);
+                return true;
+            }
+            let mut changed = false;
+            for i in 0..n {
+                if self.trial_basic[i] && self.lu_z_raw(i) < 0.0 {
+                    self.trial_basic[i] = false;
+                    changed = true;
+                } else if !self.trial_basic[i] && self.trial_w[i] < 0.0 {
+                    self.trial_basic[i] = true;
+                    changed = true;
+                }
+            }
+            if !changed {
+                return false;
+            }
+        }
+        false
+    }
+
+    /// The unclipped basic value of z_i from the last [`solve_basis`](Self::solve_basis).
+    fn lu_z_raw(&self, i: usize) -> f64 {
+        self.raw_z[i]
+    }
+
+    /// Solves M_JJ z_J = −q_J for J = `trial_basic` into `trial_z` (clipped at 0; the raw
+    /// values in `raw_z`) and w into `trial_w`. None if M_JJ is singular.
+    fn solve_basis(&mut self, n: usize, m: &[f64], q: &[f64]) -> Option<()> {
         let mut k = 0;
         for i in 0..n {
             if self.trial_basic[i] {
@@ -499,22 +613,19 @@ impl LcpSolver {
         }
         if k > 0 {
             if lu::factor(&mut self.lu_a[..k * k], k, &mut self.lu_piv[..k]).is_err() {
-                return false;
+                return None;
             }
             lu::solve(&self.lu_a[..k * k], k, &self.lu_piv[..k], &mut self.lu_rhs[..k]);
         }
         self.trial_z[..n].fill(0.0);
+        self.raw_z[..n].fill(0.0);
         for (a, &i) in self.index[..k].iter().enumerate() {
             // A basic variable may sit at zero (degenerate), never below it.
+            self.raw_z[i] = self.lu_rhs[a];
             self.trial_z[i] = self.lu_rhs[a].max(0.0);
         }
         w_of(n, m, q, &self.trial_z[..n], &mut self.trial_w[..n]);
-        if self.verifies(n, q, original) {
-            self.commit(n);
-            true
-        } else {
-            false
-        }
+        Some(())
     }
 
     /// Whether the trial (z, w) of (·, q) passes the tolerance — on the original problem

@@ -45,6 +45,9 @@ pub struct StepReport {
     pub gaps: Vec<f64>,
     /// The LCP solution z (paper order: λ_t, λ_n, ζ, σ, γ).
     pub z: Vec<f64>,
+    /// When the exact LCP could not be processed: the compliance α of the M + αI the step was
+    /// solved with instead.
+    pub regularisation: Option<f64>,
 }
 
 /// Steps a world; keeps the LCP solver and the last basis for warm starts.
@@ -115,10 +118,33 @@ impl Stepper {
                 .expect("settings were valid");
         }
         let warm = (self.last_basis.len() == n).then_some(&self.last_basis[..]);
-        let lcp = self
+        let mut lcp = self
             .solver
             .solve_raw(n, &self.m, &self.q, warm)
             .expect("capacity checked");
+        let mut regularisation = None;
+        if lcp.status != LcpStatus::Solved {
+            // Lemke cannot process every Stewart–Trinkle LCP (copositive, not copositive-plus).
+            // Then the step is solved with slightly compliant constraints, M + αI — a contact
+            // and joint compliance of α per unit impulse — and says so in its report.
+            let scale = (0..n).map(|i| self.m[i * n + i].abs()).fold(1e-12f64, f64::max);
+            for rel in [1e-10, 1e-8, 1e-6, 1e-4] {
+                let alpha = rel * scale;
+                let mut reg = self.m.clone();
+                for i in 0..n {
+                    reg[i * n + i] += alpha;
+                }
+                let attempt = self.solver.solve_raw(n, &reg, &self.q, None).expect("capacity checked");
+                if attempt.status == LcpStatus::Solved {
+                    lcp = LcpReport {
+                        pivots: lcp.pivots + attempt.pivots,
+                        ..attempt
+                    };
+                    regularisation = Some(alpha);
+                    break;
+                }
+            }
+        }
         if lcp.status != LcpStatus::Solved {
             // For diagnosis: KNEAD_DUMP_FAILED_LCP=DIR writes the problem as a .dat file.
             if let Some(dir) = std::env::var_os("KNEAD_DUMP_FAILED_LCP") {
@@ -160,6 +186,7 @@ impl Stepper {
                 impulses: impulses.iter().copied().collect(),
                 gaps: asm.phi.clone(),
                 z,
+                regularisation,
             },
         ))
     }
