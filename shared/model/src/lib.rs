@@ -11,6 +11,7 @@
 pub mod assembly;
 pub mod builders;
 pub mod joint_law;
+pub mod lcs;
 pub mod network;
 pub mod scene;
 pub mod step;

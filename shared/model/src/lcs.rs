@@ -1,0 +1,228 @@
+//! Linearisation of the step to a linear complementarity system (paper eq. 10):
+//! x' = A x + B u + D λ + d, 0 ≤ λ ⊥ E x + F λ + H u + c ≥ 0.
+//!
+//! State x = [q; v; s] (see [`world`](crate::world)): positions (3N + 3), velocities
+//! (3N + 3), then one slip per series/hardening joint; input u = the EE force (3); λ = the
+//! step's LCP unknowns in paper order (λ_t, λ_n, ζ, σ, γ) for the chosen [`ContactSet`].
+//!
+//! Around x₀ the mass matrix Ĥ, the contact normals and friction directions and the joint
+//! axes are frozen; the explicit forces (gravity, springs: f(q) ≈ f₀ + K₀(q − q₀)), the gaps
+//! φ(q) ≈ φ₀ + J_nᵀ(q − q₀) and the joint elongations e(q) ≈ e₀ + J_pᵀ(q − q₀) are linearised
+//! exactly. The planner prunes contacts by passing a smaller set.
+
+use nalgebra::{DMatrix, DVector, Vector3};
+
+use crate::assembly::{Assembly, AssemblyError};
+use crate::world::{ContactSet, State, World};
+
+/// An LCS, dense, row-major matrices as nalgebra.
+#[derive(Debug, Clone)]
+pub struct Lcs {
+    /// State transition.
+    pub a: DMatrix<f64>,
+    /// Input map.
+    pub b: DMatrix<f64>,
+    /// Contact-force map.
+    pub d: DMatrix<f64>,
+    /// Affine term.
+    pub d0: DVector<f64>,
+    /// Complementarity: state map.
+    pub e: DMatrix<f64>,
+    /// Complementarity: λ map.
+    pub f: DMatrix<f64>,
+    /// Complementarity: input map.
+    pub h: DMatrix<f64>,
+    /// Complementarity: affine term.
+    pub c: DVector<f64>,
+}
+
+impl Lcs {
+    /// State dimension.
+    pub fn nx(&self) -> usize {
+        self.a.nrows()
+    }
+
+    /// λ dimension.
+    pub fn nlambda(&self) -> usize {
+        self.f.nrows()
+    }
+}
+
+/// The state as one vector [q; v; s].
+pub fn pack(state: &State) -> DVector<f64> {
+    DVector::from_iterator(
+        state.q.len() + state.v.len() + state.slip.len(),
+        state.q.iter().chain(&state.v).chain(&state.slip).copied(),
+    )
+}
+
+/// The inverse of [`pack`] for a world.
+pub fn unpack(world: &World, x: &DVector<f64>) -> State {
+    let nv = world.dofs();
+    State {
+        q: x.rows(0, nv).iter().copied().collect(),
+        v: x.rows(nv, nv).iter().copied().collect(),
+        slip: x.rows(2 * nv, x.len() - 2 * nv).iter().copied().collect(),
+    }
+}
+
+/// K₀ = ∂f/∂q of the direct springs at q (the true stiffness, not the PSD-clamped one).
+fn spring_jacobian(world: &World, q: &[f64]) -> DMatrix<f64> {
+    let nv = world.dofs();
+    let mut k = DMatrix::zeros(nv, nv);
+    for joint in &world.network.joints {
+        let kd = joint.direct_stiffness();
+        if kd == 0.0 {
+            continue;
+        }
+        let p = |i: usize| Vector3::new(q[3 * i], q[3 * i + 1], q[3 * i + 2]);
+        let d = p(joint.b) - p(joint.a);
+        let l = d.norm().max(1e-12);
+        let n = d / l;
+        let g = 1.0 - joint.rest_length / l;
+        let block = (n * n.transpose()) * (kd * (1.0 - g)) + nalgebra::Matrix3::identity() * (kd * g);
+        for r in 0..3 {
+            for c in 0..3 {
+                let v = block[(r, c)];
+                // f_a = +kd (l − l0) n, f_b = −f_a; ∂f_b/∂q_b = −block, etc.
+                k[(3 * joint.a + r, 3 * joint.a + c)] -= v;
+                k[(3 * joint.b + r, 3 * joint.b + c)] -= v;
+                k[(3 * joint.a + r, 3 * joint.b + c)] += v;
+                k[(3 * joint.b + r, 3 * joint.a + c)] += v;
+            }
+        }
+    }
+    k
+}
+
+/// Linearises the step of `world` around `state` with the modelled `contacts`.
+pub fn linearize(world: &World, state: &State, contacts: &ContactSet) -> Result<Lcs, AssemblyError> {
+    let asm = Assembly::new(world, state, contacts)?;
+    let nv = asm.nv;
+    let ns = state.slip.len();
+    let nx = 2 * nv + ns;
+    let nl = asm.lcp_size();
+    let dt = world.dt;
+    let n_vert = world.vertices();
+    let q0 = DVector::from_column_slice(&state.q);
+
+    // Column map C: G λ_G = G C λ.
+    let ng = asm.g.ncols();
+    let mut cmap = DMatrix::<f64>::zeros(ng, nl);
+    for i in 0..nl {
+        if let Some((col, sign)) = asm.column_of(i) {
+            cmap[(col, i)] = sign;
+        }
+    }
+    let k0 = spring_jacobian(world, &state.q);
+    let mass = DMatrix::from_diagonal(&DVector::from_fn(nv, |i, _| world.mass_of(i)));
+    let w_mass = asm.chol.solve(&mass); // W M
+    let w_k = asm.chol.solve(&k0) * dt; // Δt W K₀
+    let mut p = DMatrix::<f64>::zeros(nv, 3);
+    for k in 0..3 {
+        p[(3 * n_vert + k, k)] = 1.0;
+    }
+    let w_p = asm.chol.solve(&p) * dt; // Δt W P
+    let w_gc = &asm.wg * &cmap; // W G C
+    let f_const = &asm.force - &k0 * &q0;
+    let v_const = asm.chol.solve(&f_const) * dt; // Δt W (f₀ − K₀ q₀)
+
+    // v' = [Δt W K₀] q + [W M] v + [Δt W P] u + [W G C] λ + v_const.
+    let mut a = DMatrix::<f64>::zeros(nx, nx);
+    let mut b = DMatrix::<f64>::zeros(nx, 3);
+    let mut d = DMatrix::<f64>::zeros(nx, nl);
+    let mut d0 = DVector::<f64>::zeros(nx);
+    // Velocity rows.
+    a.view_mut((nv, 0), (nv, nv)).copy_from(&w_k);
+    a.view_mut((nv, nv), (nv, nv)).copy_from(&w_mass);
+    b.view_mut((nv, 0), (nv, 3)).copy_from(&w_p);
+    d.view_mut((nv, 0), (nv, nl)).copy_from(&w_gc);
+    d0.rows_mut(nv, nv).copy_from(&v_const);
+    // Position rows: q' = q + Δt v'.
+    for i in 0..nv {
+        a[(i, i)] = 1.0;
+    }
+    let vel_a = a.view((nv, 0), (nv, nx)).clone_owned();
+    let vel_b = b.view((nv, 0), (nv, 3)).clone_owned();
+    let vel_d = d.view((nv, 0), (nv, nl)).clone_owned();
+    a.view_mut((0, 0), (nv, nx)).zip_apply(&vel_a, |x, y| *x += dt * y);
+    b.view_mut((0, 0), (nv, 3)).copy_from(&(&vel_b * dt));
+    d.view_mut((0, 0), (nv, nl)).copy_from(&(&vel_d * dt));
+    d0.rows_mut(0, nv).copy_from(&(&v_const * dt));
+    // Slip rows: s' = e(q) + Δt jᵀ v' + Δt c λ_p, with e(q) ≈ e₀ + jᵀ(q − q₀).
+    let (nc, nf) = (asm.nc(), asm.nf);
+    let (_, _, sigma0, _) = asm.offsets();
+    for pl in 0..asm.np() {
+        let Some(k) = asm.slip_index[pl] else { continue };
+        let row = 2 * nv + k;
+        let j = asm.g.column(nc * nf + nc + pl).clone_owned();
+        let jt_a = j.transpose() * &vel_a;
+        let jt_b = j.transpose() * &vel_b;
+        let jt_d = j.transpose() * &vel_d;
+        for c in 0..nx {
+            a[(row, c)] = dt * jt_a[(0, c)];
+        }
+        for c in 0..nv {
+            a[(row, c)] += j[c];
+        }
+        for c in 0..3 {
+            b[(row, c)] = dt * jt_b[(0, c)];
+        }
+        for c in 0..nl {
+            d[(row, c)] = dt * jt_d[(0, c)];
+        }
+        d[(row, sigma0 + 2 * pl)] += dt * asm.compliance[pl];
+        d[(row, sigma0 + 2 * pl + 1)] -= dt * asm.compliance[pl];
+        d0[row] = asm.elongation[pl] - j.dot(&q0) + dt * j.dot(&v_const);
+    }
+
+    // Complementarity: w = F λ + (rows of Gᵀ v*) + gap and elongation terms + Δt f_y.
+    let mut f_rows = Vec::new();
+    asm.lcp_matrix(&mut f_rows);
+    let f = DMatrix::from_row_slice(nl, nl, &f_rows);
+    let mut e = DMatrix::<f64>::zeros(nl, nx);
+    let mut h = DMatrix::<f64>::zeros(nl, 3);
+    let mut c = DVector::<f64>::zeros(nl);
+    // v* = [Δt W K₀] q + [W M] v + [Δt W P] u + v_const.
+    let (normal0, _, _, gamma0) = asm.offsets();
+    for i in 0..nl {
+        if let Some((col, sign)) = asm.column_of(i) {
+            let g = asm.g.column(col);
+            let gt_k = g.transpose() * &w_k;
+            let gt_m = g.transpose() * &w_mass;
+            let gt_p = g.transpose() * &w_p;
+            for k in 0..nv {
+                e[(i, k)] = sign * gt_k[(0, k)];
+                e[(i, nv + k)] = sign * gt_m[(0, k)];
+            }
+            for k in 0..3 {
+                h[(i, k)] = sign * gt_p[(0, k)];
+            }
+            c[i] = sign * g.dot(&v_const);
+        }
+    }
+    for cidx in 0..nc {
+        let row = normal0 + cidx;
+        let g = asm.g.column(nc * nf + cidx);
+        for k in 0..nv {
+            e[(row, k)] += g[k] / dt;
+        }
+        c[row] += (asm.phi[cidx] - g.dot(&q0)) / dt;
+    }
+    for pl in 0..asm.np() {
+        if asm.compliance[pl] > 0.0 {
+            let g = asm.g.column(nc * nf + nc + pl);
+            let slip = asm.slip_index[pl].expect("compliant joints carry slip");
+            for (r, sign) in [(sigma0 + 2 * pl, 1.0), (sigma0 + 2 * pl + 1, -1.0)] {
+                for k in 0..nv {
+                    e[(r, k)] += sign * g[k] / dt;
+                }
+                e[(r, 2 * nv + slip)] -= sign / dt;
+                c[r] += sign * (asm.elongation[pl] - g.dot(&q0)) / dt;
+            }
+        }
+        let joint = &world.network.joints[asm.plastic[pl]];
+        c[gamma0 + pl] = dt * joint.yield_force;
+    }
+    Ok(Lcs { a, b, d, d0, e, f, h, c })
+}

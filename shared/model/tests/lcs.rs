@@ -1,0 +1,154 @@
+//! The LCS linearisation (eq. 10) against the nonlinear step: identical at the linearisation
+//! point, first-order accurate nearby, and exact for a 1-D chain of linear springs.
+
+use knead_lcp::{LcpSettings, LcpSolver, LcpStatus};
+use knead_model::lcs::{Lcs, linearize, pack, unpack};
+use knead_model::{ContactSet, Element, Joint, Material, Network, State, Stepper, World, cube};
+use nalgebra::DVector;
+
+/// Next state predicted by the LCS: solve its complementarity at (x, u), then the dynamics.
+fn lcs_step(lcs: &Lcs, x: &DVector<f64>, u: [f64; 3]) -> DVector<f64> {
+    let u = DVector::from_column_slice(&u);
+    let q = &lcs.e * x + &lcs.h * &u + &lcs.c;
+    let n = lcs.nlambda();
+    let lambda = if n == 0 {
+        DVector::zeros(0)
+    } else {
+        let m: Vec<f64> = (0..n * n).map(|k| lcs.f[(k / n, k % n)]).collect();
+        let mut solver = LcpSolver::new(n, LcpSettings::default()).unwrap();
+        let report = solver.solve_raw(n, &m, q.as_slice(), None).unwrap();
+        assert_eq!(report.status, LcpStatus::Solved);
+        DVector::from_column_slice(solver.z())
+    };
+    &lcs.a * x + &lcs.b * &u + &lcs.d * &lambda + &lcs.d0
+}
+
+fn step(world: &World, state: &State, contacts: &ContactSet, u: [f64; 3]) -> DVector<f64> {
+    let (next, _) = Stepper::new().step(world, state, contacts, u).unwrap();
+    pack(&next)
+}
+
+fn dough_world() -> World {
+    let material = Material {
+        youngs_modulus: 8000.0,
+        poisson_ratio: 0.3,
+        yield_stress: 800.0,
+        density: 1200.0,
+        hardening_ratio: 0.2,
+    };
+    World {
+        network: cube([0.06, 0.06, 0.04], [-0.03, -0.03, 0.0], Element::Hardening, &material).unwrap(),
+        ee_radius: 0.02,
+        ee_mass: 1.0,
+        table_height: 0.0,
+        table_friction: 0.3,
+        ee_friction: 0.2,
+        friction_directions: 4,
+        gravity: [0.0, 0.0, -9.81],
+        dt: 0.01,
+    }
+}
+
+/// A loaded, slightly deformed state with the EE pressing the top face.
+fn pressed_state(world: &World) -> State {
+    let contacts = ContactSet::all(world);
+    let mut state = world.rest_state([0.005, -0.004, 0.0605]);
+    let mut stepper = Stepper::new();
+    for _ in 0..30 {
+        state = stepper.step(world, &state, &contacts, [0.3, 0.0, -2.0]).unwrap().0;
+    }
+    state
+}
+
+#[test]
+fn the_lcs_reproduces_the_step_at_its_linearisation_point() {
+    let world = dough_world();
+    let contacts = ContactSet::all(&world);
+    let state = pressed_state(&world);
+    let lcs = linearize(&world, &state, &contacts).unwrap();
+    let u = [0.3, 0.0, -2.0];
+    let x = pack(&state);
+    let exact = step(&world, &state, &contacts, u);
+    let predicted = lcs_step(&lcs, &x, u);
+    let err = (&predicted - &exact).amax();
+    assert!(err <= 1e-9 * (1.0 + exact.amax()), "error {err:e}");
+}
+
+#[test]
+fn the_lcs_predicts_nearby_steps_to_first_order() {
+    let world = dough_world();
+    let contacts = ContactSet::all(&world);
+    let state = pressed_state(&world);
+    let lcs = linearize(&world, &state, &contacts).unwrap();
+    let u = [0.3, 0.0, -2.0];
+    let x0 = pack(&state);
+    let base = step(&world, &state, &contacts, u);
+    // A fixed direction over positions, velocities and slips.
+    let dir = DVector::from_fn(x0.len(), |i, _| ((i * 7919 % 13) as f64 - 6.0) / 6.0);
+    let mut ratios = Vec::new();
+    for eps in [1e-5, 1e-6, 1e-7] {
+        let x = &x0 + &dir * eps;
+        let exact = step(&world, &unpack(&world, &x), &contacts, u);
+        let predicted = lcs_step(&lcs, &x, u);
+        let change = (&exact - &base).amax();
+        let err = (&predicted - &exact).amax();
+        ratios.push(err / change);
+        eprintln!("eps {eps:e}: step change {change:e}, LCS error {err:e}");
+    }
+    // The prediction carries the step's first-order change; what remains (frozen normals,
+    // axes and Ĥ) is a small fraction of it, and does not grow as ε shrinks.
+    for r in &ratios {
+        assert!(*r < 0.05, "LCS error / step change = {r}");
+    }
+}
+
+#[test]
+fn exact_for_a_one_dimensional_chain_of_linear_springs() {
+    // Four masses on the x axis joined by springs, some stretched and some compressed,
+    // moving along x: the step is linear and the LCS reproduces it for any perturbation.
+    let vertices = vec![[0.0, 0.0, 1.0], [0.1, 0.0, 1.0], [0.2, 0.0, 1.0], [0.3, 0.0, 1.0]];
+    let joints = (0..3)
+        .map(|i| Joint {
+            a: i,
+            b: i + 1,
+            element: Element::Spring,
+            k: 50.0 + 20.0 * i as f64,
+            k2: 0.0,
+            yield_force: 0.0,
+            rest_length: 0.1,
+        })
+        .collect();
+    let world = World {
+        network: Network {
+            vertices,
+            masses: vec![0.1, 0.2, 0.15, 0.1],
+            joints,
+        },
+        ee_radius: 0.02,
+        ee_mass: 1.0,
+        table_height: 0.0,
+        table_friction: 0.3,
+        ee_friction: 0.0,
+        friction_directions: 4,
+        gravity: [0.0; 3],
+        dt: 0.01,
+    };
+    let none = ContactSet::default();
+    let mut state = world.rest_state([5.0, 5.0, 5.0]);
+    state.q[3] += 0.01; // vertex 1 moved: joint 0 stretched, joint 1 compressed
+    state.v[6] = -0.2;
+    let lcs = linearize(&world, &state, &none).unwrap();
+    let x0 = pack(&state);
+    for (k, scale) in [0.0, 0.01, 0.03].iter().enumerate() {
+        let mut x = x0.clone();
+        for i in 0..4 {
+            x[3 * i] += scale * ((i + k) as f64 - 1.5);
+            x[world.dofs() + 3 * i] += scale * (i as f64 - 2.0);
+        }
+        let u = [0.5, 0.0, 0.0];
+        let exact = step(&world, &unpack(&world, &x), &none, u);
+        let predicted = lcs_step(&lcs, &x, u);
+        let err = (&predicted - &exact).amax();
+        assert!(err <= 1e-12, "perturbation {scale}: error {err:e}");
+    }
+}
