@@ -196,3 +196,28 @@ impl Stepper {
         self.solver.capacity()
     }
 }
+
+/// The LCP of one step from `state` (row-major M, q), as [`Stepper::step`] would solve it:
+/// for benchmarks, diagnostics and comparisons with other LCP solvers.
+pub fn step_lcp(
+    world: &World,
+    state: &State,
+    contacts: &ContactSet,
+    u: [f64; 3],
+) -> Result<(usize, Vec<f64>, Vec<f64>), StepError> {
+    let asm = Assembly::new(world, state, contacts)?;
+    let n_vert = world.vertices();
+    let mut rhs = asm.force.clone();
+    for k in 0..3 {
+        rhs[3 * n_vert + k] += u[k];
+    }
+    rhs *= world.dt;
+    for i in 0..asm.nv {
+        rhs[i] += world.mass_of(i) * state.v[i];
+    }
+    let vstar = asm.chol.solve(&rhs);
+    let (mut m, mut q) = (Vec::new(), Vec::new());
+    asm.lcp_matrix(&mut m);
+    asm.lcp_vector(world, &vstar, &state.slip, &mut q);
+    Ok((asm.lcp_size(), m, q))
+}

@@ -113,11 +113,16 @@ fn utc_stamp() -> String {
         .unwrap_or_else(|| format!("run-{}", std::process::id()))
 }
 
-/// `cargo xtask bench`: the benchmarks, as JSON.
+/// `cargo xtask bench`: the benchmarks, as JSON (the LCP one against Drake, installed into
+/// target/drake-venv on first use).
 fn bench() -> Result<(), Fail> {
     prerequisites()?;
+    let drake = prereq::ensure_drake_venv()?;
     run(cargo().args(["build", "--release", "--workspace", "--bins", "--locked"]))?;
-    run(Command::new(release_bin("knead")).args(["bench", "bus", "--json"]))
+    run(Command::new(release_bin("knead")).args(["bench", "bus", "--json"]))?;
+    run(Command::new(release_bin("knead"))
+        .args(["bench", "lcp", "--json", "--vs"])
+        .arg(drake))
 }
 
 fn main() -> ExitCode {

@@ -129,3 +129,26 @@ pub fn rel(path: &Path) -> String {
         .display()
         .to_string()
 }
+
+/// A venv at target/drake-venv with PyPI drake 1.51.1, for `knead bench lcp --vs drake`.
+pub fn ensure_drake_venv() -> Result<PathBuf, Fail> {
+    let venv = target_dir().join("drake-venv");
+    let python = venv.join("bin/python");
+    let stamp = venv.join(".knead-drake");
+    if python.exists() && stamp.exists() {
+        return Ok(python);
+    }
+    eprintln!("xtask: creating {} with drake 1.51.1 (about 300 MB)", venv.display());
+    run(Command::new(find_python()?).args(["-m", "venv"]).arg(&venv))?;
+    run(Command::new(&python).args([
+        "-m",
+        "pip",
+        "install",
+        "--quiet",
+        "--disable-pip-version-check",
+        "drake==1.51.1",
+        "numpy",
+    ]))?;
+    std::fs::write(&stamp, "drake==1.51.1\n").map_err(|e| Fail(format!("cannot write {}: {e}", stamp.display())))?;
+    Ok(python)
+}

@@ -2,6 +2,7 @@
 
 mod bus;
 mod latency;
+mod lcp;
 mod load;
 mod peer;
 mod ports;
@@ -26,6 +27,19 @@ pub enum BenchCommand {
         /// Seconds per recorder load level.
         #[arg(long, default_value_t = 2.0)]
         level_seconds: f64,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// LCP solve time, pivots and residual on step LCPs and random Stewart–Trinkle problems.
+    Lcp {
+        /// Cold solves per case.
+        #[arg(long, default_value_t = 100)]
+        repeats: usize,
+        /// Also time Drake's MobyLcpSolver on the same problems (`drake`: the Python of a
+        /// venv with PyPI drake; or give its path).
+        #[arg(long)]
+        vs: Option<String>,
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
@@ -67,6 +81,30 @@ pub fn run(command: BenchCommand) -> Result<ExitCode, CliError> {
                 println!("{report}");
             } else {
                 bus::print(&report);
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        BenchCommand::Lcp { repeats, vs, json } => {
+            if repeats == 0 || repeats > 100_000 {
+                return Err(CliError::input(format!("--repeats must be in 1..=100000, got {repeats}")));
+            }
+            let python = match vs.as_deref() {
+                None => None,
+                Some("drake") => Some(PathBuf::from(
+                    std::env::var("KNEAD_DRAKE_PYTHON").unwrap_or_else(|_| "target/drake-venv/bin/python".into()),
+                )),
+                Some(other) if other.contains('/') => Some(PathBuf::from(other)),
+                Some(other) => {
+                    return Err(CliError::input(format!(
+                        "--vs `{other}`: expected `drake` or the path of a Python with pydrake"
+                    )));
+                }
+            };
+            let report = lcp::run(repeats, python.as_deref()).map_err(CliError::input)?;
+            if json {
+                println!("{report}");
+            } else {
+                lcp::print(&report);
             }
             Ok(ExitCode::SUCCESS)
         }

@@ -1,0 +1,184 @@
+//! `knead bench lcp`: LCP solve time and pivots on the problems knead solves — the step LCP
+//! of the dough cube and of 27- and 64-vertex lattices (all contacts on, the EE pressing the
+//! top face) — and on random Stewart–Trinkle problems; optionally against Drake's
+//! MobyLcpSolver on the same problems in the same run (`--vs drake`).
+
+use std::path::Path;
+use std::process::Command;
+use std::time::Instant;
+
+use knead_lcp::generate::{Rng, stewart_trinkle};
+use knead_lcp::{Lcp, LcpSettings, LcpSolver, write_dat};
+use knead_model::{ContactSet, Element, Material, Stepper, World, lattice, step_lcp};
+use serde_json::{Map, Value, json};
+
+/// A benchmark problem.
+pub struct Case {
+    /// Name in the report.
+    pub name: String,
+    /// The LCP.
+    pub lcp: Lcp,
+}
+
+fn dough_world(per_axis: usize) -> World {
+    let material = Material {
+        youngs_modulus: 8000.0,
+        poisson_ratio: 0.3,
+        yield_stress: 800.0,
+        density: 1200.0,
+        hardening_ratio: 0.0,
+    };
+    World {
+        network: lattice(per_axis, [0.06, 0.06, 0.04], [-0.03, -0.03, 0.0], Element::Series, &material)
+            .expect("valid lattice"),
+        ee_radius: 0.02,
+        ee_mass: 1.0,
+        table_height: 0.0,
+        table_friction: 0.3,
+        ee_friction: 0.2,
+        friction_directions: 4,
+        gravity: [0.0, 0.0, -9.81],
+        dt: 0.01,
+    }
+}
+
+/// The step LCP of a dough network pressed by the EE (20 steps of pressing first).
+fn dough_case(name: &str, per_axis: usize) -> Result<Case, String> {
+    let world = dough_world(per_axis);
+    let contacts = ContactSet::all(&world);
+    let mut state = world.rest_state([0.004, -0.003, 0.0605]);
+    let mut stepper = Stepper::new();
+    let u = [0.2, 0.0, -3.0];
+    for _ in 0..20 {
+        state = stepper.step(&world, &state, &contacts, u).map_err(|e| e.to_string())?.0;
+    }
+    let (n, m, q) = step_lcp(&world, &state, &contacts, u).map_err(|e| e.to_string())?;
+    Ok(Case {
+        name: name.to_string(),
+        lcp: Lcp { n, m, q },
+    })
+}
+
+/// Every case, in report order.
+pub fn cases() -> Result<Vec<Case>, String> {
+    let mut out = vec![
+        dough_case("dough_cube_step", 2)?,
+        dough_case("lattice27_step", 3)?,
+        dough_case("lattice64_step", 4)?,
+    ];
+    let mut rng = Rng::new(2026);
+    for (n, contacts, dofs) in [(50, 8, 12), (100, 17, 24), (200, 33, 48)] {
+        out.push(Case {
+            name: format!("stewart_trinkle_{n}"),
+            lcp: stewart_trinkle(contacts, 4, dofs, &mut rng),
+        });
+    }
+    Ok(out)
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    let i = ((sorted.len() as f64 - 1.0) * p).round() as usize;
+    sorted[i.min(sorted.len() - 1)]
+}
+
+/// Wall-time budget per case: large cases stop repeating after it (at least 3 solves).
+const CASE_BUDGET_S: f64 = 3.0;
+
+/// Times up to `repeats` cold solves of each case (one solver, sized once).
+pub fn run(repeats: usize, vs_drake: Option<&Path>) -> Result<Value, String> {
+    let cases = cases()?;
+    let mut out = Map::new();
+    for case in &cases {
+        let n = case.lcp.n;
+        let mut solver = LcpSolver::new(n, LcpSettings::default()).map_err(|e| e.to_string())?;
+        let mut times = Vec::with_capacity(repeats);
+        let mut last = None;
+        let case_start = Instant::now();
+        for k in 0..repeats {
+            if k >= 3 && case_start.elapsed().as_secs_f64() > CASE_BUDGET_S {
+                break;
+            }
+            let t = Instant::now();
+            let report = solver.solve(&case.lcp).map_err(|e| e.to_string())?;
+            times.push(t.elapsed().as_secs_f64() * 1e6);
+            last = Some(report);
+        }
+        let report = last.expect("at least one repeat");
+        times.sort_by(f64::total_cmp);
+        out.insert(
+            case.name.clone(),
+            json!({
+                "n": n,
+                "solves": times.len(),
+                "median_us": percentile(&times, 0.5),
+                "p99_us": percentile(&times, 0.99),
+                "pivots": report.pivots,
+                "residual": report.residual,
+                "status": report.status.to_string(),
+                "method": report.method.map(|m| m.to_string()),
+            }),
+        );
+    }
+    let mut result = json!({ "cases": out, "repeats": repeats });
+    if let Some(python) = vs_drake {
+        result["peer"] = drake(python, &cases, repeats)?;
+        let mut ratios = Map::new();
+        for case in &cases {
+            let ours = result["cases"][&case.name]["median_us"].as_f64();
+            let theirs = result["peer"][&case.name]["median_us"].as_f64();
+            if let (Some(a), Some(b)) = (ours, theirs) {
+                ratios.insert(case.name.clone(), json!(b / a));
+            }
+        }
+        result["drake_over_knead_median"] = Value::Object(ratios);
+    }
+    Ok(result)
+}
+
+/// Runs tools/peers/drake_lcp.py on the same problems.
+fn drake(python: &Path, cases: &[Case], repeats: usize) -> Result<Value, String> {
+    let dir = tempfile::tempdir().map_err(|e| e.to_string())?;
+    let mut files = Vec::new();
+    for case in cases {
+        let path = dir.path().join(format!("{}.dat", case.name));
+        write_dat(&path, case.lcp.n, &case.lcp.m, &case.lcp.q, &case.name).map_err(|e| e.to_string())?;
+        files.push(path);
+    }
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../peers/drake_lcp.py");
+    let out = Command::new(python)
+        .arg(&script)
+        .arg(repeats.to_string())
+        .args(&files)
+        .output()
+        .map_err(|e| format!("cannot run {}: {e}", python.display()))?;
+    if !out.status.success() {
+        return Err(format!("drake peer failed: {}", String::from_utf8_lossy(&out.stderr)));
+    }
+    serde_json::from_slice(&out.stdout).map_err(|e| format!("drake peer output: {e}"))
+}
+
+/// Prints the report.
+pub fn print(report: &Value) {
+    println!(
+        "{:<22} {:>5} {:>11} {:>11} {:>7} {:>10} {:>12}",
+        "case", "n", "median_us", "p99_us", "pivots", "residual", "drake_med_us"
+    );
+    if let Some(cases) = report["cases"].as_object() {
+        for (name, c) in cases {
+            let drake = report["peer"][name]["median_us"]
+                .as_f64()
+                .map(|v| format!("{v:.1}"))
+                .unwrap_or_else(|| "-".into());
+            println!(
+                "{:<22} {:>5} {:>11.1} {:>11.1} {:>7} {:>10.1e} {:>12}",
+                name,
+                c["n"],
+                c["median_us"].as_f64().unwrap_or(f64::NAN),
+                c["p99_us"].as_f64().unwrap_or(f64::NAN),
+                c["pivots"],
+                c["residual"].as_f64().unwrap_or(f64::NAN),
+                drake
+            );
+        }
+    }
+}
