@@ -125,6 +125,29 @@ fn number(t: &str) -> Option<f64> {
     t.parse::<f64>().ok().filter(|v| v.is_finite())
 }
 
+/// Writes an LCP in the `.dat` format [`read_dat`] reads (column-major M, then q), with
+/// round-trip exact floats.
+pub fn write_dat(
+    path: &Path,
+    n: usize,
+    m: &[f64],
+    q: &[f64],
+    comment: &str,
+) -> std::io::Result<()> {
+    use std::fmt::Write as _;
+    let mut out = String::new();
+    let _ = writeln!(out, "{n}\n0\n{n}\n{n}\n{n}\t{n}");
+    for col in 0..n {
+        let line: Vec<String> = (0..n)
+            .map(|row| format!("{:e}", m[row * n + col]))
+            .collect();
+        let _ = writeln!(out, "{}", line.join(" "));
+    }
+    let line: Vec<String> = q.iter().map(|v| format!("{v:e}")).collect();
+    let _ = writeln!(out, "{}\n\n{comment}", line.join(" "));
+    std::fs::write(path, out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -142,34 +165,25 @@ mod tests {
 
     #[test]
     fn errors_name_line_and_field() {
-        let e = parse("2\n0\n2\n2\n2\t2\n1 3\n2 x\n-1 -2\n").unwrap_err().to_string();
+        let e = parse("2\n0\n2\n2\n2\t2\n1 3\n2 x\n-1 -2\n")
+            .unwrap_err()
+            .to_string();
         assert_eq!(e, "t.dat:7: M[1][1]: expected a finite number, found x");
         let e = parse("2\n1\n").unwrap_err().to_string();
         assert!(e.contains("storage type"), "{e}");
         let e = parse("2\n0\n2\n3\n").unwrap_err().to_string();
         assert!(e.contains("cols: expected 2 (= n), found 3"), "{e}");
-        let e = parse("2\n0\n2\n2\n2 2\n1 2 3 4\n1\n").unwrap_err().to_string();
+        let e = parse("2\n0\n2\n2\n2 2\n1 2 3 4\n1\n")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("q[1]") && e.contains("end of file"), "{e}");
         let e = parse("1000000000\n").unwrap_err().to_string();
         assert!(e.contains("n: expected 1..=20000"), "{e}");
         let e = parse("").unwrap_err().to_string();
         assert!(e.contains("n:") && e.contains("end of file"), "{e}");
-        let e = parse("2\n0\n2\n2\n2 2\n1 2 3 nan\n1 1\n").unwrap_err().to_string();
+        let e = parse("2\n0\n2\n2\n2 2\n1 2 3 nan\n1 1\n")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("M[1][1]"), "{e}");
     }
-}
-
-/// Writes an LCP in the `.dat` format [`read_dat`] reads (column-major M, then q), with
-/// round-trip exact floats.
-pub fn write_dat(path: &Path, n: usize, m: &[f64], q: &[f64], comment: &str) -> std::io::Result<()> {
-    use std::fmt::Write as _;
-    let mut out = String::new();
-    let _ = writeln!(out, "{n}\n0\n{n}\n{n}\n{n}\t{n}");
-    for col in 0..n {
-        let line: Vec<String> = (0..n).map(|row| format!("{:e}", m[row * n + col])).collect();
-        let _ = writeln!(out, "{}", line.join(" "));
-    }
-    let line: Vec<String> = q.iter().map(|v| format!("{v:e}")).collect();
-    let _ = writeln!(out, "{}\n\n{comment}", line.join(" "));
-    std::fs::write(path, out)
 }

@@ -65,7 +65,11 @@ pub fn feasibility(n: usize, m: &[f64], q: &[f64]) -> Feasibility {
                 let w = q[i] + (0..n).map(|j| m[i * n + j] * z[j]).sum::<f64>();
                 z[i] >= -1e-7 * qn && w >= -1e-7 * qn
             });
-            if ok { Feasibility::Feasible } else { Feasibility::Unknown }
+            if ok {
+                Feasibility::Feasible
+            } else {
+                Feasibility::Unknown
+            }
         }
         SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
             let y: Vec<f64> = solver.solution.z[n..].iter().map(|v| v.max(0.0)).collect();

@@ -97,7 +97,7 @@ pub fn random_psd(n: usize, rank: usize, rng: &mut Rng) -> (Lcp, Vec<f64>) {
 /// [λ_t; λ_n; ζ] (n = (directions + 2) · contacts). Random SPD mass matrix, Jacobians,
 /// friction coefficients in [0.1, 1], gaps φ in [−1 mm, 5 mm], velocities in [−1, 1] m/s.
 pub fn stewart_trinkle(contacts: usize, directions: usize, dofs: usize, rng: &mut Rng) -> Lcp {
-    assert!(directions % 2 == 0, "directions come in ± pairs");
+    assert!(directions.is_multiple_of(2), "directions come in ± pairs");
     let (nc, nf, nv) = (contacts, directions, dofs);
     let dt = 1e-3;
     // Mass matrix M = LLᵀ + I (SPD); we need M⁻¹J, computed by Cholesky solves.
@@ -105,12 +105,15 @@ pub fn stewart_trinkle(contacts: usize, directions: usize, dofs: usize, rng: &mu
     let mut mass = vec![0.0; nv * nv];
     for i in 0..nv {
         for j in 0..nv {
-            mass[i * nv + j] = (0..nv).map(|k| l[i * nv + k] * l[j * nv + k]).sum::<f64>() / nv as f64;
+            mass[i * nv + j] =
+                (0..nv).map(|k| l[i * nv + k] * l[j * nv + k]).sum::<f64>() / nv as f64;
         }
         mass[i * nv + i] += rng.range(0.5, 2.0);
     }
     let chol = cholesky(&mass, nv);
-    let jn: Vec<Vec<f64>> = (0..nc).map(|_| (0..nv).map(|_| rng.range(-1.0, 1.0)).collect()).collect();
+    let jn: Vec<Vec<f64>> = (0..nc)
+        .map(|_| (0..nv).map(|_| rng.range(-1.0, 1.0)).collect())
+        .collect();
     let mut jt: Vec<Vec<f64>> = Vec::with_capacity(nc * nf);
     for _ in 0..nc {
         for _ in 0..nf / 2 {

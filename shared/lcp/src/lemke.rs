@@ -63,7 +63,14 @@ impl Lemke {
 
     /// Runs Lemke on `m` (row-major n × n), `q`, covering vector `cover` (> 0), at most
     /// `max_pivots` pivots. On [`LemkeEnd::Complementary`], [`Lemke::z_basic`] gives the basis.
-    pub fn run(&mut self, n: usize, m: &[f64], q: &[f64], cover: &[f64], max_pivots: usize) -> LemkeEnd {
+    pub fn run(
+        &mut self,
+        n: usize,
+        m: &[f64],
+        q: &[f64],
+        cover: &[f64],
+        max_pivots: usize,
+    ) -> LemkeEnd {
         assert!(n <= self.capacity, "Lemke workspace too small");
         self.pivots = 0;
         let width = 2 * n + 1;
@@ -89,10 +96,11 @@ impl Lemke {
         // q ≥ 0: z = 0 solves it. Otherwise the artificial variable enters and the row with
         // the most negative q_i/e_i leaves; ties go to the largest index, as the
         // lexicographic perturbation q + (ε, ε², …, εⁿ) decides.
-        let mut r = match (0..n)
-            .filter(|&i| q[i] < 0.0)
-            .max_by(|&a, &b| (-q[a] / cover[a]).total_cmp(&(-q[b] / cover[b])).then(a.cmp(&b)))
-        {
+        let mut r = match (0..n).filter(|&i| q[i] < 0.0).max_by(|&a, &b| {
+            (-q[a] / cover[a])
+                .total_cmp(&(-q[b] / cover[b]))
+                .then(a.cmp(&b))
+        }) {
             None => return LemkeEnd::Complementary,
             Some(r) => r,
         };
@@ -104,11 +112,18 @@ impl Lemke {
             if leaving == art {
                 return LemkeEnd::Complementary;
             }
-            entering = if leaving < n { leaving + n } else { leaving - n };
+            entering = if leaving < n {
+                leaving + n
+            } else {
+                leaving - n
+            };
             if self.pivots >= max_pivots {
                 return LemkeEnd::Cap;
             }
-            if self.refactor_every.is_some_and(|k| self.pivots % k == 0) {
+            if self
+                .refactor_every
+                .is_some_and(|k| self.pivots.is_multiple_of(k))
+            {
                 self.refactor(n, m, q, cover);
             }
             match self.ratio_test(n, entering, piv_tol, b_tol) {
@@ -167,13 +182,23 @@ impl Lemke {
             for row in 0..n {
                 self.column[row] = col_of(var, row);
             }
-            crate::lu::solve(&self.lu[..n * n], n, &self.lu_piv[..n], &mut self.column[..n]);
+            crate::lu::solve(
+                &self.lu[..n * n],
+                n,
+                &self.lu_piv[..n],
+                &mut self.column[..n],
+            );
             for row in 0..n {
                 self.t[row * width + var] = self.column[row];
             }
         }
         self.column[..n].copy_from_slice(&q[..n]);
-        crate::lu::solve(&self.lu[..n * n], n, &self.lu_piv[..n], &mut self.column[..n]);
+        crate::lu::solve(
+            &self.lu[..n * n],
+            n,
+            &self.lu_piv[..n],
+            &mut self.column[..n],
+        );
         self.b[..n].copy_from_slice(&self.column[..n]);
     }
 
@@ -190,7 +215,9 @@ impl Lemke {
         }
         if !theta.is_finite() {
             if std::env::var_os("KNEAD_LEMKE_DEBUG").is_some() {
-                let dmax = (0..n).map(|i| self.t[i * width + entering]).fold(f64::MIN, f64::max);
+                let dmax = (0..n)
+                    .map(|i| self.t[i * width + entering])
+                    .fold(f64::MIN, f64::max);
                 eprintln!("ray: entering {entering}, max d {dmax:e}, tol {piv_tol:e}");
             }
             return None;
@@ -210,7 +237,11 @@ impl Lemke {
         let mut k = 0;
         while self.ties.len() > 1 && k < n {
             let value = |i: usize| self.t[i * width + k] / self.t[i * width + entering];
-            let best = self.ties.iter().map(|&i| value(i)).fold(f64::INFINITY, f64::min);
+            let best = self
+                .ties
+                .iter()
+                .map(|&i| value(i))
+                .fold(f64::INFINITY, f64::min);
             let scale = 1e-12 * best.abs().max(1e-12);
             let t = &self.t;
             self.ties

@@ -45,8 +45,8 @@ pub fn factor(a: &mut [f64], k: usize, piv: &mut [usize]) -> Result<(), Singular
 
 /// Solves A x = b in place (`b` becomes x) with a factorisation from [`factor`].
 pub fn solve(a: &[f64], k: usize, piv: &[usize], b: &mut [f64]) {
-    for col in 0..k {
-        b.swap(col, piv[col]);
+    for (col, &p) in piv[..k].iter().enumerate() {
+        b.swap(col, p);
     }
     for row in 0..k {
         let mut s = b[row];
@@ -75,7 +75,9 @@ mod tests {
         let mut piv = vec![0; 3];
         factor(&mut a, 3, &mut piv).unwrap();
         let x = [1.0, -2.0, 0.5];
-        let mut b: Vec<f64> = (0..3).map(|i| (0..3).map(|j| orig[i * 3 + j] * x[j]).sum()).collect();
+        let mut b: Vec<f64> = (0..3)
+            .map(|i| (0..3).map(|j| orig[i * 3 + j] * x[j]).sum())
+            .collect();
         solve(&a, 3, &piv, &mut b);
         for i in 0..3 {
             assert!((b[i] - x[i]).abs() < 1e-14);

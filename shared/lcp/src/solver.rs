@@ -1,17 +1,22 @@
 //! The solver: lexicographic Lemke, then a documented fallback chain, returning only
 //! solutions it has verified.
 //!
-//! Order of attempts (each verified by the residual before it counts):
+//! Order of attempts (each verified by the residual on the original problem before it counts):
 //! 1. warm start: the caller's guess of the basis, solved exactly (0 pivots);
 //! 2. q ≥ 0: z = 0;
-//! 3. lexicographic Lemke with covering vector e = 1, then the basis it ends on is solved
-//!    exactly ("polish") with an LU of M restricted to it;
-//! 4. on ray termination: clarabel decides whether {z ≥ 0, Mz + q ≥ 0} is empty; a checked
+//! 3. lexicographic Lemke with covering vector e = 1; the basis it ends on is solved exactly
+//!    ("polish": an LU of M restricted to it, with a few principal-pivot refinements when
+//!    rounding left it a hair infeasible);
+//! 4. the same on the diagonally scaled problem D M D z̃ + D q (before 3 when M's diagonal
+//!    spans more than 10³);
+//! 5. on ray termination: clarabel decides whether {z ≥ 0, Mz + q ≥ 0} is empty; a checked
 //!    Farkas certificate ends the solve as [`LcpStatus::Infeasible`];
-//! 5. Lemke with another covering vector (a different pivot path);
-//! 6. a regularisation sweep: Lemke on M + αI for α = 10⁻¹²…1 (× ‖M‖∞), its final basis
+//! 6. Lemke refactoring its tableau from the basis every 8 pivots (long paths through
+//!    degenerate problems stray when rounding accumulates);
+//! 7. Lemke with another covering vector (a different pivot path);
+//! 8. a regularisation sweep: Lemke on M + αI for α = 10⁻¹²…1 (× ‖M‖∞), its final basis
 //!    polished with the *unregularised* M;
-//! 7. for n ≤ `enumeration_max_n`, enumeration of all 2ⁿ complementary bases.
+//! 9. for n ≤ `enumeration_max_n`, enumeration of all 2ⁿ complementary bases.
 //!
 //! If none verifies: [`LcpStatus::CapReached`] when the first Lemke run hit the pivot cap,
 //! otherwise [`LcpStatus::NotProcessable`] (a solution may exist; these methods cannot reach
@@ -313,7 +318,9 @@ impl LcpSolver {
         let (lo, hi) = (0..n)
             .map(|i| m[i * n + i])
             .filter(|d| *d > 0.0)
-            .fold((f64::INFINITY, 0.0f64), |(lo, hi), d| (lo.min(d), hi.max(d)));
+            .fold((f64::INFINITY, 0.0f64), |(lo, hi), d| {
+                (lo.min(d), hi.max(d))
+            });
         let scaled_first = hi > SCALE_SPREAD * lo;
         if !self.settings.fallbacks {
             // No fallbacks asked for: one Lemke run, on the better-scaled form.
@@ -378,8 +385,7 @@ impl LcpSolver {
             }
             q_scaled[i] = self.d[i] * q[i];
         }
-        let report =
-            self.solve_unscaled(n, &m_scaled[..n * n], &q_scaled[..n], warm, Some((m, q)));
+        let report = self.solve_unscaled(n, &m_scaled[..n * n], &q_scaled[..n], warm, Some((m, q)));
         self.m_scaled = m_scaled;
         self.q_scaled = q_scaled;
         let mut report = report?;
@@ -407,7 +413,10 @@ impl LcpSolver {
     ) -> Result<LcpReport, ProblemError> {
         let start = Instant::now();
         self.n = n;
-        let cap = self.settings.max_pivots.unwrap_or_else(|| default_pivot_cap(n));
+        let cap = self
+            .settings
+            .max_pivots
+            .unwrap_or_else(|| default_pivot_cap(n));
         let mut pivots = 0;
         let done = |s: &mut Self, method, pivots| {
             Ok(LcpReport {
@@ -455,8 +464,8 @@ impl LcpSolver {
                 return done(self, Method::Refactored, pivots);
             }
             let qn = q.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-            for i in 0..n {
-                self.cover[i] = 1.0 + q[i].abs() / (1.0 + qn) + 1e-3 * i as f64 / n as f64;
+            for (i, (c, qi)) in self.cover[..n].iter_mut().zip(q).enumerate() {
+                *c = 1.0 + qi.abs() / (1.0 + qn) + 1e-3 * i as f64 / n as f64;
             }
             let end = self.lemke.run(n, m, q, &self.cover[..n], cap);
             pivots += self.lemke.pivots;
@@ -495,10 +504,11 @@ impl LcpSolver {
                 }
             }
         }
-        if self.settings.certify && !checked_feasibility {
-            if let Feasibility::Infeasible { .. } = feasibility(n, m, q) {
-                return Ok(self.failed((n, m, q), LcpStatus::Infeasible, pivots, start));
-            }
+        if self.settings.certify
+            && !checked_feasibility
+            && let Feasibility::Infeasible { .. } = feasibility(n, m, q)
+        {
+            return Ok(self.failed((n, m, q), LcpStatus::Infeasible, pivots, start));
         }
         let status = if first == LemkeEnd::Cap {
             LcpStatus::CapReached
@@ -536,11 +546,13 @@ impl LcpSolver {
         q: &[f64],
         original: Option<(&[f64], &[f64])>,
     ) -> bool {
-        self.lemke.z_basic(n, &mut self.trial_basic, &mut self.trial_z);
+        self.lemke
+            .z_basic(n, &mut self.trial_basic, &mut self.trial_z);
         if self.polish(n, m, q, original) {
             return true;
         }
-        self.lemke.z_basic(n, &mut self.trial_basic, &mut self.trial_z);
+        self.lemke
+            .z_basic(n, &mut self.trial_basic, &mut self.trial_z);
         w_of(n, m, q, &self.trial_z[..n], &mut self.trial_w[..n]);
         if self.verifies(n, q, original) {
             self.commit(n);
@@ -553,7 +565,13 @@ impl LcpSolver {
     /// returns true if the result verifies. A basis that is feasible only to rounding (Lemke
     /// ending on a degenerate vertex with a basic z or a non-basic w a hair below zero) is
     /// refined by a few principal pivots: basic z < 0 leave J, non-basic w < 0 join it.
-    fn polish(&mut self, n: usize, m: &[f64], q: &[f64], original: Option<(&[f64], &[f64])>) -> bool {
+    fn polish(
+        &mut self,
+        n: usize,
+        m: &[f64],
+        q: &[f64],
+        original: Option<(&[f64], &[f64])>,
+    ) -> bool {
         for _ in 0..POLISH_ROUNDS {
             if self.solve_basis(n, m, q).is_none() {
                 return false;
@@ -566,7 +584,11 @@ impl LcpSolver {
                 return true;
             }
             for i in 0..n {
-                self.trial_z[i] = if self.trial_basic[i] { self.raw_z[i] } else { 0.0 };
+                self.trial_z[i] = if self.trial_basic[i] {
+                    self.raw_z[i]
+                } else {
+                    0.0
+                };
             }
             w_of(n, m, q, &self.trial_z[..n], &mut self.trial_w[..n]);
             if self.verifies(n, q, original) {
@@ -615,7 +637,12 @@ impl LcpSolver {
             if lu::factor(&mut self.lu_a[..k * k], k, &mut self.lu_piv[..k]).is_err() {
                 return None;
             }
-            lu::solve(&self.lu_a[..k * k], k, &self.lu_piv[..k], &mut self.lu_rhs[..k]);
+            lu::solve(
+                &self.lu_a[..k * k],
+                k,
+                &self.lu_piv[..k],
+                &mut self.lu_rhs[..k],
+            );
         }
         self.trial_z[..n].fill(0.0);
         self.raw_z[..n].fill(0.0);
@@ -651,4 +678,3 @@ impl LcpSolver {
         self.basic[..n].copy_from_slice(&self.trial_basic[..n]);
     }
 }
-

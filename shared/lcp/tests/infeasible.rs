@@ -1,7 +1,7 @@
 //! Problems without a solution are certified infeasible, never reported solved.
 
 use knead_lcp::generate::Rng;
-use knead_lcp::{Lcp, LcpSettings, LcpSolver, LcpStatus, feasibility, Feasibility};
+use knead_lcp::{Feasibility, Lcp, LcpSettings, LcpSolver, LcpStatus, feasibility};
 
 #[test]
 fn a_one_dimensional_empty_set() {
@@ -19,16 +19,23 @@ fn random_infeasible_problems_are_never_solved() {
     for trial in 0..200 {
         let n = 1 + trial % 12;
         let mut m: Vec<f64> = (0..n * n).map(|_| rng.range(-1.0, 1.0)).collect();
-        for j in 0..n {
-            m[j] = -m[j].abs();
+        for v in m.iter_mut().take(n) {
+            *v = -v.abs();
         }
         let mut q: Vec<f64> = (0..n).map(|_| rng.range(-1.0, 1.0)).collect();
         q[0] = -rng.range(0.1, 1.0);
         let lcp = Lcp::new(n, m, q).unwrap();
-        assert!(matches!(feasibility(n, &lcp.m, &lcp.q), Feasibility::Infeasible { .. }));
+        assert!(matches!(
+            feasibility(n, &lcp.m, &lcp.q),
+            Feasibility::Infeasible { .. }
+        ));
         let mut solver = LcpSolver::new(n, LcpSettings::default()).unwrap();
         let report = solver.solve(&lcp).unwrap();
-        assert_eq!(report.status, LcpStatus::Infeasible, "trial {trial}: {report:?}");
+        assert_eq!(
+            report.status,
+            LcpStatus::Infeasible,
+            "trial {trial}: {report:?}"
+        );
     }
 }
 
@@ -39,5 +46,14 @@ fn bad_problems_are_errors_not_panics() {
     let lcp = Lcp::new(3, vec![1.0; 9], vec![-1.0; 3]).unwrap();
     let mut small = LcpSolver::new(2, LcpSettings::default()).unwrap();
     assert!(small.solve(&lcp).is_err());
-    assert!(LcpSolver::new(2, LcpSettings { tolerance: -1.0, ..LcpSettings::default() }).is_err());
+    assert!(
+        LcpSolver::new(
+            2,
+            LcpSettings {
+                tolerance: -1.0,
+                ..LcpSettings::default()
+            }
+        )
+        .is_err()
+    );
 }

@@ -24,7 +24,11 @@ fn solved_with_a_cap_of_two_to_the_n() {
         let report = solver.solve(&lcp).unwrap();
         assert_eq!(report.status, LcpStatus::Solved, "n = {n}: {report:?}");
         assert_eq!(report.method, Some(Method::Lemke));
-        assert_eq!(report.pivots, 1 << n, "n = {n}: 2ⁿ pivots, the first bringing in the artificial variable");
+        assert_eq!(
+            report.pivots,
+            1 << n,
+            "n = {n}: 2ⁿ pivots, the first bringing in the artificial variable"
+        );
         assert!(report.residual <= 1e-10);
         solution_is_last_unit_vector(solver.z());
     }

@@ -13,7 +13,11 @@ fn assert_complementary(lcp: &Lcp, z: &[f64], tol: f64) {
         let w: f64 = lcp.q[i] + (0..n).map(|j| lcp.at(i, j) * z[j]).sum::<f64>();
         assert!(z[i] >= 0.0, "z[{i}] = {}", z[i]);
         assert!(w >= -tol * scale, "w[{i}] = {w}");
-        assert!(z[i].min(w).abs() <= tol * scale, "z[{i}] = {}, w = {w}", z[i]);
+        assert!(
+            z[i].min(w).abs() <= tol * scale,
+            "z[{i}] = {}, w = {w}",
+            z[i]
+        );
     }
 }
 
@@ -46,7 +50,10 @@ fn p_matrix_matches_enumeration() {
         assert_eq!(report.status, LcpStatus::Solved, "trial {trial}");
         let reference = enumerate(&lcp);
         for (a, b) in solver.z().iter().zip(&reference) {
-            assert!((a - b).abs() <= 1e-9 * (1.0 + b.abs()), "trial {trial}: {a} vs {b}");
+            assert!(
+                (a - b).abs() <= 1e-9 * (1.0 + b.abs()),
+                "trial {trial}: {a} vs {b}"
+            );
         }
     }
 }
@@ -72,7 +79,11 @@ fn psd_problems_reach_the_unique_w() {
         let (lcp, w_star) = random_psd(n, rank.min(n - 1), &mut rng);
         let mut solver = LcpSolver::new(n, LcpSettings::default()).unwrap();
         let report = solver.solve(&lcp).unwrap();
-        assert_eq!(report.status, LcpStatus::Solved, "trial {trial} n {n}: {report:?}");
+        assert_eq!(
+            report.status,
+            LcpStatus::Solved,
+            "trial {trial} n {n}: {report:?}"
+        );
         assert_complementary(&lcp, solver.z(), 1e-10);
         let scale = 1.0 + w_star.iter().fold(0.0f64, |a, v| a.max(v.abs()));
         for (a, b) in solver.w().iter().zip(&w_star) {
@@ -86,7 +97,15 @@ fn stewart_trinkle_problems_are_solved_and_complementary() {
     let mut rng = Rng::new(4);
     let mut solved = 0;
     let mut total = 0;
-    for (contacts, dofs) in [(1, 3), (2, 6), (4, 6), (8, 12), (12, 18), (25, 30), (33, 40)] {
+    for (contacts, dofs) in [
+        (1, 3),
+        (2, 6),
+        (4, 6),
+        (8, 12),
+        (12, 18),
+        (25, 30),
+        (33, 40),
+    ] {
         for _ in 0..10 {
             let lcp = stewart_trinkle(contacts, 4, dofs, &mut rng);
             let mut solver = LcpSolver::new(lcp.n, LcpSettings::default()).unwrap();
@@ -103,7 +122,10 @@ fn stewart_trinkle_problems_are_solved_and_complementary() {
             }
         }
     }
-    assert_eq!(solved, total, "every Stewart–Trinkle problem of this set is solved");
+    assert_eq!(
+        solved, total,
+        "every Stewart–Trinkle problem of this set is solved"
+    );
 }
 
 #[test]

@@ -6,7 +6,9 @@ use std::path::PathBuf;
 use knead_lcp::{LcpSettings, LcpSolver, LcpStatus, read_dat};
 
 fn suite(file: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/lcp-suite").join(file)
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../../shared/lcp-suite")
+        .join(file)
 }
 
 fn solve(file: &str) -> (Vec<f64>, Vec<f64>) {
@@ -14,7 +16,11 @@ fn solve(file: &str) -> (Vec<f64>, Vec<f64>) {
     let mut solver = LcpSolver::new(lcp.n, LcpSettings::default()).unwrap();
     let report = solver.solve(&lcp).unwrap();
     assert_eq!(report.status, LcpStatus::Solved, "{file}: {report:?}");
-    assert!(report.residual <= 1e-10, "{file}: residual {}", report.residual);
+    assert!(
+        report.residual <= 1e-10,
+        "{file}: residual {}",
+        report.residual
+    );
     (solver.z().to_vec(), solver.w().to_vec())
 }
 
@@ -25,7 +31,10 @@ fn close(a: f64, b: f64) -> bool {
 #[test]
 fn murty_6() {
     let (z, _) = solve("lcp_exp_murty.dat");
-    assert!(z.iter().take(5).all(|v| *v == 0.0) && close(z[5], 1.0), "{z:?}");
+    assert!(
+        z.iter().take(5).all(|v| *v == 0.0) && close(z[5], 1.0),
+        "{z:?}"
+    );
 }
 
 #[test]

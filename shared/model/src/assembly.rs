@@ -85,7 +85,11 @@ fn vec3(q: &[f64], i: usize) -> Vector3<f64> {
 
 /// Two unit vectors completing `n` to an orthonormal frame.
 pub fn tangents(n: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
-    let helper = if n.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+    let helper = if n.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
     let t1 = n.cross(&helper).normalize();
     let t2 = n.cross(&t1);
     (t1, t2)
@@ -105,7 +109,11 @@ pub fn friction_direction(n: &Vector3<f64>, k: usize, nf: usize) -> Vector3<f64>
 
 impl Assembly {
     /// Assembles the model at `state` with `contacts`.
-    pub fn new(world: &World, state: &State, contacts: &ContactSet) -> Result<Assembly, AssemblyError> {
+    pub fn new(
+        world: &World,
+        state: &State,
+        contacts: &ContactSet,
+    ) -> Result<Assembly, AssemblyError> {
         let net = &world.network;
         let n = net.len();
         let nv = world.dofs();
@@ -286,15 +294,14 @@ impl Assembly {
     pub fn column_of(&self, i: usize) -> Option<(usize, f64)> {
         let (nc, nf, np) = (self.nc(), self.nf, self.np());
         let t = nc * nf;
-        if i < t {
-            Some((i, 1.0))
-        } else if i < t + nc {
+        if i < t + nc {
+            // Tangents and normals act through their own columns.
             Some((i, 1.0))
         } else if i < t + 2 * nc {
             None
         } else if i < t + 2 * nc + 2 * np {
             let k = i - t - 2 * nc;
-            Some((t + nc + k / 2, if k % 2 == 0 { 1.0 } else { -1.0 }))
+            Some((t + nc + k / 2, if k.is_multiple_of(2) { 1.0 } else { -1.0 }))
         } else {
             None
         }
@@ -349,7 +356,13 @@ impl Assembly {
     }
 
     /// The LCP vector for unconstrained next velocities `vstar`, slips `slip` and step `dt`.
-    pub fn lcp_vector(&self, world: &World, vstar: &DVector<f64>, slip: &[f64], out: &mut Vec<f64>) {
+    pub fn lcp_vector(
+        &self,
+        world: &World,
+        vstar: &DVector<f64>,
+        slip: &[f64],
+        out: &mut Vec<f64>,
+    ) {
         let n = self.lcp_size();
         out.clear();
         out.resize(n, 0.0);
@@ -380,9 +393,9 @@ impl Assembly {
     pub fn column_impulses(&self, z: &[f64]) -> DVector<f64> {
         let (nc, nf, np) = (self.nc(), self.nf, self.np());
         let mut out = DVector::zeros(nc * nf + nc + np);
-        for i in 0..self.lcp_size() {
+        for (i, zi) in z.iter().enumerate().take(self.lcp_size()) {
             if let Some((c, s)) = self.column_of(i) {
-                out[c] += s * z[i];
+                out[c] += s * zi;
             }
         }
         out

@@ -51,9 +51,21 @@ pub enum BuildError {
 /// The 5-tetrahedron split of a cell with the given parity (local vertex indices).
 pub fn cell_tetrahedra(odd: bool) -> [[usize; 4]; 5] {
     if odd {
-        [[1, 2, 4, 7], [0, 1, 2, 4], [3, 1, 2, 7], [5, 1, 4, 7], [6, 2, 4, 7]]
+        [
+            [1, 2, 4, 7],
+            [0, 1, 2, 4],
+            [3, 1, 2, 7],
+            [5, 1, 4, 7],
+            [6, 2, 4, 7],
+        ]
     } else {
-        [[0, 3, 5, 6], [1, 0, 3, 5], [2, 0, 3, 6], [4, 0, 5, 6], [7, 3, 5, 6]]
+        [
+            [0, 3, 5, 6],
+            [1, 0, 3, 5],
+            [2, 0, 3, 6],
+            [4, 0, 5, 6],
+            [7, 3, 5, 6],
+        ]
     }
 }
 
@@ -77,12 +89,18 @@ pub fn from_tetrahedra(
                 count: n,
             });
         }
-        let x = [vertices[tet[0]], vertices[tet[1]], vertices[tet[2]], vertices[tet[3]]];
-        let k = tet_spring_constants(&x, material.youngs_modulus, material.poisson_ratio)
-            .ok_or(BuildError::DegenerateTetrahedron {
+        let x = [
+            vertices[tet[0]],
+            vertices[tet[1]],
+            vertices[tet[2]],
+            vertices[tet[3]],
+        ];
+        let k = tet_spring_constants(&x, material.youngs_modulus, material.poisson_ratio).ok_or(
+            BuildError::DegenerateTetrahedron {
                 index,
                 vertices: *tet,
-            })?;
+            },
+        )?;
         let mass = material.density * tet_volume(&x) / 4.0;
         for &v in tet {
             masses[v] += mass;
@@ -133,7 +151,10 @@ pub fn lattice(
     element: Element,
     material: &Material,
 ) -> Result<Network, BuildError> {
-    assert!(per_axis >= 2, "a lattice needs at least 2 vertices per axis");
+    assert!(
+        per_axis >= 2,
+        "a lattice needs at least 2 vertices per axis"
+    );
     let c = per_axis - 1;
     let id = |i: usize, j: usize, k: usize| i + per_axis * (j + per_axis * k);
     let mut vertices = Vec::with_capacity(per_axis.pow(3));

@@ -84,10 +84,7 @@ impl JointSim {
             let r = rate + elastic;
             let m = [c, -c, 1.0, -c, c, 1.0, -1.0, -1.0, 0.0];
             let q = [r, -r, dt * law.yield_force];
-            let report = self
-                .solver
-                .solve_raw(3, &m, &q, None)
-                .expect("size 3 fits");
+            let report = self.solver.solve_raw(3, &m, &q, None).expect("size 3 fits");
             if report.status != LcpStatus::Solved {
                 return Err(JointStepError(report.status));
             }
@@ -142,6 +139,17 @@ pub fn cycle_path(law: &JointLaw, amplitude: f64, cycles: usize, steps: usize) -
     out
 }
 
+/// Simulates `law` along `path` (first sample 0), returning (u, tension) per sample.
+pub fn simulate_path(law: JointLaw, path: &[f64]) -> Result<Vec<(f64, f64)>, JointStepError> {
+    let mut sim = JointSim::new(law);
+    let mut out = vec![(path[0], 0.0)];
+    for &u in &path[1..] {
+        // Rate independence: any positive dt gives the same forces.
+        out.push((u, sim.move_to(u, 1e-3)?));
+    }
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -160,15 +168,4 @@ mod tests {
         assert!((sim.move_to(0.2, 1.0).unwrap() - 5.0).abs() < 1e-12);
         assert!((sim.slip() - 0.15).abs() < 1e-12);
     }
-}
-
-/// Simulates `law` along `path` (first sample 0), returning (u, tension) per sample.
-pub fn simulate_path(law: JointLaw, path: &[f64]) -> Result<Vec<(f64, f64)>, JointStepError> {
-    let mut sim = JointSim::new(law);
-    let mut out = vec![(path[0], 0.0)];
-    for &u in &path[1..] {
-        // Rate independence: any positive dt gives the same forces.
-        out.push((u, sim.move_to(u, 1e-3)?));
-    }
-    Ok(out)
 }

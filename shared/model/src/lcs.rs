@@ -80,7 +80,8 @@ fn spring_jacobian(world: &World, q: &[f64]) -> DMatrix<f64> {
         let l = d.norm().max(1e-12);
         let n = d / l;
         let g = 1.0 - joint.rest_length / l;
-        let block = (n * n.transpose()) * (kd * (1.0 - g)) + nalgebra::Matrix3::identity() * (kd * g);
+        let block =
+            (n * n.transpose()) * (kd * (1.0 - g)) + nalgebra::Matrix3::identity() * (kd * g);
         for r in 0..3 {
             for c in 0..3 {
                 let v = block[(r, c)];
@@ -96,7 +97,11 @@ fn spring_jacobian(world: &World, q: &[f64]) -> DMatrix<f64> {
 }
 
 /// Linearises the step of `world` around `state` with the modelled `contacts`.
-pub fn linearize(world: &World, state: &State, contacts: &ContactSet) -> Result<Lcs, AssemblyError> {
+pub fn linearize(
+    world: &World,
+    state: &State,
+    contacts: &ContactSet,
+) -> Result<Lcs, AssemblyError> {
     let asm = Assembly::new(world, state, contacts)?;
     let nv = asm.nv;
     let ns = state.slip.len();
@@ -145,7 +150,8 @@ pub fn linearize(world: &World, state: &State, contacts: &ContactSet) -> Result<
     let vel_a = a.view((nv, 0), (nv, nx)).clone_owned();
     let vel_b = b.view((nv, 0), (nv, 3)).clone_owned();
     let vel_d = d.view((nv, 0), (nv, nl)).clone_owned();
-    a.view_mut((0, 0), (nv, nx)).zip_apply(&vel_a, |x, y| *x += dt * y);
+    a.view_mut((0, 0), (nv, nx))
+        .zip_apply(&vel_a, |x, y| *x += dt * y);
     b.view_mut((0, 0), (nv, 3)).copy_from(&(&vel_b * dt));
     d.view_mut((0, 0), (nv, nl)).copy_from(&(&vel_d * dt));
     d0.rows_mut(0, nv).copy_from(&(&v_const * dt));
@@ -153,7 +159,9 @@ pub fn linearize(world: &World, state: &State, contacts: &ContactSet) -> Result<
     let (nc, nf) = (asm.nc(), asm.nf);
     let (_, _, sigma0, _) = asm.offsets();
     for pl in 0..asm.np() {
-        let Some(k) = asm.slip_index[pl] else { continue };
+        let Some(k) = asm.slip_index[pl] else {
+            continue;
+        };
         let row = 2 * nv + k;
         let j = asm.g.column(nc * nf + nc + pl).clone_owned();
         let jt_a = j.transpose() * &vel_a;
@@ -224,5 +232,14 @@ pub fn linearize(world: &World, state: &State, contacts: &ContactSet) -> Result<
         let joint = &world.network.joints[asm.plastic[pl]];
         c[gamma0 + pl] = dt * joint.yield_force;
     }
-    Ok(Lcs { a, b, d, d0, e, f, h, c })
+    Ok(Lcs {
+        a,
+        b,
+        d,
+        d0,
+        e,
+        f,
+        h,
+        c,
+    })
 }

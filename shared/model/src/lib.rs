@@ -20,6 +20,6 @@ pub mod world;
 
 pub use builders::{Material, cube, lattice};
 pub use network::{Element, Joint, Network};
+pub use scene::{Scene, SceneError, load_scene, parse_scene};
 pub use step::{StepError, StepReport, Stepper, step_lcp};
 pub use world::{ContactSet, State, World};
-pub use scene::{Scene, SceneError, load_scene, parse_scene};

@@ -48,7 +48,10 @@ impl Element {
     /// Has an implicit spring acting directly between the vertices (in M + h²K): the spring
     /// of `spring` and `parallel`, the k₂ of `hardening`.
     pub fn has_direct_spring(self) -> bool {
-        matches!(self, Element::Spring | Element::Parallel | Element::Hardening)
+        matches!(
+            self,
+            Element::Spring | Element::Parallel | Element::Hardening
+        )
     }
 
     /// Carries a plastic slip state (series and hardening).

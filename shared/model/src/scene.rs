@@ -110,8 +110,31 @@ pub struct NetworkSpec {
     pub hardening_ratio: f64,
     /// Explicit: vertex positions (m).
     pub vertices: Option<Vec<[f64; 3]>>,
-    /// Explicit: tetrahedra as vertex indices.
+    /// Explicit: tetrahedra as vertex indices (joints and constants from E by the fit).
     pub tetrahedra: Option<Vec<[usize; 4]>>,
+    /// Explicit, instead of tetrahedra: the joints with their own constants.
+    pub joints: Option<Vec<JointSpec>>,
+    /// Explicit joints: vertex masses (kg).
+    pub masses: Option<Vec<f64>>,
+}
+
+/// One explicit joint.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JointSpec {
+    /// First vertex.
+    pub a: usize,
+    /// Second vertex.
+    pub b: usize,
+    /// Element type (default: the network's).
+    pub element: Option<String>,
+    /// Main spring (N/m).
+    pub k: f64,
+    /// Hardening spring (N/m).
+    #[serde(default)]
+    pub k2: f64,
+    /// Yield force (N); default eq. (8) from k, the rest length and the material.
+    pub yield_force: Option<f64>,
 }
 
 /// `[end_effector]`.
@@ -239,7 +262,10 @@ pub fn parse_scene(text: &str, path: &Path) -> Result<Scene, SceneError> {
         if v.iter().all(|x| x.is_finite()) {
             Ok(())
         } else {
-            Err(field(name, format!("expected three finite numbers, got {v:?}")))
+            Err(field(
+                name,
+                format!("expected three finite numbers, got {v:?}"),
+            ))
         }
     };
     let m = &spec.material;
@@ -273,13 +299,18 @@ pub fn parse_scene(text: &str, path: &Path) -> Result<Scene, SceneError> {
     let build_err = |e: BuildError| field("network.tetrahedra", e.to_string());
     let network = match net.shape.as_str() {
         "lattice" => {
-            let per_axis = net
-                .vertices_per_axis
-                .ok_or_else(|| field("network.vertices_per_axis", "required for shape = \"lattice\"".into()))?;
+            let per_axis = net.vertices_per_axis.ok_or_else(|| {
+                field(
+                    "network.vertices_per_axis",
+                    "required for shape = \"lattice\"".into(),
+                )
+            })?;
             if !(2..=4).contains(&per_axis) {
                 return Err(field(
                     "network.vertices_per_axis",
-                    format!("expected 2, 3 or 4 (at most {MAX_SCENE_VERTICES} vertices), got {per_axis}"),
+                    format!(
+                        "expected 2, 3 or 4 (at most {MAX_SCENE_VERTICES} vertices), got {per_axis}"
+                    ),
                 ));
             }
             let size = net
@@ -293,23 +324,40 @@ pub fn parse_scene(text: &str, path: &Path) -> Result<Scene, SceneError> {
             lattice(per_axis, size, corner, element, &material).map_err(build_err)?
         }
         "explicit" => {
-            let vertices = net
-                .vertices
-                .clone()
-                .ok_or_else(|| field("network.vertices", "required for shape = \"explicit\"".into()))?;
+            let vertices = net.vertices.clone().ok_or_else(|| {
+                field(
+                    "network.vertices",
+                    "required for shape = \"explicit\"".into(),
+                )
+            })?;
             if vertices.is_empty() || vertices.len() > MAX_SCENE_VERTICES {
                 return Err(field(
                     "network.vertices",
-                    format!("expected 1..={MAX_SCENE_VERTICES} vertices, got {}", vertices.len()),
+                    format!(
+                        "expected 1..={MAX_SCENE_VERTICES} vertices, got {}",
+                        vertices.len()
+                    ),
                 ));
             }
             for (i, v) in vertices.iter().enumerate() {
                 finite3(&format!("network.vertices[{i}]"), *v)?;
             }
-            let tets = net
-                .tetrahedra
-                .clone()
-                .ok_or_else(|| field("network.tetrahedra", "required for shape = \"explicit\"".into()))?;
+            if let Some(joints) = &net.joints {
+                if net.tetrahedra.is_some() {
+                    return Err(field(
+                        "network.joints",
+                        "give either joints or tetrahedra, not both".into(),
+                    ));
+                }
+                let network = explicit_joints(&vertices, joints, net, element, &material, &field)?;
+                return finish_scene(spec.clone(), network, path);
+            }
+            let tets = net.tetrahedra.clone().ok_or_else(|| {
+                field(
+                    "network.tetrahedra",
+                    "required for shape = \"explicit\" (or give network.joints)".into(),
+                )
+            })?;
             for (i, t) in tets.iter().enumerate() {
                 let mut s = *t;
                 s.sort();
@@ -329,6 +377,44 @@ pub fn parse_scene(text: &str, path: &Path) -> Result<Scene, SceneError> {
             ));
         }
     };
+    finish_scene(spec, network, path)
+}
+
+/// Validates the sections after `[network]` and builds the scene.
+fn finish_scene(
+    spec: SceneSpec,
+    network: crate::network::Network,
+    path: &Path,
+) -> Result<Scene, SceneError> {
+    let field = |field: &str, message: String| SceneError::Field {
+        path: path.to_path_buf(),
+        field: field.to_string(),
+        message,
+    };
+    let positive = |name: &str, v: f64| {
+        if v.is_finite() && v > 0.0 {
+            Ok(())
+        } else {
+            Err(field(name, format!("expected a positive number, got {v}")))
+        }
+    };
+    let non_negative = |name: &str, v: f64| {
+        if v.is_finite() && v >= 0.0 {
+            Ok(())
+        } else {
+            Err(field(name, format!("expected a number ≥ 0, got {v}")))
+        }
+    };
+    let finite3 = |name: &str, v: [f64; 3]| {
+        if v.iter().all(|x| x.is_finite()) {
+            Ok(())
+        } else {
+            Err(field(
+                name,
+                format!("expected three finite numbers, got {v:?}"),
+            ))
+        }
+    };
     let ee = &spec.end_effector;
     positive("end_effector.radius", ee.radius)?;
     positive("end_effector.mass", ee.mass)?;
@@ -337,9 +423,12 @@ pub fn parse_scene(text: &str, path: &Path) -> Result<Scene, SceneError> {
         return Err(field("table.height", "expected a finite number".into()));
     }
     non_negative("table.friction", spec.table.friction)?;
-    non_negative("contact.end_effector_friction", spec.contact.end_effector_friction)?;
+    non_negative(
+        "contact.end_effector_friction",
+        spec.contact.end_effector_friction,
+    )?;
     let nf = spec.contact.friction_directions;
-    if nf < 2 || nf % 2 != 0 || nf > 16 {
+    if nf < 2 || !nf.is_multiple_of(2) || nf > 16 {
         return Err(field(
             "contact.friction_directions",
             format!("expected an even number in 2..=16, got {nf}"),
@@ -347,7 +436,10 @@ pub fn parse_scene(text: &str, path: &Path) -> Result<Scene, SceneError> {
     }
     positive("dynamics.dt", spec.dynamics.dt)?;
     if spec.dynamics.dt > 1.0 {
-        return Err(field("dynamics.dt", format!("expected at most 1 s, got {}", spec.dynamics.dt)));
+        return Err(field(
+            "dynamics.dt",
+            format!("expected at most 1 s, got {}", spec.dynamics.dt),
+        ));
     }
     finite3("dynamics.gravity", spec.dynamics.gravity)?;
     let world = World {
@@ -377,12 +469,115 @@ fn key_at(text: &str, line: usize) -> Option<String> {
     if key.is_empty() || key.starts_with('#') {
         return None;
     }
-    let section = lines[..line - 1]
-        .iter()
-        .rev()
-        .find_map(|l| l.trim().strip_prefix('[').and_then(|r| r.split_once(']')).map(|(s, _)| s.trim()));
+    let section = lines[..line - 1].iter().rev().find_map(|l| {
+        l.trim()
+            .strip_prefix('[')
+            .and_then(|r| r.split_once(']'))
+            .map(|(s, _)| s.trim())
+    });
     Some(match section {
         Some(s) => format!("{s}.{key}"),
         None => key.to_string(),
+    })
+}
+
+/// A network from explicit joints: checks indices, duplicates, masses and constants.
+fn explicit_joints(
+    vertices: &[[f64; 3]],
+    joints: &[JointSpec],
+    net: &NetworkSpec,
+    default_element: Element,
+    material: &Material,
+    field: &dyn Fn(&str, String) -> SceneError,
+) -> Result<crate::network::Network, SceneError> {
+    let n = vertices.len();
+    let masses = net
+        .masses
+        .clone()
+        .ok_or_else(|| field("network.masses", "required with network.joints".into()))?;
+    if masses.len() != n {
+        return Err(field(
+            "network.masses",
+            format!("expected {n} masses (one per vertex), got {}", masses.len()),
+        ));
+    }
+    for (i, m) in masses.iter().enumerate() {
+        if !(m.is_finite() && *m > 0.0) {
+            return Err(field(
+                &format!("network.masses[{i}]"),
+                format!("expected a positive mass, got {m}"),
+            ));
+        }
+    }
+    let mut seen = std::collections::BTreeSet::new();
+    let mut out = Vec::with_capacity(joints.len());
+    for (i, j) in joints.iter().enumerate() {
+        let name = format!("network.joints[{i}]");
+        if j.a >= n || j.b >= n || j.a == j.b {
+            return Err(field(
+                &name,
+                format!(
+                    "expected two different vertices below {n}, got {}–{}",
+                    j.a, j.b
+                ),
+            ));
+        }
+        if !seen.insert((j.a.min(j.b), j.a.max(j.b))) {
+            return Err(field(
+                &name,
+                format!("duplicates the joint {}–{}", j.a, j.b),
+            ));
+        }
+        let element = match &j.element {
+            Some(e) => Element::from_name(e).ok_or_else(|| {
+                field(
+                    &format!("{name}.element"),
+                    format!("expected spring, slider, parallel, series or hardening, got `{e}`"),
+                )
+            })?,
+            None => default_element,
+        };
+        if !(j.k.is_finite() && j.k >= 0.0) || (element.has_slip() && j.k <= 0.0) {
+            return Err(field(
+                &format!("{name}.k"),
+                format!("expected a positive stiffness, got {}", j.k),
+            ));
+        }
+        if !(j.k2.is_finite() && j.k2 >= 0.0) {
+            return Err(field(
+                &format!("{name}.k2"),
+                format!("expected a stiffness ≥ 0, got {}", j.k2),
+            ));
+        }
+        let rest = crate::builders::distance(vertices[j.a], vertices[j.b]);
+        if rest <= 0.0 {
+            return Err(field(
+                &name,
+                "its vertices coincide (zero rest length)".into(),
+            ));
+        }
+        let yield_force = j.yield_force.unwrap_or_else(|| {
+            crate::stiffness::yield_force(j.k, rest, material.yield_stress, material.youngs_modulus)
+        });
+        if !(yield_force.is_finite() && yield_force >= 0.0) {
+            return Err(field(
+                &format!("{name}.yield_force"),
+                format!("expected a force ≥ 0, got {yield_force}"),
+            ));
+        }
+        out.push(crate::network::Joint {
+            a: j.a,
+            b: j.b,
+            element,
+            k: j.k,
+            k2: j.k2,
+            yield_force,
+            rest_length: rest,
+        });
+    }
+    Ok(crate::network::Network {
+        vertices: vertices.to_vec(),
+        masses,
+        joints: out,
     })
 }

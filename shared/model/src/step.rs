@@ -127,14 +127,19 @@ impl Stepper {
             // Lemke cannot process every Stewart–Trinkle LCP (copositive, not copositive-plus).
             // Then the step is solved with slightly compliant constraints, M + αI — a contact
             // and joint compliance of α per unit impulse — and says so in its report.
-            let scale = (0..n).map(|i| self.m[i * n + i].abs()).fold(1e-12f64, f64::max);
+            let scale = (0..n)
+                .map(|i| self.m[i * n + i].abs())
+                .fold(1e-12f64, f64::max);
             for rel in [1e-10, 1e-8, 1e-6, 1e-4] {
                 let alpha = rel * scale;
                 let mut reg = self.m.clone();
                 for i in 0..n {
                     reg[i * n + i] += alpha;
                 }
-                let attempt = self.solver.solve_raw(n, &reg, &self.q, None).expect("capacity checked");
+                let attempt = self
+                    .solver
+                    .solve_raw(n, &reg, &self.q, None)
+                    .expect("capacity checked");
                 if attempt.status == LcpStatus::Solved {
                     lcp = LcpReport {
                         pivots: lcp.pivots + attempt.pivots,
@@ -148,8 +153,10 @@ impl Stepper {
         if lcp.status != LcpStatus::Solved {
             // For diagnosis: KNEAD_DUMP_FAILED_LCP=DIR writes the problem as a .dat file.
             if let Some(dir) = std::env::var_os("KNEAD_DUMP_FAILED_LCP") {
-                let path = std::path::Path::new(&dir).join(format!("step-lcp-{n}-{}.dat", lcp.pivots));
-                let _ = knead_lcp::write_dat(&path, n, &self.m, &self.q, &format!("{}", lcp.status));
+                let path =
+                    std::path::Path::new(&dir).join(format!("step-lcp-{n}-{}.dat", lcp.pivots));
+                let _ =
+                    knead_lcp::write_dat(&path, n, &self.m, &self.q, &format!("{}", lcp.status));
             }
             return Err(StepError::Lcp {
                 n,

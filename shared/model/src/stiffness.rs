@@ -31,7 +31,7 @@ pub fn tet_spring_constants(x: &[[f64; 3]; 4], youngs: f64, poisson: f64) -> Opt
             (Vector3::from(x[b]) - Vector3::from(x[a])).norm()
         })
         .fold(0.0f64, f64::max);
-    if !(volume > 1e-12 * scale.powi(3)) {
+    if volume.is_nan() || volume <= 1e-12 * scale.powi(3) {
         return None;
     }
     let dinv = d.try_inverse()?;
@@ -109,13 +109,21 @@ mod tests {
         let k = tet_spring_constants(&x, e, 0.25).unwrap();
         let expected = 2.0 * 2f64.sqrt() / 25.0 * e * l;
         for ke in k {
-            assert!((ke - expected).abs() <= 1e-9 * expected, "{ke} vs {expected}");
+            assert!(
+                (ke - expected).abs() <= 1e-9 * expected,
+                "{ke} vs {expected}"
+            );
         }
     }
 
     #[test]
     fn degenerate_tetrahedra_are_rejected() {
-        let flat = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 1.0, 0.0]];
+        let flat = [
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [1.0, 1.0, 0.0],
+        ];
         assert!(tet_spring_constants(&flat, 1.0, 0.25).is_none());
     }
 

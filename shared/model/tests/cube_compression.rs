@@ -16,7 +16,13 @@ fn world() -> World {
         hardening_ratio: 0.0,
     };
     World {
-        network: cube([0.06, 0.06, L], [-0.03, -0.03, 0.0], Element::Series, &material).unwrap(),
+        network: cube(
+            [0.06, 0.06, L],
+            [-0.03, -0.03, 0.0],
+            Element::Series,
+            &material,
+        )
+        .unwrap(),
         ee_radius: 0.02,
         ee_mass: 1.0,
         table_height: 0.0,
@@ -91,7 +97,10 @@ fn elastic_slope_first_yield_limit_load_and_permanent_set() {
     eprintln!(
         "cube: elastic slope {slope:.1} N/m (E·A/L = {expected:.1}); first yield {first_yield:?} N, limit load {limit:?} N (σ_y·A = {yield_load:.3} N)"
     );
-    assert!((slope - expected).abs() <= 0.25 * expected, "slope {slope} vs {expected}");
+    assert!(
+        (slope - expected).abs() <= 0.25 * expected,
+        "slope {slope} vs {expected}"
+    );
     let first_yield = first_yield.expect("a slider yields before the collapse");
     assert!(
         (first_yield - yield_load).abs() <= 0.25 * yield_load,
@@ -132,5 +141,8 @@ fn elastic_slope_first_yield_limit_load_and_permanent_set() {
     eprintln!(
         "cube: elastic compression {elastic:.5} m below the limit; {loaded:.5} m after flow; permanent set {set:.5} m after unloading"
     );
-    assert!(set > 1e-3 && set < loaded, "permanent set {set} (loaded {loaded})");
+    assert!(
+        set > 1e-3 && set < loaded,
+        "permanent set {set} (loaded {loaded})"
+    );
 }

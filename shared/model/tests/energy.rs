@@ -1,6 +1,6 @@
-//! No step of random scenes creates energy (10⁴ steps): the change in kinetic + gravitational
-//! + elastic energy never exceeds the work of the EE input plus the work of the penetration
-//! correction φ/Δt (normal impulses pushing penetrating vertices out).
+//! No step of random scenes creates energy (10⁴ steps): the change in kinetic, gravitational
+//! and elastic energy never exceeds the work of the EE input plus the work of the
+//! penetration correction φ/Δt (normal impulses pushing penetrating vertices out).
 
 use knead_lcp::generate::Rng;
 use knead_model::{ContactSet, Element, Material, State, Stepper, World, cube};
@@ -18,7 +18,10 @@ fn energy(world: &World, s: &State) -> f64 {
     }
     let mut slip = 0;
     for j in &net.joints {
-        let d: f64 = (0..3).map(|k| (s.q[3 * j.b + k] - s.q[3 * j.a + k]).powi(2)).sum::<f64>().sqrt();
+        let d: f64 = (0..3)
+            .map(|k| (s.q[3 * j.b + k] - s.q[3 * j.a + k]).powi(2))
+            .sum::<f64>()
+            .sqrt();
         let stretch = d - j.rest_length;
         e += 0.5 * j.direct_stiffness() * stretch * stretch;
         if j.element.has_slip() {
@@ -32,7 +35,13 @@ fn energy(world: &World, s: &State) -> f64 {
 #[test]
 fn no_step_creates_energy() {
     let mut rng = Rng::new(11);
-    let elements = [Element::Spring, Element::Slider, Element::Parallel, Element::Series, Element::Hardening];
+    let elements = [
+        Element::Spring,
+        Element::Slider,
+        Element::Parallel,
+        Element::Series,
+        Element::Hardening,
+    ];
     let mut worst: f64 = f64::NEG_INFINITY;
     let mut steps = 0;
     let mut regularised = 0;
@@ -60,13 +69,20 @@ fn no_step_creates_energy() {
         let mut state = world.rest_state([rng.range(-0.02, 0.02), rng.range(-0.02, 0.02), 0.065]);
         let mut stepper = Stepper::new();
         for _ in 0..1000 {
-            let u = [rng.range(-2.0, 2.0), rng.range(-2.0, 2.0), rng.range(-6.0, 1.0)];
+            let u = [
+                rng.range(-2.0, 2.0),
+                rng.range(-2.0, 2.0),
+                rng.range(-6.0, 1.0),
+            ];
             let (next, report) = stepper.step(&world, &state, &contacts, u).unwrap();
             regularised += usize::from(report.regularisation.is_some());
             let n = world.vertices();
-            let work_u: f64 = (0..3).map(|k| u[k] * (next.q[3 * n + k] - state.q[3 * n + k])).sum();
+            let work_u: f64 = (0..3)
+                .map(|k| u[k] * (next.q[3 * n + k] - state.q[3 * n + k]))
+                .sum();
             let nc = report.gaps.len();
-            let normals = &report.impulses[nc * world.friction_directions..nc * world.friction_directions + nc];
+            let normals = &report.impulses
+                [nc * world.friction_directions..nc * world.friction_directions + nc];
             let work_c: f64 = normals
                 .iter()
                 .zip(&report.gaps)

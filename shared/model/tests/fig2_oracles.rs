@@ -11,7 +11,12 @@ fn rel(a: f64, b: f64) -> f64 {
 }
 
 fn law(element: Element, k: f64, k2: f64, fy: f64) -> JointLaw {
-    JointLaw { element, k, k2, yield_force: fy }
+    JointLaw {
+        element,
+        k,
+        k2,
+        yield_force: fy,
+    }
 }
 
 /// Work done on the joint over the samples (trapezoid: exact for continuous piecewise-linear
@@ -44,14 +49,23 @@ fn series_oracle() {
     let first_peak = s.iter().position(|(u, _)| *u == a).unwrap();
     for (u, f) in &s[..=first_peak] {
         let expected = if *u <= uy { k * u } else { fy };
-        assert!((f - expected).abs() <= TOL * fy, "loading u={u}: {f} vs {expected}");
+        assert!(
+            (f - expected).abs() <= TOL * fy,
+            "loading u={u}: {f} vs {expected}"
+        );
     }
-    assert!(s.iter().any(|(u, f)| *u == uy && rel(*f, fy) <= TOL), "a sample on the yield point");
+    assert!(
+        s.iter().any(|(u, f)| *u == uy && rel(*f, fy) <= TOL),
+        "a sample on the yield point"
+    );
     // Unloading from +A: slope k until −F_y, residual displacement A − u_y at F = 0.
     let trough = first_peak + s[first_peak..].iter().position(|(u, _)| *u == -a).unwrap();
     for (u, f) in &s[first_peak..=trough] {
         let expected = (fy - k * (a - u)).max(-fy);
-        assert!((f - expected).abs() <= TOL * fy, "unloading u={u}: {f} vs {expected}");
+        assert!(
+            (f - expected).abs() <= TOL * fy,
+            "unloading u={u}: {f} vs {expected}"
+        );
     }
     let residual = a - uy;
     let zero = s[first_peak..trough]
@@ -59,7 +73,10 @@ fn series_oracle() {
         .find(|w| w[0].1 >= 0.0 && w[1].1 <= 0.0)
         .map(|w| w[0].0 + (w[1].0 - w[0].0) * w[0].1 / (w[0].1 - w[1].1))
         .unwrap();
-    assert!(rel(zero, residual) <= TOL, "residual displacement {zero} vs {residual}");
+    assert!(
+        rel(zero, residual) <= TOL,
+        "residual displacement {zero} vs {residual}"
+    );
     // Work over one full cycle +A → −A → +A: 4 F_y (A − u_y).
     let back = trough + s[trough..].iter().position(|(u, _)| *u == a).unwrap();
     let w = work(&s[first_peak..=back]);
@@ -75,7 +92,10 @@ fn hardening_oracle() {
     let peak = s.iter().position(|(u, _)| *u == um).unwrap();
     for (u, f) in &s[..=peak] {
         let expected = if *u <= uy { (k + k2) * u } else { fy + k2 * u };
-        assert!((f - expected).abs() <= TOL * 9.0, "u={u}: {f} vs {expected}");
+        assert!(
+            (f - expected).abs() <= TOL * 9.0,
+            "u={u}: {f} vs {expected}"
+        );
     }
     assert!(rel(s[peak].1, 9.0) <= TOL, "F(u_m) = 9: {}", s[peak].1);
     // Unloading slope k + k₂; residual displacement 0.125.
@@ -104,7 +124,10 @@ fn slider_and_parallel_resist_with_the_yield_force() {
             let (u1, f1) = w[1];
             let dir = (u1 - u0).signum();
             let expected = spring * u1 + dir * fy;
-            assert!((f1 - expected).abs() <= TOL * (fy + spring * a), "{element:?} u={u1}: {f1} vs {expected}");
+            assert!(
+                (f1 - expected).abs() <= TOL * (fy + spring * a),
+                "{element:?} u={u1}: {f1} vs {expected}"
+            );
         }
     }
 }

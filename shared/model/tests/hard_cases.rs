@@ -17,8 +17,13 @@ fn material(e: f64, yield_stress: f64) -> Material {
 
 fn world(e: f64, yield_stress: f64, element: Element, dt: f64, ee_mass: f64) -> World {
     World {
-        network: cube([0.06, 0.06, 0.04], [-0.03, -0.03, 0.0], element, &material(e, yield_stress))
-            .unwrap(),
+        network: cube(
+            [0.06, 0.06, 0.04],
+            [-0.03, -0.03, 0.0],
+            element,
+            &material(e, yield_stress),
+        )
+        .unwrap(),
         ee_radius: 0.02,
         ee_mass,
         table_height: 0.0,
@@ -38,9 +43,17 @@ fn run(name: &str, world: &World, mut state: State, push: f64, steps: usize) -> 
         let (next, report) = stepper
             .step(world, &state, &contacts, [0.0, 0.0, -push])
             .unwrap_or_else(|e| panic!("{name}: step {k}: {e}"));
-        assert!(report.lcp.residual <= 1e-9, "{name}: step {k}: residual {}", report.lcp.residual);
         assert!(
-            next.q.iter().chain(&next.v).chain(&next.slip).all(|x| x.is_finite()),
+            report.lcp.residual <= 1e-9,
+            "{name}: step {k}: residual {}",
+            report.lcp.residual
+        );
+        assert!(
+            next.q
+                .iter()
+                .chain(&next.v)
+                .chain(&next.slip)
+                .all(|x| x.is_finite()),
             "{name}: step {k}: non-finite state"
         );
         state = next;
@@ -80,7 +93,12 @@ fn time_steps_from_1e_4_to_1e_1() {
 
 #[test]
 fn zero_yield_force_flows_without_nan() {
-    for element in [Element::Slider, Element::Parallel, Element::Series, Element::Hardening] {
+    for element in [
+        Element::Slider,
+        Element::Parallel,
+        Element::Series,
+        Element::Hardening,
+    ] {
         let w = world(8000.0, 0.0, element, 0.01, 1.0);
         run(&format!("{element:?} fy 0"), &w, on_top(&w), 2.0, 100);
     }
@@ -95,5 +113,8 @@ fn sphere_on_four_coplanar_vertices() {
     let state = w.rest_state([0.0, 0.0, 0.04 + lift]);
     let end = run("four contacts", &w, state, 3.0, 200);
     let ee_z = end.q[3 * 8 + 2];
-    assert!(ee_z < 0.04 + lift + 1e-3, "the sphere stays on the face: {ee_z}");
+    assert!(
+        ee_z < 0.04 + lift + 1e-3,
+        "the sphere stays on the face: {ee_z}"
+    );
 }

@@ -37,7 +37,13 @@ fn dough_world() -> World {
         hardening_ratio: 0.2,
     };
     World {
-        network: cube([0.06, 0.06, 0.04], [-0.03, -0.03, 0.0], Element::Hardening, &material).unwrap(),
+        network: cube(
+            [0.06, 0.06, 0.04],
+            [-0.03, -0.03, 0.0],
+            Element::Hardening,
+            &material,
+        )
+        .unwrap(),
         ee_radius: 0.02,
         ee_mass: 1.0,
         table_height: 0.0,
@@ -55,7 +61,10 @@ fn pressed_state(world: &World) -> State {
     let mut state = world.rest_state([0.005, -0.004, 0.0605]);
     let mut stepper = Stepper::new();
     for _ in 0..30 {
-        state = stepper.step(world, &state, &contacts, [0.3, 0.0, -2.0]).unwrap().0;
+        state = stepper
+            .step(world, &state, &contacts, [0.3, 0.0, -2.0])
+            .unwrap()
+            .0;
     }
     state
 }
@@ -106,7 +115,12 @@ fn the_lcs_predicts_nearby_steps_to_first_order() {
 fn exact_for_a_one_dimensional_chain_of_linear_springs() {
     // Four masses on the x axis joined by springs, some stretched and some compressed,
     // moving along x: the step is linear and the LCS reproduces it for any perturbation.
-    let vertices = vec![[0.0, 0.0, 1.0], [0.1, 0.0, 1.0], [0.2, 0.0, 1.0], [0.3, 0.0, 1.0]];
+    let vertices = vec![
+        [0.0, 0.0, 1.0],
+        [0.1, 0.0, 1.0],
+        [0.2, 0.0, 1.0],
+        [0.3, 0.0, 1.0],
+    ];
     let joints = (0..3)
         .map(|i| Joint {
             a: i,

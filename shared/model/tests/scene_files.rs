@@ -29,15 +29,30 @@ fn bad_scene_files_name_file_and_field() {
         ("scene_absurd_size.toml", "network.vertices_per_axis"),
         ("scene_truncated.toml", "scene_truncated.toml"),
         ("scene_zero_volume_tet.toml", "zero volume"),
-        ("scene_duplicate_vertex_in_tet.toml", "network.tetrahedra[0]"),
+        (
+            "scene_duplicate_vertex_in_tet.toml",
+            "network.tetrahedra[0]",
+        ),
         ("scene_unknown_element.toml", "network.element"),
-        ("scene_odd_friction_directions.toml", "contact.friction_directions"),
+        (
+            "scene_odd_friction_directions.toml",
+            "contact.friction_directions",
+        ),
         ("scene_missing_section.toml", "table"),
+        ("scene_duplicate_joints.toml", "network.joints[1]"),
+        ("scene_negative_joint_stiffness.toml", "network.joints[0].k"),
+        ("scene_joint_vertex_out_of_range.toml", "network.joints[0]"),
     ];
     for (file, needle) in expect {
         let path = root().join("tests/data/bad").join(file);
         let err = load_scene(&path).expect_err(file).to_string();
-        assert!(err.contains(file), "{file}: error does not name the file: {err}");
-        assert!(err.contains(needle), "{file}: error does not name `{needle}`: {err}");
+        assert!(
+            err.contains(file),
+            "{file}: error does not name the file: {err}"
+        );
+        assert!(
+            err.contains(needle),
+            "{file}: error does not name `{needle}`: {err}"
+        );
     }
 }

@@ -55,7 +55,11 @@ fn check(name: &str, v: f64, allow_zero: bool) -> Result<(), CliError> {
     } else {
         Err(CliError::input(format!(
             "--{name} must be a {} number, got {v}",
-            if allow_zero { "non-negative" } else { "positive" }
+            if allow_zero {
+                "non-negative"
+            } else {
+                "positive"
+            }
         )))
     }
 }
@@ -67,7 +71,9 @@ pub fn run(args: Fig2Args) -> Result<(), CliError> {
     check("fy", args.fy, true)?;
     check("amplitude", args.amplitude, false)?;
     if args.steps == 0 || args.steps > 100_000 || args.cycles > 1000 {
-        return Err(CliError::input("--steps must be in 1..=100000 and --cycles at most 1000"));
+        return Err(CliError::input(
+            "--steps must be in 1..=100000 and --cycles at most 1000",
+        ));
     }
     let chosen: Vec<(&str, Element)> = match &args.topology {
         None => TOPOLOGIES.to_vec(),
@@ -82,7 +88,11 @@ pub fn run(args: Fig2Args) -> Result<(), CliError> {
         let law = JointLaw {
             element: *element,
             k: args.k,
-            k2: if *element == Element::Hardening { args.k2 } else { 0.0 },
+            k2: if *element == Element::Hardening {
+                args.k2
+            } else {
+                0.0
+            },
             yield_force: args.fy,
         };
         let path = cycle_path(&law, args.amplitude, args.cycles, args.steps);
@@ -109,11 +119,17 @@ pub fn run(args: Fig2Args) -> Result<(), CliError> {
     if let Some(png) = &args.png {
         let series: Vec<Series<'_>> = curves
             .iter()
-            .map(|(name, s)| Series { label: name, points: s })
+            .map(|(name, s)| Series {
+                label: name,
+                points: s,
+            })
             .collect();
         panels(
             png,
-            &format!("joint force vs displacement (k = {}, F_y = {})", args.k, args.fy),
+            &format!(
+                "joint force vs displacement (k = {}, F_y = {})",
+                args.k, args.fy
+            ),
             "u (m)",
             "force (N)",
             &series,

@@ -15,8 +15,8 @@ pub fn solve(file: &Path, max_pivots: Option<usize>, as_json: bool) -> Result<Ex
         max_pivots,
         ..LcpSettings::default()
     };
-    let mut solver =
-        LcpSolver::new(lcp.n, settings).map_err(|e| CliError::input(format!("--max-pivots: {e}")))?;
+    let mut solver = LcpSolver::new(lcp.n, settings)
+        .map_err(|e| CliError::input(format!("--max-pivots: {e}")))?;
     let report = solver
         .solve(&lcp)
         .map_err(|e| CliError::input(format!("{}: {e}", file.display())))?;
@@ -40,7 +40,10 @@ pub fn solve(file: &Path, max_pivots: Option<usize>, as_json: bool) -> Result<Ex
         println!(
             "status {} ({}), residual {:.3e}, {} pivots, {:.1} µs",
             report.status,
-            report.method.map(|m| m.to_string()).unwrap_or_else(|| "no verified solution".into()),
+            report
+                .method
+                .map(|m| m.to_string())
+                .unwrap_or_else(|| "no verified solution".into()),
             report.residual,
             report.pivots,
             time_us

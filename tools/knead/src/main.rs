@@ -119,6 +119,9 @@ enum BlocksCommand {
 }
 
 fn main() -> ExitCode {
+    // Output piped into `head` ends with SIGPIPE like any Unix tool, not a panic.
+    // SAFETY: restoring the default disposition of a signal before any thread exists.
+    unsafe { libc::signal(libc::SIGPIPE, libc::SIG_DFL) };
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Log { command } => match command {

@@ -84,7 +84,10 @@ pub fn panels(
             .draw()
             .map_err(|e| e.to_string())?;
         chart
-            .draw_series(LineSeries::new(series.points.iter().copied(), BLUE.stroke_width(2)))
+            .draw_series(LineSeries::new(
+                series.points.iter().copied(),
+                BLUE.stroke_width(2),
+            ))
             .map_err(|e| e.to_string())?;
     }
     root.present().map_err(|e| e.to_string())

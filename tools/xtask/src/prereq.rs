@@ -138,7 +138,10 @@ pub fn ensure_drake_venv() -> Result<PathBuf, Fail> {
     if python.exists() && stamp.exists() {
         return Ok(python);
     }
-    eprintln!("xtask: creating {} with drake 1.51.1 (about 300 MB)", venv.display());
+    eprintln!(
+        "xtask: creating {} with drake 1.51.1 (about 300 MB)",
+        venv.display()
+    );
     run(Command::new(find_python()?).args(["-m", "venv"]).arg(&venv))?;
     run(Command::new(&python).args([
         "-m",
@@ -149,6 +152,7 @@ pub fn ensure_drake_venv() -> Result<PathBuf, Fail> {
         "drake==1.51.1",
         "numpy",
     ]))?;
-    std::fs::write(&stamp, "drake==1.51.1\n").map_err(|e| Fail(format!("cannot write {}: {e}", stamp.display())))?;
+    std::fs::write(&stamp, "drake==1.51.1\n")
+        .map_err(|e| Fail(format!("cannot write {}: {e}", stamp.display())))?;
     Ok(python)
 }

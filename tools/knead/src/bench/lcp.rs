@@ -29,8 +29,14 @@ fn dough_world(per_axis: usize) -> World {
         hardening_ratio: 0.0,
     };
     World {
-        network: lattice(per_axis, [0.06, 0.06, 0.04], [-0.03, -0.03, 0.0], Element::Series, &material)
-            .expect("valid lattice"),
+        network: lattice(
+            per_axis,
+            [0.06, 0.06, 0.04],
+            [-0.03, -0.03, 0.0],
+            Element::Series,
+            &material,
+        )
+        .expect("valid lattice"),
         ee_radius: 0.02,
         ee_mass: 1.0,
         table_height: 0.0,
@@ -50,13 +56,83 @@ fn dough_case(name: &str, per_axis: usize) -> Result<Case, String> {
     let mut stepper = Stepper::new();
     let u = [0.2, 0.0, -3.0];
     for _ in 0..20 {
-        state = stepper.step(&world, &state, &contacts, u).map_err(|e| e.to_string())?.0;
+        state = stepper
+            .step(&world, &state, &contacts, u)
+            .map_err(|e| e.to_string())?
+            .0;
     }
     let (n, m, q) = step_lcp(&world, &state, &contacts, u).map_err(|e| e.to_string())?;
     Ok(Case {
         name: name.to_string(),
         lcp: Lcp { n, m, q },
     })
+}
+
+/// 200 consecutive step LCPs of the pressed dough cube (the EE pressing, then sliding).
+fn cube_sequence() -> Result<Vec<Lcp>, String> {
+    let world = dough_world(2);
+    let contacts = ContactSet::all(&world);
+    let mut state = world.rest_state([0.004, -0.003, 0.0605]);
+    let mut stepper = Stepper::new();
+    let mut out = Vec::new();
+    for k in 0..220 {
+        let u = if k < 120 {
+            [0.2, 0.0, -3.0]
+        } else {
+            [1.5, 0.5, -3.0]
+        };
+        let (n, m, q) = step_lcp(&world, &state, &contacts, u).map_err(|e| e.to_string())?;
+        if k >= 20 {
+            out.push(Lcp { n, m, q });
+        }
+        state = stepper
+            .step(&world, &state, &contacts, u)
+            .map_err(|e| e.to_string())?
+            .0;
+    }
+    Ok(out)
+}
+
+/// Solves the sequence in order, each warm-started from the previous solution's basis (as
+/// the simulation and the planner do).
+fn warm_sequence(sequence: &[Lcp]) -> Result<Value, String> {
+    let n = sequence[0].n;
+    let mut solver = LcpSolver::new(n, LcpSettings::default()).map_err(|e| e.to_string())?;
+    let mut times = Vec::new();
+    let mut pivots = Vec::new();
+    let mut worst: f64 = 0.0;
+    let mut unsolved = 0;
+    let mut basis: Option<Vec<bool>> = None;
+    for lcp in sequence {
+        let t = Instant::now();
+        let report = match &basis {
+            Some(b) => solver.solve_warm(lcp, b),
+            None => solver.solve(lcp),
+        }
+        .map_err(|e| e.to_string())?;
+        times.push(t.elapsed().as_secs_f64() * 1e6);
+        pivots.push(report.pivots as f64);
+        if report.status == knead_lcp::LcpStatus::Solved {
+            worst = worst.max(report.residual);
+            basis = Some(solver.basis().to_vec());
+        } else {
+            unsolved += 1;
+            basis = None;
+        }
+    }
+    times.sort_by(f64::total_cmp);
+    pivots.sort_by(f64::total_cmp);
+    Ok(json!({
+        "n": n,
+        "solves": times.len(),
+        "median_us": percentile(&times, 0.5),
+        "p99_us": percentile(&times, 0.99),
+        "pivots": percentile(&pivots, 0.5),
+        "residual": worst,
+        "unsolved": unsolved,
+        "status": if unsolved == 0 { "solved".to_string() } else { format!("{unsolved} of {} not solved", sequence.len()) },
+        "method": "warm start from the previous step's basis (pivots: median)",
+    }))
 }
 
 /// Every case, in report order.
@@ -119,6 +195,10 @@ pub fn run(repeats: usize, vs_drake: Option<&Path>) -> Result<Value, String> {
             }),
         );
     }
+    out.insert(
+        "dough_cube_step_sequence_warm".to_string(),
+        warm_sequence(&cube_sequence()?)?,
+    );
     let mut result = json!({ "cases": out, "repeats": repeats });
     if let Some(python) = vs_drake {
         result["peer"] = drake(python, &cases, repeats)?;
@@ -141,7 +221,8 @@ fn drake(python: &Path, cases: &[Case], repeats: usize) -> Result<Value, String>
     let mut files = Vec::new();
     for case in cases {
         let path = dir.path().join(format!("{}.dat", case.name));
-        write_dat(&path, case.lcp.n, &case.lcp.m, &case.lcp.q, &case.name).map_err(|e| e.to_string())?;
+        write_dat(&path, case.lcp.n, &case.lcp.m, &case.lcp.q, &case.name)
+            .map_err(|e| e.to_string())?;
         files.push(path);
     }
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../peers/drake_lcp.py");
@@ -152,7 +233,10 @@ fn drake(python: &Path, cases: &[Case], repeats: usize) -> Result<Value, String>
         .output()
         .map_err(|e| format!("cannot run {}: {e}", python.display()))?;
     if !out.status.success() {
-        return Err(format!("drake peer failed: {}", String::from_utf8_lossy(&out.stderr)));
+        return Err(format!(
+            "drake peer failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        ));
     }
     serde_json::from_slice(&out.stdout).map_err(|e| format!("drake peer output: {e}"))
 }

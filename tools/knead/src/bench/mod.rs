@@ -86,12 +86,15 @@ pub fn run(command: BenchCommand) -> Result<ExitCode, CliError> {
         }
         BenchCommand::Lcp { repeats, vs, json } => {
             if repeats == 0 || repeats > 100_000 {
-                return Err(CliError::input(format!("--repeats must be in 1..=100000, got {repeats}")));
+                return Err(CliError::input(format!(
+                    "--repeats must be in 1..=100000, got {repeats}"
+                )));
             }
             let python = match vs.as_deref() {
                 None => None,
                 Some("drake") => Some(PathBuf::from(
-                    std::env::var("KNEAD_DRAKE_PYTHON").unwrap_or_else(|_| "target/drake-venv/bin/python".into()),
+                    std::env::var("KNEAD_DRAKE_PYTHON")
+                        .unwrap_or_else(|_| "target/drake-venv/bin/python".into()),
                 )),
                 Some(other) if other.contains('/') => Some(PathBuf::from(other)),
                 Some(other) => {
