@@ -77,6 +77,43 @@ pub enum SceneError {
     },
 }
 
+/// Errors naming the scene file and a field.
+struct Check<'a>(&'a Path);
+
+impl Check<'_> {
+    fn field(&self, field: &str, message: String) -> SceneError {
+        SceneError::Field {
+            path: self.0.to_path_buf(),
+            field: field.to_string(),
+            message,
+        }
+    }
+
+    fn positive(&self, name: &str, v: f64) -> Result<(), SceneError> {
+        if v.is_finite() && v > 0.0 {
+            Ok(())
+        } else {
+            Err(self.field(name, format!("expected a positive number, got {v}")))
+        }
+    }
+
+    fn non_negative(&self, name: &str, v: f64) -> Result<(), SceneError> {
+        if v.is_finite() && v >= 0.0 {
+            Ok(())
+        } else {
+            Err(self.field(name, format!("expected a number ≥ 0, got {v}")))
+        }
+    }
+
+    fn finite3(&self, name: &str, v: [f64; 3]) -> Result<(), SceneError> {
+        if v.iter().all(|x| x.is_finite()) {
+            Ok(())
+        } else {
+            Err(self.field(name, format!("expected three finite numbers, got {v:?}")))
+        }
+    }
+}
+
 /// `[material]`.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -239,48 +276,20 @@ pub fn parse_scene(text: &str, path: &Path) -> Result<Scene, SceneError> {
             message,
         }
     })?;
-    let field = |field: &str, message: String| SceneError::Field {
-        path: path.to_path_buf(),
-        field: field.to_string(),
-        message,
-    };
-    let positive = |name: &str, v: f64| {
-        if v.is_finite() && v > 0.0 {
-            Ok(())
-        } else {
-            Err(field(name, format!("expected a positive number, got {v}")))
-        }
-    };
-    let non_negative = |name: &str, v: f64| {
-        if v.is_finite() && v >= 0.0 {
-            Ok(())
-        } else {
-            Err(field(name, format!("expected a number ≥ 0, got {v}")))
-        }
-    };
-    let finite3 = |name: &str, v: [f64; 3]| {
-        if v.iter().all(|x| x.is_finite()) {
-            Ok(())
-        } else {
-            Err(field(
-                name,
-                format!("expected three finite numbers, got {v:?}"),
-            ))
-        }
-    };
+    let check = Check(path);
     let m = &spec.material;
-    positive("material.youngs_modulus", m.youngs_modulus)?;
+    check.positive("material.youngs_modulus", m.youngs_modulus)?;
     if !(m.poisson_ratio.is_finite() && m.poisson_ratio > -1.0 && m.poisson_ratio < 0.5) {
-        return Err(field(
+        return Err(check.field(
             "material.poisson_ratio",
             format!("expected a number in (−1, 0.5), got {}", m.poisson_ratio),
         ));
     }
-    non_negative("material.yield_stress", m.yield_stress)?;
-    positive("material.density", m.density)?;
+    check.non_negative("material.yield_stress", m.yield_stress)?;
+    check.positive("material.density", m.density)?;
     let net = &spec.network;
     let element = Element::from_name(&net.element).ok_or_else(|| {
-        field(
+        check.field(
             "network.element",
             format!(
                 "expected spring, slider, parallel, series or hardening, got `{}`",
@@ -288,7 +297,7 @@ pub fn parse_scene(text: &str, path: &Path) -> Result<Scene, SceneError> {
             ),
         )
     })?;
-    non_negative("network.hardening_ratio", net.hardening_ratio)?;
+    check.non_negative("network.hardening_ratio", net.hardening_ratio)?;
     let material = Material {
         youngs_modulus: m.youngs_modulus,
         poisson_ratio: m.poisson_ratio,
@@ -296,42 +305,42 @@ pub fn parse_scene(text: &str, path: &Path) -> Result<Scene, SceneError> {
         density: m.density,
         hardening_ratio: net.hardening_ratio,
     };
-    let build_err = |e: BuildError| field("network.tetrahedra", e.to_string());
+    let build_err = |e: BuildError| check.field("network.tetrahedra", e.to_string());
     let network = match net.shape.as_str() {
         "lattice" => {
             let per_axis = net.vertices_per_axis.ok_or_else(|| {
-                field(
+                check.field(
                     "network.vertices_per_axis",
                     "required for shape = \"lattice\"".into(),
                 )
             })?;
             if !(2..=4).contains(&per_axis) {
-                return Err(field(
+                return Err(check.field(
                     "network.vertices_per_axis",
                     format!(
                         "expected 2, 3 or 4 (at most {MAX_SCENE_VERTICES} vertices), got {per_axis}"
                     ),
                 ));
             }
-            let size = net
-                .size
-                .ok_or_else(|| field("network.size", "required for shape = \"lattice\"".into()))?;
+            let size = net.size.ok_or_else(|| {
+                check.field("network.size", "required for shape = \"lattice\"".into())
+            })?;
             for (i, s) in size.iter().enumerate() {
-                positive(&format!("network.size[{i}]"), *s)?;
+                check.positive(&format!("network.size[{i}]"), *s)?;
             }
             let corner = net.min_corner.unwrap_or([0.0; 3]);
-            finite3("network.min_corner", corner)?;
+            check.finite3("network.min_corner", corner)?;
             lattice(per_axis, size, corner, element, &material).map_err(build_err)?
         }
         "explicit" => {
             let vertices = net.vertices.clone().ok_or_else(|| {
-                field(
+                check.field(
                     "network.vertices",
                     "required for shape = \"explicit\"".into(),
                 )
             })?;
             if vertices.is_empty() || vertices.len() > MAX_SCENE_VERTICES {
-                return Err(field(
+                return Err(check.field(
                     "network.vertices",
                     format!(
                         "expected 1..={MAX_SCENE_VERTICES} vertices, got {}",
@@ -340,20 +349,20 @@ pub fn parse_scene(text: &str, path: &Path) -> Result<Scene, SceneError> {
                 ));
             }
             for (i, v) in vertices.iter().enumerate() {
-                finite3(&format!("network.vertices[{i}]"), *v)?;
+                check.finite3(&format!("network.vertices[{i}]"), *v)?;
             }
             if let Some(joints) = &net.joints {
                 if net.tetrahedra.is_some() {
-                    return Err(field(
+                    return Err(check.field(
                         "network.joints",
                         "give either joints or tetrahedra, not both".into(),
                     ));
                 }
-                let network = explicit_joints(&vertices, joints, net, element, &material, &field)?;
+                let network = explicit_joints(&vertices, joints, net, element, &material, &check)?;
                 return finish_scene(spec.clone(), network, path);
             }
             let tets = net.tetrahedra.clone().ok_or_else(|| {
-                field(
+                check.field(
                     "network.tetrahedra",
                     "required for shape = \"explicit\" (or give network.joints)".into(),
                 )
@@ -362,7 +371,7 @@ pub fn parse_scene(text: &str, path: &Path) -> Result<Scene, SceneError> {
                 let mut s = *t;
                 s.sort();
                 if s.windows(2).any(|w| w[0] == w[1]) {
-                    return Err(field(
+                    return Err(check.field(
                         &format!("network.tetrahedra[{i}]"),
                         format!("repeats a vertex: {t:?}"),
                     ));
@@ -371,7 +380,7 @@ pub fn parse_scene(text: &str, path: &Path) -> Result<Scene, SceneError> {
             from_tetrahedra(vertices, &tets, element, &material).map_err(build_err)?
         }
         other => {
-            return Err(field(
+            return Err(check.field(
                 "network.shape",
                 format!("expected \"lattice\" or \"explicit\", got `{other}`"),
             ));
@@ -386,62 +395,34 @@ fn finish_scene(
     network: crate::network::Network,
     path: &Path,
 ) -> Result<Scene, SceneError> {
-    let field = |field: &str, message: String| SceneError::Field {
-        path: path.to_path_buf(),
-        field: field.to_string(),
-        message,
-    };
-    let positive = |name: &str, v: f64| {
-        if v.is_finite() && v > 0.0 {
-            Ok(())
-        } else {
-            Err(field(name, format!("expected a positive number, got {v}")))
-        }
-    };
-    let non_negative = |name: &str, v: f64| {
-        if v.is_finite() && v >= 0.0 {
-            Ok(())
-        } else {
-            Err(field(name, format!("expected a number ≥ 0, got {v}")))
-        }
-    };
-    let finite3 = |name: &str, v: [f64; 3]| {
-        if v.iter().all(|x| x.is_finite()) {
-            Ok(())
-        } else {
-            Err(field(
-                name,
-                format!("expected three finite numbers, got {v:?}"),
-            ))
-        }
-    };
+    let check = Check(path);
     let ee = &spec.end_effector;
-    positive("end_effector.radius", ee.radius)?;
-    positive("end_effector.mass", ee.mass)?;
-    finite3("end_effector.position", ee.position)?;
+    check.positive("end_effector.radius", ee.radius)?;
+    check.positive("end_effector.mass", ee.mass)?;
+    check.finite3("end_effector.position", ee.position)?;
     if !spec.table.height.is_finite() {
-        return Err(field("table.height", "expected a finite number".into()));
+        return Err(check.field("table.height", "expected a finite number".into()));
     }
-    non_negative("table.friction", spec.table.friction)?;
-    non_negative(
+    check.non_negative("table.friction", spec.table.friction)?;
+    check.non_negative(
         "contact.end_effector_friction",
         spec.contact.end_effector_friction,
     )?;
     let nf = spec.contact.friction_directions;
     if nf < 2 || !nf.is_multiple_of(2) || nf > 16 {
-        return Err(field(
+        return Err(check.field(
             "contact.friction_directions",
             format!("expected an even number in 2..=16, got {nf}"),
         ));
     }
-    positive("dynamics.dt", spec.dynamics.dt)?;
+    check.positive("dynamics.dt", spec.dynamics.dt)?;
     if spec.dynamics.dt > 1.0 {
-        return Err(field(
+        return Err(check.field(
             "dynamics.dt",
             format!("expected at most 1 s, got {}", spec.dynamics.dt),
         ));
     }
-    finite3("dynamics.gravity", spec.dynamics.gravity)?;
+    check.finite3("dynamics.gravity", spec.dynamics.gravity)?;
     let world = World {
         network,
         ee_radius: ee.radius,
@@ -488,22 +469,22 @@ fn explicit_joints(
     net: &NetworkSpec,
     default_element: Element,
     material: &Material,
-    field: &dyn Fn(&str, String) -> SceneError,
+    check: &Check<'_>,
 ) -> Result<crate::network::Network, SceneError> {
     let n = vertices.len();
     let masses = net
         .masses
         .clone()
-        .ok_or_else(|| field("network.masses", "required with network.joints".into()))?;
+        .ok_or_else(|| check.field("network.masses", "required with network.joints".into()))?;
     if masses.len() != n {
-        return Err(field(
+        return Err(check.field(
             "network.masses",
             format!("expected {n} masses (one per vertex), got {}", masses.len()),
         ));
     }
     for (i, m) in masses.iter().enumerate() {
         if !(m.is_finite() && *m > 0.0) {
-            return Err(field(
+            return Err(check.field(
                 &format!("network.masses[{i}]"),
                 format!("expected a positive mass, got {m}"),
             ));
@@ -514,7 +495,7 @@ fn explicit_joints(
     for (i, j) in joints.iter().enumerate() {
         let name = format!("network.joints[{i}]");
         if j.a >= n || j.b >= n || j.a == j.b {
-            return Err(field(
+            return Err(check.field(
                 &name,
                 format!(
                     "expected two different vertices below {n}, got {}–{}",
@@ -523,14 +504,11 @@ fn explicit_joints(
             ));
         }
         if !seen.insert((j.a.min(j.b), j.a.max(j.b))) {
-            return Err(field(
-                &name,
-                format!("duplicates the joint {}–{}", j.a, j.b),
-            ));
+            return Err(check.field(&name, format!("duplicates the joint {}–{}", j.a, j.b)));
         }
         let element = match &j.element {
             Some(e) => Element::from_name(e).ok_or_else(|| {
-                field(
+                check.field(
                     &format!("{name}.element"),
                     format!("expected spring, slider, parallel, series or hardening, got `{e}`"),
                 )
@@ -538,29 +516,26 @@ fn explicit_joints(
             None => default_element,
         };
         if !(j.k.is_finite() && j.k >= 0.0) || (element.has_slip() && j.k <= 0.0) {
-            return Err(field(
+            return Err(check.field(
                 &format!("{name}.k"),
                 format!("expected a positive stiffness, got {}", j.k),
             ));
         }
         if !(j.k2.is_finite() && j.k2 >= 0.0) {
-            return Err(field(
+            return Err(check.field(
                 &format!("{name}.k2"),
                 format!("expected a stiffness ≥ 0, got {}", j.k2),
             ));
         }
         let rest = crate::builders::distance(vertices[j.a], vertices[j.b]);
         if rest <= 0.0 {
-            return Err(field(
-                &name,
-                "its vertices coincide (zero rest length)".into(),
-            ));
+            return Err(check.field(&name, "its vertices coincide (zero rest length)".into()));
         }
         let yield_force = j.yield_force.unwrap_or_else(|| {
             crate::stiffness::yield_force(j.k, rest, material.yield_stress, material.youngs_modulus)
         });
         if !(yield_force.is_finite() && yield_force >= 0.0) {
-            return Err(field(
+            return Err(check.field(
                 &format!("{name}.yield_force"),
                 format!("expected a force ≥ 0, got {yield_force}"),
             ));
