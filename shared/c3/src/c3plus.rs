@@ -1,0 +1,226 @@
+//! C3+ (consensus complementarity control): ADMM between a QP over the LCS dynamics with
+//! η = E x + F λ + H u + c as an equality, and a per-pair closed-form projection onto the
+//! complementarity set, weighted by U; the penalty G on λ and η grows by rho_scale each
+//! iteration; one final QP gives the plan.
+
+use std::time::{Duration, Instant};
+
+use nalgebra::DVector;
+
+use crate::lcs::Lcs;
+use crate::qp::{Bounds, Cost, QpError, solve_qp};
+
+/// Settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct C3Settings {
+    /// ADMM iterations before the final QP (reference default 3).
+    pub admm_iter: usize,
+    /// Growth of G per iteration (reference default 10).
+    pub rho_scale: f64,
+    /// Shift the previous solution by one stage as the next solve's start.
+    pub warm_start: bool,
+}
+
+impl Default for C3Settings {
+    fn default() -> Self {
+        C3Settings {
+            admm_iter: 3,
+            rho_scale: 10.0,
+            warm_start: true,
+        }
+    }
+}
+
+/// Statistics of one solve.
+#[derive(Debug, Clone, PartialEq)]
+pub struct C3Stats {
+    /// Per ADMM iteration: primal residual ‖z − δ‖∞.
+    pub primal: Vec<f64>,
+    /// Per ADMM iteration: dual residual ‖δ − δ_prev‖∞.
+    pub dual: Vec<f64>,
+    /// Time in QPs.
+    pub qp_time: Duration,
+    /// Time in projections.
+    pub projection_time: Duration,
+    /// Total.
+    pub total: Duration,
+    /// The returned input was clipped to its bounds.
+    pub clipped: bool,
+}
+
+/// A C3+ controller for one problem.
+pub struct C3Plus {
+    /// The system.
+    pub lcs: Lcs,
+    /// The cost.
+    pub cost: Cost,
+    /// Bounds.
+    pub bounds: Bounds,
+    /// G diagonal over one stage's z = [x; λ; u; η].
+    pub g: DVector<f64>,
+    /// U diagonal over the same.
+    pub u_weight: DVector<f64>,
+    /// Settings.
+    pub settings: C3Settings,
+    delta: Vec<DVector<f64>>,
+    w: Vec<DVector<f64>>,
+}
+
+/// The plan of one solve.
+#[derive(Debug, Clone, PartialEq)]
+pub struct C3Plan {
+    /// Stage vectors z_k = [x_k; λ_k; u_k; η_k] of the final QP.
+    pub z: Vec<DVector<f64>>,
+    /// x_N.
+    pub x_terminal: DVector<f64>,
+    /// The input to apply (within bounds).
+    pub u0: DVector<f64>,
+    /// Statistics.
+    pub stats: C3Stats,
+}
+
+impl C3Plus {
+    /// A controller; `g` and `u_weight` are diagonals over [x; λ; u; η].
+    pub fn new(
+        lcs: Lcs,
+        cost: Cost,
+        bounds: Bounds,
+        g: DVector<f64>,
+        u_weight: DVector<f64>,
+        settings: C3Settings,
+    ) -> Self {
+        let nz = lcs.nx() + 2 * lcs.nlambda() + lcs.nu();
+        let big_n = lcs.horizon();
+        C3Plus {
+            lcs,
+            cost,
+            bounds,
+            g,
+            u_weight,
+            settings,
+            delta: vec![DVector::zeros(nz); big_n],
+            w: vec![DVector::zeros(nz); big_n],
+        }
+    }
+
+    fn layout(&self) -> (usize, usize, usize) {
+        (self.lcs.nx(), self.lcs.nlambda(), self.lcs.nu())
+    }
+
+    /// The closed-form C3+ projection of one stage vector.
+    pub fn project(&self, v: &DVector<f64>) -> DVector<f64> {
+        let (n, m, p) = self.layout();
+        let mut out = v.clone();
+        for j in 0..m {
+            let (li, ei) = (n + j, n + m + p + j);
+            let (lam, eta) = (v[li], v[ei]);
+            if eta * self.u_weight[ei].sqrt() > lam * self.u_weight[li].sqrt() {
+                out[li] = 0.0;
+                out[ei] = eta.max(0.0);
+            } else {
+                out[ei] = 0.0;
+                out[li] = lam.max(0.0);
+            }
+        }
+        clip(&mut out, n + m, p, &self.bounds.u_min, &self.bounds.u_max);
+        clip(&mut out, 0, n, &self.bounds.x_min, &self.bounds.x_max);
+        out
+    }
+
+    /// One solve from `x0`.
+    pub fn solve(&mut self, x0: &DVector<f64>) -> Result<C3Plan, QpError> {
+        let start = Instant::now();
+        let big_n = self.lcs.horizon();
+        if !self.settings.warm_start {
+            for k in 0..big_n {
+                self.delta[k].fill(0.0);
+                self.w[k].fill(0.0);
+            }
+        }
+        let mut g: Vec<DVector<f64>> = vec![self.g.clone(); big_n];
+        let mut stats = C3Stats {
+            primal: Vec::new(),
+            dual: Vec::new(),
+            qp_time: Duration::ZERO,
+            projection_time: Duration::ZERO,
+            total: Duration::ZERO,
+            clipped: false,
+        };
+        for _ in 0..self.settings.admm_iter {
+            let target: Vec<DVector<f64>> =
+                (0..big_n).map(|k| &self.delta[k] - &self.w[k]).collect();
+            let t = Instant::now();
+            let (z, _) = solve_qp(&self.lcs, &self.cost, &self.bounds, x0, &g, &target)?;
+            stats.qp_time += t.elapsed();
+            let t = Instant::now();
+            let (mut primal, mut dual): (f64, f64) = (0.0, 0.0);
+            for k in 0..big_n {
+                let new_delta = self.project(&(&z[k] + &self.w[k]));
+                dual = dual.max((&new_delta - &self.delta[k]).amax());
+                self.delta[k] = new_delta;
+                let r = &z[k] - &self.delta[k];
+                primal = primal.max(r.amax());
+                self.w[k] = (&self.w[k] + r) / self.settings.rho_scale;
+            }
+            for gk in &mut g {
+                *gk *= self.settings.rho_scale;
+            }
+            stats.projection_time += t.elapsed();
+            stats.primal.push(primal);
+            stats.dual.push(dual);
+        }
+        let target: Vec<DVector<f64>> = (0..big_n).map(|k| &self.delta[k] - &self.w[k]).collect();
+        let t = Instant::now();
+        let (z, x_terminal) = solve_qp(&self.lcs, &self.cost, &self.bounds, x0, &g, &target)?;
+        stats.qp_time += t.elapsed();
+        let (n, m, p) = self.layout();
+        let mut u0 = z[0].rows(n + m, p).clone_owned();
+        let before = u0.clone();
+        clip(&mut u0, 0, p, &self.bounds.u_min, &self.bounds.u_max);
+        stats.clipped = u0 != before;
+        if self.settings.warm_start {
+            // Shift by one stage for the next solve (the last stage repeats).
+            self.delta.rotate_left(1);
+            self.w.rotate_left(1);
+            if big_n > 1 {
+                self.delta[big_n - 1] = self.delta[big_n - 2].clone();
+                self.w[big_n - 1] = self.w[big_n - 2].clone();
+            }
+        }
+        stats.total = start.elapsed();
+        Ok(C3Plan {
+            z,
+            x_terminal,
+            u0,
+            stats,
+        })
+    }
+
+    /// max_j |min(λ_j, (E x + F λ + H u + c)_j)| of a stage vector (stage `k`).
+    pub fn complementarity_violation(&self, k: usize, z: &DVector<f64>) -> f64 {
+        let (n, m, p) = self.layout();
+        let st = self.lcs.stage(k);
+        let x = z.rows(0, n);
+        let lam = z.rows(n, m);
+        let u = z.rows(n + m, p);
+        let w = &st.e * x + &st.f * lam + &st.h * u + &st.c;
+        (0..m).map(|j| lam[j].min(w[j]).abs()).fold(0.0, f64::max)
+    }
+}
+
+fn clip(
+    v: &mut DVector<f64>,
+    offset: usize,
+    len: usize,
+    lo: &Option<DVector<f64>>,
+    hi: &Option<DVector<f64>>,
+) {
+    for i in 0..len {
+        if let Some(lo) = lo {
+            v[offset + i] = v[offset + i].max(lo[i]);
+        }
+        if let Some(hi) = hi {
+            v[offset + i] = v[offset + i].min(hi[i]);
+        }
+    }
+}

@@ -1,0 +1,184 @@
+//! Linear complementarity systems (paper eq. 10), possibly time varying:
+//! x_{k+1} = A_k x_k + B_k u_k + D_k λ_k + d_k, 0 ≤ λ_k ⊥ E_k x_k + F_k λ_k + H_k u_k + c_k ≥ 0.
+
+use knead_lcp::{LcpSettings, LcpSolver, LcpStatus};
+use nalgebra::{DMatrix, DVector};
+
+/// One stage's matrices.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Stage {
+    /// n × n.
+    pub a: DMatrix<f64>,
+    /// n × k.
+    pub b: DMatrix<f64>,
+    /// n × m.
+    pub d: DMatrix<f64>,
+    /// n.
+    pub d0: DVector<f64>,
+    /// m × n.
+    pub e: DMatrix<f64>,
+    /// m × m.
+    pub f: DMatrix<f64>,
+    /// m × k.
+    pub h: DMatrix<f64>,
+    /// m.
+    pub c: DVector<f64>,
+}
+
+/// A shape or value problem of an LCS.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LcsError {
+    /// A matrix has the wrong shape.
+    #[error("stage {stage}: {name} is {rows}×{cols}, expected {er}×{ec}")]
+    Shape {
+        /// Stage.
+        stage: usize,
+        /// Matrix name.
+        name: &'static str,
+        /// Actual rows.
+        rows: usize,
+        /// Actual columns.
+        cols: usize,
+        /// Expected rows.
+        er: usize,
+        /// Expected columns.
+        ec: usize,
+    },
+    /// A NaN or infinite entry.
+    #[error("stage {stage}: {name} has a non-finite entry")]
+    NonFinite {
+        /// Stage.
+        stage: usize,
+        /// Matrix name.
+        name: &'static str,
+    },
+    /// No stages.
+    #[error("an LCS needs at least one stage")]
+    Empty,
+}
+
+/// A time-varying LCS over N stages (a time-invariant one repeats one stage).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Lcs {
+    /// Stages 0..N.
+    pub stages: Vec<Stage>,
+    /// Time step (s).
+    pub dt: f64,
+}
+
+impl Lcs {
+    /// Validates shapes (all stages alike) and finiteness.
+    pub fn new(stages: Vec<Stage>, dt: f64) -> Result<Lcs, LcsError> {
+        let first = stages.first().ok_or(LcsError::Empty)?;
+        let (n, k, m) = (first.a.nrows(), first.b.ncols(), first.d.ncols());
+        for (i, s) in stages.iter().enumerate() {
+            let check = |name: &'static str, mat: &DMatrix<f64>, er: usize, ec: usize| {
+                if mat.nrows() != er || mat.ncols() != ec {
+                    return Err(LcsError::Shape {
+                        stage: i,
+                        name,
+                        rows: mat.nrows(),
+                        cols: mat.ncols(),
+                        er,
+                        ec,
+                    });
+                }
+                if mat.iter().any(|v| !v.is_finite()) {
+                    return Err(LcsError::NonFinite { stage: i, name });
+                }
+                Ok(())
+            };
+            check("A", &s.a, n, n)?;
+            check("B", &s.b, n, k)?;
+            check("D", &s.d, n, m)?;
+            check("E", &s.e, m, n)?;
+            check("F", &s.f, m, m)?;
+            check("H", &s.h, m, k)?;
+            let vcheck = |name: &'static str, v: &DVector<f64>, len: usize| {
+                if v.len() != len {
+                    return Err(LcsError::Shape {
+                        stage: i,
+                        name,
+                        rows: v.len(),
+                        cols: 1,
+                        er: len,
+                        ec: 1,
+                    });
+                }
+                if v.iter().any(|x| !x.is_finite()) {
+                    return Err(LcsError::NonFinite { stage: i, name });
+                }
+                Ok(())
+            };
+            vcheck("d", &s.d0, n)?;
+            vcheck("c", &s.c, m)?;
+        }
+        Ok(Lcs { stages, dt })
+    }
+
+    /// State dimension.
+    pub fn nx(&self) -> usize {
+        self.stages[0].a.nrows()
+    }
+
+    /// Input dimension.
+    pub fn nu(&self) -> usize {
+        self.stages[0].b.ncols()
+    }
+
+    /// Complementarity dimension.
+    pub fn nlambda(&self) -> usize {
+        self.stages[0].d.ncols()
+    }
+
+    /// Horizon.
+    pub fn horizon(&self) -> usize {
+        self.stages.len()
+    }
+
+    /// Stage k (the last stage repeats beyond the horizon).
+    pub fn stage(&self, k: usize) -> &Stage {
+        &self.stages[k.min(self.stages.len() - 1)]
+    }
+
+    /// Rescales λ for conditioning: with s = ‖A‖_F/‖D‖_F, D ← sD, E ← E/s, H ← H/s, c ← c/s
+    /// (F unchanged), i.e. the system in λ̃ = λ/s. Returns s: multiply λ̃ by s to undo.
+    pub fn scale_lambda(&mut self) -> f64 {
+        let s0 = &self.stages[0];
+        let (na, nd) = (s0.a.norm(), s0.d.norm());
+        let s = if nd > 0.0 && na > 0.0 { na / nd } else { 1.0 };
+        for st in &mut self.stages {
+            st.d *= s;
+            st.e /= s;
+            st.h /= s;
+            st.c /= s;
+        }
+        s
+    }
+
+    /// One step of stage `k` from (x, u) with λ from the LCP (Lemke); None if the LCP has no
+    /// verified solution.
+    pub fn simulate(
+        &self,
+        k: usize,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+    ) -> Option<(DVector<f64>, DVector<f64>)> {
+        let st = self.stage(k);
+        let m = self.nlambda();
+        let lambda = if m == 0 {
+            DVector::zeros(0)
+        } else {
+            let q = &st.e * x + &st.h * u + &st.c;
+            let mm: Vec<f64> = (0..m * m).map(|i| st.f[(i / m, i % m)]).collect();
+            let mut solver = LcpSolver::new(m, LcpSettings::default()).ok()?;
+            let report = solver.solve_raw(m, &mm, q.as_slice(), None).ok()?;
+            if report.status != LcpStatus::Solved {
+                return None;
+            }
+            DVector::from_column_slice(solver.z())
+        };
+        let next = &st.a * x + &st.b * u + &st.d * &lambda + &st.d0;
+        Some((next, lambda))
+    }
+}
