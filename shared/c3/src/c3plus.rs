@@ -154,11 +154,11 @@ impl C3Plus {
             stats.qp_time += t.elapsed();
             let t = Instant::now();
             let (mut primal, mut dual): (f64, f64) = (0.0, 0.0);
-            for k in 0..big_n {
-                let new_delta = self.project(&(&z[k] + &self.w[k]));
+            for (k, zk) in z.iter().enumerate() {
+                let new_delta = self.project(&(zk + &self.w[k]));
                 dual = dual.max((&new_delta - &self.delta[k]).amax());
                 self.delta[k] = new_delta;
-                let r = &z[k] - &self.delta[k];
+                let r = zk - &self.delta[k];
                 primal = primal.max(r.amax());
                 self.w[k] = (&self.w[k] + r) / self.settings.rho_scale;
             }

@@ -12,4 +12,5 @@ pub mod qp;
 pub use c3plus::{C3Plan, C3Plus, C3Settings, C3Stats};
 pub use dare::{DareError, dare};
 pub use lcs::{Lcs, LcsError, Stage};
+pub use problem::{Problem, ProblemFileError, Projection, QpPath, load_problem, parse_problem};
 pub use qp::{Bounds, Cost, QpError};

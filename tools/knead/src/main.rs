@@ -1,6 +1,7 @@
 //! `knead`: the user's command line.
 
 mod bench;
+mod c3_cmd;
 mod fig2_cmd;
 mod lcp_cmd;
 mod log_cmd;
@@ -55,6 +56,11 @@ enum Command {
     Lcp {
         #[command(subcommand)]
         command: LcpCommand,
+    },
+    /// Consensus complementarity control (C3+) on LCS problem files.
+    C3 {
+        #[command(subcommand)]
+        command: C3Command,
     },
     /// Paper Fig. 2: force–displacement loops of the joint topologies (CSV, PNG).
     Fig2(fig2_cmd::Fig2Args),
@@ -111,6 +117,21 @@ enum LcpCommand {
 }
 
 #[derive(Subcommand, Debug)]
+enum C3Command {
+    /// Run K closed-loop steps on an LCS problem file.
+    Solve {
+        /// The problem (JSON).
+        file: PathBuf,
+        /// Closed-loop steps.
+        #[arg(long, default_value_t = 1000)]
+        steps: usize,
+        /// Print one JSON object: status, x, u, solve_us, complementarity_violation, cost.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Subcommand, Debug)]
 enum BlocksCommand {
     /// Print the Python ctypes module (tools/python/knead_blocks.py).
     Python,
@@ -142,6 +163,9 @@ fn main() -> ExitCode {
             }
         },
         Command::Bench { command } => bench::run(command),
+        Command::C3 {
+            command: C3Command::Solve { file, steps, json },
+        } => c3_cmd::solve(&file, steps, json),
         Command::Fig2(args) => fig2_cmd::run(args).map(|_| ExitCode::SUCCESS),
         Command::Lcp {
             command:
