@@ -8,7 +8,9 @@ use std::time::{Duration, Instant};
 use nalgebra::DVector;
 
 use crate::lcs::Lcs;
+use crate::problem::QpPath;
 use crate::qp::{Bounds, Cost, QpError, solve_qp};
+use crate::riccati::solve_qp_riccati;
 
 /// Settings.
 #[derive(Debug, Clone, PartialEq)]
@@ -19,6 +21,9 @@ pub struct C3Settings {
     pub rho_scale: f64,
     /// Shift the previous solution by one stage as the next solve's start.
     pub warm_start: bool,
+    /// QP path (default Riccati; problems with box bounds always use clarabel, which takes
+    /// them).
+    pub qp: QpPath,
 }
 
 impl Default for C3Settings {
@@ -27,6 +32,7 @@ impl Default for C3Settings {
             admm_iter: 3,
             rho_scale: 10.0,
             warm_start: true,
+            qp: QpPath::Riccati,
         }
     }
 }
@@ -44,6 +50,10 @@ pub struct C3Stats {
     pub projection_time: Duration,
     /// Total.
     pub total: Duration,
+    /// QPs whose Riccati input block needed regularising.
+    pub regularised_qps: usize,
+    /// The QP path used.
+    pub qp: Option<QpPath>,
     /// The returned input was clipped to its bounds.
     pub clipped: bool,
 }
@@ -145,12 +155,21 @@ impl C3Plus {
             projection_time: Duration::ZERO,
             total: Duration::ZERO,
             clipped: false,
+            regularised_qps: 0,
+            qp: None,
         };
+        let bounded = self.bounds != Bounds::default();
+        let path = if bounded {
+            QpPath::Clarabel
+        } else {
+            self.settings.qp
+        };
+        stats.qp = Some(path);
         for _ in 0..self.settings.admm_iter {
             let target: Vec<DVector<f64>> =
                 (0..big_n).map(|k| &self.delta[k] - &self.w[k]).collect();
             let t = Instant::now();
-            let (z, _) = solve_qp(&self.lcs, &self.cost, &self.bounds, x0, &g, &target)?;
+            let (z, _) = self.qp(path, x0, &g, &target, &mut stats)?;
             stats.qp_time += t.elapsed();
             let t = Instant::now();
             let (mut primal, mut dual): (f64, f64) = (0.0, 0.0);
@@ -171,7 +190,7 @@ impl C3Plus {
         }
         let target: Vec<DVector<f64>> = (0..big_n).map(|k| &self.delta[k] - &self.w[k]).collect();
         let t = Instant::now();
-        let (z, x_terminal) = solve_qp(&self.lcs, &self.cost, &self.bounds, x0, &g, &target)?;
+        let (z, x_terminal) = self.qp(path, x0, &g, &target, &mut stats)?;
         stats.qp_time += t.elapsed();
         let (n, m, p) = self.layout();
         let mut u0 = z[0].rows(n + m, p).clone_owned();
@@ -194,6 +213,24 @@ impl C3Plus {
             u0,
             stats,
         })
+    }
+
+    fn qp(
+        &self,
+        path: QpPath,
+        x0: &DVector<f64>,
+        g: &[DVector<f64>],
+        target: &[DVector<f64>],
+        stats: &mut C3Stats,
+    ) -> Result<(Vec<DVector<f64>>, DVector<f64>), QpError> {
+        match path {
+            QpPath::Clarabel => solve_qp(&self.lcs, &self.cost, &self.bounds, x0, g, target),
+            QpPath::Riccati => {
+                let (z, x, report) = solve_qp_riccati(&self.lcs, &self.cost, x0, g, target)?;
+                stats.regularised_qps += usize::from(report.regularised_stages > 0);
+                Ok((z, x))
+            }
+        }
     }
 
     /// max_j |min(λ_j, (E x + F λ + H u + c)_j)| of a stage vector (stage `k`).

@@ -8,6 +8,7 @@ pub mod dare;
 pub mod lcs;
 pub mod problem;
 pub mod qp;
+pub mod riccati;
 
 pub use c3plus::{C3Plan, C3Plus, C3Settings, C3Stats};
 pub use dare::{DareError, dare};

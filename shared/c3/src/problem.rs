@@ -62,9 +62,10 @@ pub enum Projection {
 }
 
 /// Which QP path the problem asks for.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum QpPath {
     /// Structured Riccati recursion.
+    #[default]
     Riccati,
     /// clarabel.
     Clarabel,
@@ -426,7 +427,7 @@ pub fn parse_problem(text: &str, path: &Path) -> Result<Problem, ProblemFileErro
         }
     }
     let mut settings = C3Settings::default();
-    let (mut projection, mut qp, mut scale_lcs) = (Projection::C3Plus, QpPath::Clarabel, false);
+    let (mut projection, mut qp, mut scale_lcs) = (Projection::C3Plus, QpPath::Riccati, false);
     if let Some(ov) = root.get("options") {
         let obj = ov
             .as_object()
@@ -463,6 +464,7 @@ pub fn parse_problem(text: &str, path: &Path) -> Result<Problem, ProblemFileErro
             }
         }
     }
+    settings.qp = qp;
     Ok(Problem {
         lcs,
         cost: Cost {

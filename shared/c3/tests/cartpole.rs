@@ -2,7 +2,7 @@
 //! between soft walls, from x₀ = [0.1, −0.5, 0.5, −0.4], 1000 closed-loop steps of C3+
 //! (admm_iter 10, rho_scale 2) simulated with Lemke, ends with every |x_i| ≤ 0.1.
 
-use knead_c3::{Bounds, C3Plus, C3Settings, Cost, Lcs, Stage, dare};
+use knead_c3::{Bounds, C3Plus, C3Settings, Cost, Lcs, QpPath, Stage, dare};
 use nalgebra::{DMatrix, DVector};
 
 pub fn cartpole() -> (Lcs, Cost) {
@@ -64,6 +64,12 @@ pub fn cartpole() -> (Lcs, Cost) {
 
 #[test]
 fn c3plus_balances_the_cartpole_between_soft_walls() {
+    for qp in [QpPath::Riccati, QpPath::Clarabel] {
+        balance(qp);
+    }
+}
+
+fn balance(qp: QpPath) {
     let (lcs, cost) = cartpole();
     // z = [x (4); λ (2); u (1); η (2)]: G on λ and η = 1, U on λ = 1, on η = 1e4.
     let g = DVector::from_column_slice(&[0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 1.0, 1.0]);
@@ -72,6 +78,7 @@ fn c3plus_balances_the_cartpole_between_soft_walls() {
         admm_iter: 10,
         rho_scale: 2.0,
         warm_start: true,
+        qp,
     };
     let mut c3 = C3Plus::new(lcs.clone(), cost, Bounds::default(), g, u, settings);
     let mut x = DVector::from_column_slice(&[0.1, -0.5, 0.5, -0.4]);

@@ -3,7 +3,7 @@
 use std::path::Path;
 use std::process::ExitCode;
 
-use knead_c3::{C3Plus, Projection, QpPath, load_problem};
+use knead_c3::{C3Plus, Projection, load_problem};
 use serde_json::json;
 
 use crate::CliError;
@@ -14,12 +14,6 @@ pub fn solve(file: &Path, steps: usize, as_json: bool) -> Result<ExitCode, CliEr
     if problem.projection == Projection::Miqp {
         return Err(CliError::input(format!(
             "{}: options.projection: \"miqp\" (original C3's mixed-integer projection) is not built yet; use \"c3plus\"",
-            file.display()
-        )));
-    }
-    if problem.qp == QpPath::Riccati {
-        return Err(CliError::input(format!(
-            "{}: options.qp: the structured \"riccati\" QP is not built yet; use \"clarabel\"",
             file.display()
         )));
     }

@@ -1,6 +1,7 @@
 //! `knead bench …`: measurements that print figures (never assertions).
 
 mod bus;
+mod c3;
 mod latency;
 mod lcp;
 mod load;
@@ -40,6 +41,15 @@ pub enum BenchCommand {
         /// venv with PyPI drake; or give its path).
         #[arg(long)]
         vs: Option<String>,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// C3+ solve time at the dough scene's size, Riccati against clarabel.
+    C3 {
+        /// Warm-started solves per configuration.
+        #[arg(long, default_value_t = 30)]
+        solves: usize,
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
@@ -108,6 +118,28 @@ pub fn run(command: BenchCommand) -> Result<ExitCode, CliError> {
                 println!("{report}");
             } else {
                 lcp::print(&report);
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        BenchCommand::C3 { solves, json } => {
+            if solves == 0 || solves > 100_000 {
+                return Err(CliError::input(format!(
+                    "--solves must be in 1..=100000, got {solves}"
+                )));
+            }
+            let report = c3::run(solves).map_err(CliError::input)?;
+            if json {
+                println!("{report}");
+            } else if let Some(cases) = report["cases"].as_object() {
+                println!("{:<32} {:>11} {:>11}", "case", "median_us", "p99_us");
+                for (name, c) in cases {
+                    println!(
+                        "{:<32} {:>11.1} {:>11.1}",
+                        name,
+                        c["median_us"].as_f64().unwrap_or(f64::NAN),
+                        c["p99_us"].as_f64().unwrap_or(f64::NAN)
+                    );
+                }
             }
             Ok(ExitCode::SUCCESS)
         }

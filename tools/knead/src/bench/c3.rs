@@ -1,0 +1,126 @@
+//! `knead bench c3`: C3+ solve time at the dough scene's size — a synthetic LCS with
+//! n_x = 54, n_u = 3, m = 72, N = 10 laid out like the model's (27 positions and 27
+//! velocities of 8 vertices and the EE; λ acting only through the velocities, so rank D ≤ 27;
+//! the same LCS at every stage) — for admm_iter 3 and 10, Riccati against clarabel.
+
+use std::time::Instant;
+
+use knead_c3::{Bounds, C3Plus, C3Settings, Cost, Lcs, QpPath, Stage};
+use knead_lcp::generate::Rng;
+use nalgebra::{DMatrix, DVector};
+use serde_json::{Map, Value, json};
+
+/// The synthetic dough-size LCS and its cost.
+pub fn dough_size_problem() -> (Lcs, Cost, DVector<f64>, DVector<f64>, DVector<f64>) {
+    let (q_dim, nu, m, big_n, dt) = (27, 3, 72, 10, 0.01);
+    let nx = 2 * q_dim;
+    let mut rng = Rng::new(54);
+    let mut a = DMatrix::<f64>::identity(nx, nx);
+    for i in 0..q_dim {
+        a[(i, q_dim + i)] = dt;
+    }
+    let mut b = DMatrix::<f64>::zeros(nx, nu);
+    for k in 0..nu {
+        b[(q_dim + 24 + k, k)] = dt; // EE velocity (1 kg)
+        b[(24 + k, k)] = dt * dt;
+    }
+    // Contact Jacobian-like map: 72 unknowns acting on the 27 velocities.
+    let j = DMatrix::from_fn(q_dim, m, |_, _| rng.range(-1.0, 1.0));
+    let minv = 1.0 / 0.018; // vertex mass 18 g
+    let mut d = DMatrix::<f64>::zeros(nx, m);
+    d.view_mut((0, 0), (q_dim, m))
+        .copy_from(&(&j * (dt * dt * minv)));
+    d.view_mut((q_dim, 0), (q_dim, m))
+        .copy_from(&(&j * (dt * minv)));
+    let mut e = DMatrix::<f64>::zeros(m, nx);
+    e.view_mut((0, 0), (m, q_dim))
+        .copy_from(&(j.transpose() / dt));
+    e.view_mut((0, q_dim), (m, q_dim)).copy_from(&j.transpose());
+    let f = j.transpose() * &j * (dt * minv) + DMatrix::identity(m, m) * 1e-3;
+    let h = DMatrix::from_fn(m, nu, |_, _| rng.range(-0.01, 0.01));
+    let c = DVector::from_fn(m, |_, _| rng.range(0.0, 1.0));
+    let stage = Stage {
+        a,
+        b,
+        d,
+        d0: DVector::zeros(nx),
+        e,
+        f,
+        h,
+        c,
+    };
+    let lcs = Lcs::new(vec![stage; big_n], dt).expect("valid synthetic LCS");
+    let q = DMatrix::from_diagonal(&DVector::from_fn(
+        nx,
+        |i, _| if i < q_dim { 10.0 } else { 1.0 },
+    ));
+    let cost = Cost {
+        q: q.clone(),
+        r: DMatrix::identity(nu, nu) * 0.1,
+        qn: q,
+        x_des: DVector::zeros(nx),
+    };
+    let nz = nx + 2 * m + nu;
+    let g = DVector::from_fn(nz, |i, _| {
+        if (nx..nx + m).contains(&i) || i >= nx + m + nu {
+            1.0
+        } else {
+            0.0
+        }
+    });
+    let u = DVector::from_fn(nz, |i, _| if i >= nx + m + nu { 1e3 } else { 1.0 });
+    let x0 = DVector::from_fn(nx, |_, _| rng.range(-0.01, 0.01));
+    (lcs, cost, g, u, x0)
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    sorted[(((sorted.len() - 1) as f64) * p).round() as usize]
+}
+
+/// Runs the benchmark: `solves` warm-started solves per configuration.
+pub fn run(solves: usize) -> Result<Value, String> {
+    let (lcs, cost, g, u, x0) = dough_size_problem();
+    let mut cases = Map::new();
+    for admm_iter in [3, 10] {
+        for (qp, name) in [(QpPath::Riccati, "riccati"), (QpPath::Clarabel, "clarabel")] {
+            let settings = C3Settings {
+                admm_iter,
+                rho_scale: 2.0,
+                warm_start: true,
+                qp,
+            };
+            let mut c3 = C3Plus::new(
+                lcs.clone(),
+                cost.clone(),
+                Bounds::default(),
+                g.clone(),
+                u.clone(),
+                settings,
+            );
+            let mut times = Vec::with_capacity(solves);
+            let mut x = x0.clone();
+            for k in 0..solves {
+                let t = Instant::now();
+                let plan = c3.solve(&x).map_err(|e| e.to_string())?;
+                times.push(t.elapsed().as_secs_f64() * 1e6);
+                // A slowly moving start keeps the warm start honest.
+                let i = k % x.len();
+                x[i] += 1e-4;
+                let _ = plan;
+            }
+            times.sort_by(f64::total_cmp);
+            cases.insert(
+                format!("dough_size_admm{admm_iter}_{name}"),
+                json!({
+                    "median_us": percentile(&times, 0.5),
+                    "p99_us": percentile(&times, 0.99),
+                    "qp": name,
+                    "admm_iter": admm_iter,
+                    "nx": lcs.nx(), "m": lcs.nlambda(), "nu": lcs.nu(), "N": lcs.horizon(),
+                    "solves": solves,
+                }),
+            );
+        }
+    }
+    Ok(json!({ "cases": cases }))
+}
