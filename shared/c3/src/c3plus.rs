@@ -9,7 +9,7 @@ use nalgebra::DVector;
 
 use crate::lcs::Lcs;
 use crate::problem::QpPath;
-use crate::qp::{Bounds, Cost, QpError, solve_qp};
+use crate::qp::{Bounds, Cost, QpError, QpSolution, solve_qp};
 use crate::riccati::solve_qp_riccati;
 
 /// Settings.
@@ -169,7 +169,7 @@ impl C3Plus {
             let target: Vec<DVector<f64>> =
                 (0..big_n).map(|k| &self.delta[k] - &self.w[k]).collect();
             let t = Instant::now();
-            let (z, _) = self.qp(path, x0, &g, &target, &mut stats)?;
+            let z = self.qp(path, x0, &g, &target, &mut stats)?.stages;
             stats.qp_time += t.elapsed();
             let t = Instant::now();
             let (mut primal, mut dual): (f64, f64) = (0.0, 0.0);
@@ -190,7 +190,10 @@ impl C3Plus {
         }
         let target: Vec<DVector<f64>> = (0..big_n).map(|k| &self.delta[k] - &self.w[k]).collect();
         let t = Instant::now();
-        let (z, x_terminal) = self.qp(path, x0, &g, &target, &mut stats)?;
+        let QpSolution {
+            stages: z,
+            x_terminal,
+        } = self.qp(path, x0, &g, &target, &mut stats)?;
         stats.qp_time += t.elapsed();
         let (n, m, p) = self.layout();
         let mut u0 = z[0].rows(n + m, p).clone_owned();
@@ -222,13 +225,13 @@ impl C3Plus {
         g: &[DVector<f64>],
         target: &[DVector<f64>],
         stats: &mut C3Stats,
-    ) -> Result<(Vec<DVector<f64>>, DVector<f64>), QpError> {
+    ) -> Result<QpSolution, QpError> {
         match path {
             QpPath::Clarabel => solve_qp(&self.lcs, &self.cost, &self.bounds, x0, g, target),
             QpPath::Riccati => {
-                let (z, x, report) = solve_qp_riccati(&self.lcs, &self.cost, x0, g, target)?;
+                let (solution, report) = solve_qp_riccati(&self.lcs, &self.cost, x0, g, target)?;
                 stats.regularised_qps += usize::from(report.regularised_stages > 0);
-                Ok((z, x))
+                Ok(solution)
             }
         }
     }

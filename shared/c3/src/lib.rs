@@ -1,7 +1,14 @@
 //! Linear complementarity systems and C3+ (consensus complementarity control).
 //!
-//! This is the reference implementation: its QPs go to clarabel. The structured Riccati QP,
-//! the exact MIQP projection of original C3 and the benchmarks are not built yet.
+//! - [`lcs`]: time-varying LCS with validation, simulation with Lemke, λ scaling;
+//! - [`problem`]: JSON problem files for `knead c3 solve`;
+//! - [`c3plus`]: the C3+ ADMM loop with the closed-form projection and warm start;
+//! - [`riccati`] (default) and [`qp`] (clarabel, also for box bounds): the QP of each
+//!   iteration;
+//! - [`dare`]: Q_N from the discrete algebraic Riccati equation.
+//!
+//! Not built yet: the exact MIQP projection of original C3, an allocation-free Riccati path
+//! that exploits D's low rank.
 
 pub mod c3plus;
 pub mod dare;
@@ -14,4 +21,4 @@ pub use c3plus::{C3Plan, C3Plus, C3Settings, C3Stats};
 pub use dare::{DareError, dare};
 pub use lcs::{Lcs, LcsError, Stage};
 pub use problem::{Problem, ProblemFileError, Projection, QpPath, load_problem, parse_problem};
-pub use qp::{Bounds, Cost, QpError};
+pub use qp::{Bounds, Cost, QpError, QpSolution};

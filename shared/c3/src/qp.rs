@@ -39,6 +39,15 @@ pub struct Cost {
     pub x_des: DVector<f64>,
 }
 
+/// A QP solution: the stage vectors z_k = [x_k; λ_k; u_k; η_k] and x_N.
+#[derive(Debug, Clone, PartialEq)]
+pub struct QpSolution {
+    /// z_0 … z_{N−1}.
+    pub stages: Vec<DVector<f64>>,
+    /// x_N.
+    pub x_terminal: DVector<f64>,
+}
+
 /// The QP failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("the QP ended {status}")]
@@ -56,7 +65,7 @@ pub fn solve_qp(
     x_init: &DVector<f64>,
     g: &[DVector<f64>],
     target: &[DVector<f64>],
-) -> Result<(Vec<DVector<f64>>, DVector<f64>), QpError> {
+) -> Result<QpSolution, QpError> {
     let (n, m, p) = (lcs.nx(), lcs.nlambda(), lcs.nu());
     let big_n = lcs.horizon();
     let nz = n + 2 * m + p;
@@ -232,7 +241,10 @@ pub fn solve_qp(
     let stages = (0..big_n)
         .map(|k| DVector::from_column_slice(&z[xi(k)..xi(k) + nz]))
         .collect();
-    Ok((stages, DVector::from_column_slice(&z[xn..xn + n])))
+    Ok(QpSolution {
+        stages,
+        x_terminal: DVector::from_column_slice(&z[xn..xn + n]),
+    })
 }
 
 /// Adds (y − center)ᵀ W (y − center) for y at `off` to ½zᵀPz + qᵀz (upper triangle of P).

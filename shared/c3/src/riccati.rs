@@ -9,7 +9,7 @@
 use nalgebra::{DMatrix, DVector};
 
 use crate::lcs::Lcs;
-use crate::qp::{Cost, QpError};
+use crate::qp::{Cost, QpError, QpSolution};
 
 /// What the recursion had to do beyond the plain factorisation.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -25,7 +25,7 @@ pub fn solve_qp_riccati(
     x_init: &DVector<f64>,
     g: &[DVector<f64>],
     target: &[DVector<f64>],
-) -> Result<(Vec<DVector<f64>>, DVector<f64>, RiccatiReport), QpError> {
+) -> Result<(QpSolution, RiccatiReport), QpError> {
     let (n, m, p) = (lcs.nx(), lcs.nlambda(), lcs.nu());
     let big_n = lcs.horizon();
     let nv = m + p;
@@ -137,5 +137,11 @@ pub fn solve_qp_riccati(
         }
         stages.push(z);
     }
-    Ok((stages, x, report))
+    Ok((
+        QpSolution {
+            stages,
+            x_terminal: x,
+        },
+        report,
+    ))
 }

@@ -51,8 +51,10 @@ fn same_solution_on_random_problems() {
             .map(|_| DVector::from_fn(nz, |_, _| rng.range(-1.0, 1.0)))
             .collect();
         let x0 = DVector::from_fn(n, |_, _| rng.range(-1.0, 1.0));
-        let (zc, xc) = solve_qp(&lcs, &cost, &Bounds::default(), &x0, &g, &target).unwrap();
-        let (zr, xr, report) = solve_qp_riccati(&lcs, &cost, &x0, &g, &target).unwrap();
+        let clarabel = solve_qp(&lcs, &cost, &Bounds::default(), &x0, &g, &target).unwrap();
+        let (riccati, report) = solve_qp_riccati(&lcs, &cost, &x0, &g, &target).unwrap();
+        let (zc, xc) = (clarabel.stages, clarabel.x_terminal);
+        let (zr, xr) = (riccati.stages, riccati.x_terminal);
         assert_eq!(report.regularised_stages, 0);
         let scale = 1.0 + zc.iter().map(|z| z.amax()).fold(0.0, f64::max);
         for (a, b) in zc.iter().zip(&zr) {
