@@ -643,6 +643,23 @@ impl LcpSolver {
                 &self.lu_piv[..k],
                 &mut self.lu_rhs[..k],
             );
+            // One step of iterative refinement against the unfactored M_JJ.
+            for (a, &i) in self.index[..k].iter().enumerate() {
+                let mut r = -q[i];
+                for (b, &j) in self.index[..k].iter().enumerate() {
+                    r -= m[i * n + j] * self.lu_rhs[b];
+                }
+                self.check_w[a] = r;
+            }
+            lu::solve(
+                &self.lu_a[..k * k],
+                k,
+                &self.lu_piv[..k],
+                &mut self.check_w[..k],
+            );
+            for a in 0..k {
+                self.lu_rhs[a] += self.check_w[a];
+            }
         }
         self.trial_z[..n].fill(0.0);
         self.raw_z[..n].fill(0.0);
