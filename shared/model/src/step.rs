@@ -113,7 +113,7 @@ impl Stepper {
         asm.lcp_matrix(&mut self.m);
         asm.lcp_vector(world, &vstar, &state.slip, &mut self.q);
         let n = asm.lcp_size();
-        if self.solver_capacity() < n {
+        if self.solver.capacity() < n {
             self.solver = LcpSolver::new(n.next_power_of_two(), self.solver.settings().clone())
                 .expect("settings were valid");
         }
@@ -196,11 +196,6 @@ impl Stepper {
                 regularisation,
             },
         ))
-    }
-
-    fn solver_capacity(&self) -> usize {
-        // The solver reports TooLarge beyond its capacity; track it through a probe size.
-        self.solver.capacity()
     }
 }
 
