@@ -25,6 +25,23 @@ pub struct Stage {
     pub c: DVector<f64>,
 }
 
+impl Stage {
+    /// State dimension.
+    pub fn nx(&self) -> usize {
+        self.a.nrows()
+    }
+
+    /// Input dimension.
+    pub fn nu(&self) -> usize {
+        self.b.ncols()
+    }
+
+    /// Complementarity dimension.
+    pub fn nlambda(&self) -> usize {
+        self.d.ncols()
+    }
+}
+
 /// A shape or value problem of an LCS.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum LcsError {

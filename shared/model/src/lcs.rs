@@ -15,38 +15,8 @@ use nalgebra::{DMatrix, DVector, Vector3};
 use crate::assembly::{Assembly, AssemblyError};
 use crate::world::{ContactSet, State, World};
 
-/// An LCS, dense, row-major matrices as nalgebra.
-#[derive(Debug, Clone)]
-pub struct Lcs {
-    /// State transition.
-    pub a: DMatrix<f64>,
-    /// Input map.
-    pub b: DMatrix<f64>,
-    /// Contact-force map.
-    pub d: DMatrix<f64>,
-    /// Affine term.
-    pub d0: DVector<f64>,
-    /// Complementarity: state map.
-    pub e: DMatrix<f64>,
-    /// Complementarity: λ map.
-    pub f: DMatrix<f64>,
-    /// Complementarity: input map.
-    pub h: DMatrix<f64>,
-    /// Complementarity: affine term.
-    pub c: DVector<f64>,
-}
-
-impl Lcs {
-    /// State dimension.
-    pub fn nx(&self) -> usize {
-        self.a.nrows()
-    }
-
-    /// λ dimension.
-    pub fn nlambda(&self) -> usize {
-        self.f.nrows()
-    }
-}
+/// The linearised step: one stage of a [`knead_c3::Lcs`], the type C3+ plans on.
+pub use knead_c3::Stage as Lcs;
 
 /// The state as one vector [q; v; s].
 pub fn pack(state: &State) -> DVector<f64> {
