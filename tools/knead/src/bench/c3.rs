@@ -124,3 +124,138 @@ pub fn run(solves: usize) -> Result<Value, String> {
     }
     Ok(json!({ "cases": cases }))
 }
+
+/// One point of the speed-against-error sweep.
+#[derive(Debug, Clone)]
+pub struct SweepPoint {
+    /// Problem name.
+    pub problem: &'static str,
+    /// ADMM iterations.
+    pub admm_iter: usize,
+    /// Penalty growth.
+    pub rho_scale: f64,
+    /// Median solve time (µs).
+    pub median_us: f64,
+    /// Cost: closed loop (cart-pole, 1000 steps) or of the plan (dough size).
+    pub cost: f64,
+    /// Largest complementarity violation at the first knot over the solves.
+    pub violation: f64,
+}
+
+fn cartpole_problem() -> Result<knead_c3::Problem, String> {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../shared/c3/problems/cartpole_softwalls.json");
+    knead_c3::load_problem(&path).map_err(|e| e.to_string())
+}
+
+/// admm_iter 1…20 × rho_scale ∈ {1.2, 2, 3, 10}: solve time against cost and complementarity
+/// violation, on the cart-pole (1000 closed-loop steps simulated with Lemke) and at dough
+/// size (`dough_solves` warm-started solves from a fixed start).
+pub fn sweep(dough_solves: usize) -> Result<Vec<SweepPoint>, String> {
+    let mut out = Vec::new();
+    let cp = cartpole_problem()?;
+    let (lcs, cost, g, u, x0) = dough_size_problem();
+    for rho in [1.2, 2.0, 3.0, 10.0] {
+        for admm_iter in [1, 2, 3, 5, 10, 15, 20] {
+            let settings = C3Settings {
+                admm_iter,
+                rho_scale: rho,
+                warm_start: true,
+                qp: QpPath::Riccati,
+            };
+            // Cart-pole closed loop.
+            let mut c3 = C3Plus::new(
+                cp.lcs.clone(),
+                cp.cost.clone(),
+                cp.bounds.clone(),
+                cp.g.clone(),
+                cp.u_weight.clone(),
+                settings.clone(),
+            );
+            let mut x = cp.x0.clone();
+            let (mut times, mut total, mut violation) = (Vec::new(), 0.0, 0.0f64);
+            for _ in 0..1000 {
+                let t = Instant::now();
+                let plan = c3.solve(&x).map_err(|e| e.to_string())?;
+                times.push(t.elapsed().as_secs_f64() * 1e6);
+                violation = violation.max(c3.complementarity_violation(0, &plan.z[0]));
+                let dx = &x - &cp.cost.x_des;
+                total += (dx.transpose() * &cp.cost.q * &dx)[(0, 0)]
+                    + (plan.u0.transpose() * &cp.cost.r * &plan.u0)[(0, 0)];
+                match cp.lcs.simulate(0, &x, &plan.u0) {
+                    Some((next, _)) => x = next,
+                    None => {
+                        total = f64::INFINITY;
+                        break;
+                    }
+                }
+                if !x.iter().all(|v| v.is_finite()) || x.amax() > 1e3 {
+                    total = f64::INFINITY;
+                    break;
+                }
+            }
+            times.sort_by(f64::total_cmp);
+            out.push(SweepPoint {
+                problem: "cartpole",
+                admm_iter,
+                rho_scale: rho,
+                median_us: percentile(&times, 0.5),
+                cost: total,
+                violation,
+            });
+            // Dough size: the plan's own cost from a fixed start.
+            let mut c3 = C3Plus::new(
+                lcs.clone(),
+                cost.clone(),
+                Bounds::default(),
+                g.clone(),
+                u.clone(),
+                settings,
+            );
+            let (mut times, mut plan_cost, mut violation) = (Vec::new(), 0.0, 0.0f64);
+            for _ in 0..dough_solves {
+                let t = Instant::now();
+                let plan = c3.solve(&x0).map_err(|e| e.to_string())?;
+                times.push(t.elapsed().as_secs_f64() * 1e6);
+                violation = violation.max(c3.complementarity_violation(0, &plan.z[0]));
+                let n = lcs.nx();
+                plan_cost = plan
+                    .z
+                    .iter()
+                    .map(|z| {
+                        let xk = z.rows(0, n);
+                        let uk = z.rows(n + lcs.nlambda(), lcs.nu());
+                        (xk.transpose() * &cost.q * xk)[(0, 0)]
+                            + (uk.transpose() * &cost.r * uk)[(0, 0)]
+                    })
+                    .sum::<f64>();
+            }
+            times.sort_by(f64::total_cmp);
+            out.push(SweepPoint {
+                problem: "dough_size",
+                admm_iter,
+                rho_scale: rho,
+                median_us: percentile(&times, 0.5),
+                cost: plan_cost,
+                violation,
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// The sweep as JSON.
+pub fn sweep_json(points: &[SweepPoint]) -> Value {
+    Value::Array(
+        points
+            .iter()
+            .map(|p| {
+                json!({
+                    "problem": p.problem, "admm_iter": p.admm_iter, "rho_scale": p.rho_scale,
+                    "median_us": p.median_us, "cost": if p.cost.is_finite() { json!(p.cost) } else { json!(null) },
+                    "complementarity_violation": p.violation,
+                })
+            })
+            .collect(),
+    )
+}

@@ -50,6 +50,13 @@ pub enum BenchCommand {
         /// Warm-started solves per configuration.
         #[arg(long, default_value_t = 30)]
         solves: usize,
+        /// Also sweep admm_iter and rho_scale: solve time against cost and complementarity
+        /// violation (cart-pole closed loop and dough size).
+        #[arg(long)]
+        sweep: bool,
+        /// With --sweep: draw time against cost, one curve per rho_scale, into this PNG.
+        #[arg(long)]
+        png: Option<PathBuf>,
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
@@ -121,13 +128,37 @@ pub fn run(command: BenchCommand) -> Result<ExitCode, CliError> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        BenchCommand::C3 { solves, json } => {
+        BenchCommand::C3 {
+            solves,
+            sweep,
+            png,
+            json,
+        } => {
             if solves == 0 || solves > 100_000 {
                 return Err(CliError::input(format!(
                     "--solves must be in 1..=100000, got {solves}"
                 )));
             }
-            let report = c3::run(solves).map_err(CliError::input)?;
+            let mut report = c3::run(solves).map_err(CliError::input)?;
+            if sweep {
+                let points = c3::sweep(solves.min(5)).map_err(CliError::input)?;
+                if let Some(png) = &png {
+                    draw_sweep(png, &points).map_err(CliError::input)?;
+                }
+                if !json {
+                    println!(
+                        "{:<11} {:>5} {:>5} {:>11} {:>14} {:>12}",
+                        "problem", "admm", "rho", "median_us", "cost", "violation"
+                    );
+                    for p in &points {
+                        println!(
+                            "{:<11} {:>5} {:>5} {:>11.1} {:>14.4e} {:>12.3e}",
+                            p.problem, p.admm_iter, p.rho_scale, p.median_us, p.cost, p.violation
+                        );
+                    }
+                }
+                report["sweep"] = c3::sweep_json(&points);
+            }
             if json {
                 println!("{report}");
             } else if let Some(cases) = report["cases"].as_object() {
@@ -148,4 +179,36 @@ pub fn run(command: BenchCommand) -> Result<ExitCode, CliError> {
             Ok(ExitCode::SUCCESS)
         }
     }
+}
+
+/// Solve time against cost for the sweep: one panel per problem, one curve per rho_scale.
+fn draw_sweep(path: &std::path::Path, points: &[c3::SweepPoint]) -> Result<(), String> {
+    let mut series = Vec::new();
+    let mut labels = Vec::new();
+    for problem in ["cartpole", "dough_size"] {
+        for rho in [1.2, 2.0, 3.0, 10.0] {
+            let pts: Vec<(f64, f64)> = points
+                .iter()
+                .filter(|p| p.problem == problem && p.rho_scale == rho && p.cost.is_finite())
+                .map(|p| (p.median_us / 1e3, p.cost))
+                .collect();
+            labels.push(format!("{problem}, rho {rho}"));
+            series.push(pts);
+        }
+    }
+    let panels: Vec<crate::plot::Series<'_>> = labels
+        .iter()
+        .zip(&series)
+        .map(|(l, s)| crate::plot::Series {
+            label: l,
+            points: s,
+        })
+        .collect();
+    crate::plot::panels(
+        path,
+        "C3+: cost against median solve time (admm_iter 1…20)",
+        "solve (ms)",
+        "cost",
+        &panels,
+    )
 }
