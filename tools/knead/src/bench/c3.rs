@@ -10,6 +10,27 @@ use knead_lcp::generate::Rng;
 use nalgebra::{DMatrix, DVector};
 use serde_json::{Map, Value, json};
 
+/// The dough-size problem, ready to build controllers from.
+struct DoughProblem {
+    lcs: Lcs,
+    cost: Cost,
+    g: DVector<f64>,
+    u: DVector<f64>,
+}
+
+impl DoughProblem {
+    fn controller(&self, settings: C3Settings) -> C3Plus {
+        C3Plus::new(
+            self.lcs.clone(),
+            self.cost.clone(),
+            Bounds::default(),
+            self.g.clone(),
+            self.u.clone(),
+            settings,
+        )
+    }
+}
+
 /// The synthetic dough-size LCS and its cost.
 pub fn dough_size_problem() -> (Lcs, Cost, DVector<f64>, DVector<f64>, DVector<f64>) {
     let (q_dim, nu, m, big_n, dt) = (27, 3, 72, 10, 0.01);
@@ -80,6 +101,12 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 /// Runs the benchmark: `solves` warm-started solves per configuration.
 pub fn run(solves: usize) -> Result<Value, String> {
     let (lcs, cost, g, u, x0) = dough_size_problem();
+    let dough = DoughProblem {
+        lcs: lcs.clone(),
+        cost,
+        g,
+        u,
+    };
     let mut cases = Map::new();
     for admm_iter in [3, 10] {
         for (qp, name) in [(QpPath::Riccati, "riccati"), (QpPath::Clarabel, "clarabel")] {
@@ -89,14 +116,7 @@ pub fn run(solves: usize) -> Result<Value, String> {
                 warm_start: true,
                 qp,
             };
-            let mut c3 = C3Plus::new(
-                lcs.clone(),
-                cost.clone(),
-                Bounds::default(),
-                g.clone(),
-                u.clone(),
-                settings,
-            );
+            let mut c3 = dough.controller(settings);
             let mut times = Vec::with_capacity(solves);
             let mut x = x0.clone();
             for k in 0..solves {
@@ -155,6 +175,12 @@ pub fn sweep(dough_solves: usize) -> Result<Vec<SweepPoint>, String> {
     let mut out = Vec::new();
     let cp = cartpole_problem()?;
     let (lcs, cost, g, u, x0) = dough_size_problem();
+    let dough = DoughProblem {
+        lcs: lcs.clone(),
+        cost: cost.clone(),
+        g,
+        u,
+    };
     for rho in [1.2, 2.0, 3.0, 10.0] {
         for admm_iter in [1, 2, 3, 5, 10, 15, 20] {
             let settings = C3Settings {
@@ -204,14 +230,7 @@ pub fn sweep(dough_solves: usize) -> Result<Vec<SweepPoint>, String> {
                 violation,
             });
             // Dough size: the plan's own cost from a fixed start.
-            let mut c3 = C3Plus::new(
-                lcs.clone(),
-                cost.clone(),
-                Bounds::default(),
-                g.clone(),
-                u.clone(),
-                settings,
-            );
+            let mut c3 = dough.controller(settings);
             let (mut times, mut plan_cost, mut violation) = (Vec::new(), 0.0, 0.0f64);
             for _ in 0..dough_solves {
                 let t = Instant::now();
