@@ -8,7 +8,8 @@ use std::time::{Duration, Instant};
 use nalgebra::DVector;
 
 use crate::lcs::Lcs;
-use crate::problem::QpPath;
+use crate::miqp::{MiqpError, project_miqp};
+use crate::problem::{Projection, QpPath};
 use crate::qp::{Bounds, Cost, QpError, QpSolution, solve_qp};
 use crate::riccati::solve_qp_riccati;
 
@@ -24,6 +25,8 @@ pub struct C3Settings {
     /// QP path (default Riccati; problems with box bounds always use clarabel, which takes
     /// them).
     pub qp: QpPath,
+    /// Projection: C3+'s closed form (default) or original C3's exact MIQP (m ≤ 16).
+    pub projection: Projection,
 }
 
 impl Default for C3Settings {
@@ -33,6 +36,7 @@ impl Default for C3Settings {
             rho_scale: 10.0,
             warm_start: true,
             qp: QpPath::Riccati,
+            projection: Projection::C3Plus,
         }
     }
 }
@@ -117,6 +121,26 @@ impl C3Plus {
         (self.lcs.nx(), self.lcs.nlambda(), self.lcs.nu())
     }
 
+    /// The projection of stage `k`'s vector v = z + w, by the configured method.
+    pub fn project_stage(&self, k: usize, v: &DVector<f64>) -> Result<DVector<f64>, MiqpError> {
+        match self.settings.projection {
+            Projection::C3Plus => Ok(self.project(v)),
+            Projection::Miqp => {
+                let (n, m, p) = self.layout();
+                let head = v.rows(0, n + m + p).clone_owned();
+                let weights = self.u_weight.rows(0, n + m + p).clone_owned();
+                let st = self.lcs.stage(k);
+                let d = project_miqp(st, &head, &weights)?;
+                let eta =
+                    &st.e * d.rows(0, n) + &st.f * d.rows(n, m) + &st.h * d.rows(n + m, p) + &st.c;
+                let mut out = v.clone();
+                out.rows_mut(0, n + m + p).copy_from(&d);
+                out.rows_mut(n + m + p, m).copy_from(&eta);
+                Ok(out)
+            }
+        }
+    }
+
     /// The closed-form C3+ projection of one stage vector.
     pub fn project(&self, v: &DVector<f64>) -> DVector<f64> {
         let (n, m, p) = self.layout();
@@ -174,7 +198,11 @@ impl C3Plus {
             let t = Instant::now();
             let (mut primal, mut dual): (f64, f64) = (0.0, 0.0);
             for (k, zk) in z.iter().enumerate() {
-                let new_delta = self.project(&(zk + &self.w[k]));
+                let new_delta = self
+                    .project_stage(k, &(zk + &self.w[k]))
+                    .map_err(|e| QpError {
+                        status: e.to_string(),
+                    })?;
                 dual = dual.max((&new_delta - &self.delta[k]).amax());
                 self.delta[k] = new_delta;
                 let r = zk - &self.delta[k];

@@ -13,6 +13,7 @@
 pub mod c3plus;
 pub mod dare;
 pub mod lcs;
+pub mod miqp;
 pub mod problem;
 pub mod qp;
 pub mod riccati;

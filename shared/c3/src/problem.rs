@@ -465,6 +465,7 @@ pub fn parse_problem(text: &str, path: &Path) -> Result<Problem, ProblemFileErro
         }
     }
     settings.qp = qp;
+    settings.projection = projection;
     Ok(Problem {
         lcs,
         cost: Cost {

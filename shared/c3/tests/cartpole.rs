@@ -79,6 +79,7 @@ fn balance(qp: QpPath) {
         rho_scale: 2.0,
         warm_start: true,
         qp,
+        ..C3Settings::default()
     };
     let mut c3 = C3Plus::new(lcs.clone(), cost, Bounds::default(), g, u, settings);
     let mut x = DVector::from_column_slice(&[0.1, -0.5, 0.5, -0.4]);

@@ -3,7 +3,7 @@
 use std::path::Path;
 use std::process::ExitCode;
 
-use knead_c3::{C3Plus, Projection, load_problem};
+use knead_c3::{C3Plus, load_problem};
 use serde_json::json;
 
 use crate::CliError;
@@ -11,12 +11,6 @@ use crate::CliError;
 /// Runs K closed-loop steps and prints the trajectory and statistics.
 pub fn solve(file: &Path, steps: usize, as_json: bool) -> Result<ExitCode, CliError> {
     let problem = load_problem(file).map_err(|e| CliError::input(e.to_string()))?;
-    if problem.projection == Projection::Miqp {
-        return Err(CliError::input(format!(
-            "{}: options.projection: \"miqp\" (original C3's mixed-integer projection) is not built yet; use \"c3plus\"",
-            file.display()
-        )));
-    }
     if steps == 0 || steps > 1_000_000 {
         return Err(CliError::input(format!(
             "--steps must be in 1..=1000000, got {steps}"

@@ -115,6 +115,7 @@ pub fn run(solves: usize) -> Result<Value, String> {
                 rho_scale: 2.0,
                 warm_start: true,
                 qp,
+                ..C3Settings::default()
             };
             let mut c3 = dough.controller(settings);
             let mut times = Vec::with_capacity(solves);
@@ -188,6 +189,7 @@ pub fn sweep(dough_solves: usize) -> Result<Vec<SweepPoint>, String> {
                 rho_scale: rho,
                 warm_start: true,
                 qp: QpPath::Riccati,
+                ..C3Settings::default()
             };
             // Cart-pole closed loop.
             let mut c3 = C3Plus::new(
