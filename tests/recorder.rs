@@ -43,6 +43,27 @@ fn knead(args: &[&str]) -> Output {
         .unwrap()
 }
 
+/// Runs the test peer publishing `count` samples of every block `period_us` apart once one
+/// subscriber (the recorder) is on every service; waits for it to finish.
+fn publish_pattern(prefix: &str, count: u32, period_us: u32) {
+    let mut peer = Guarded::spawn(
+        Command::new(PEER)
+            .args([
+                "publish-pattern",
+                &count.to_string(),
+                "1",
+                &period_us.to_string(),
+            ])
+            .env(PREFIX_ENV, prefix)
+            .stdout(Stdio::null()),
+    );
+    assert!(
+        peer.wait_timeout(Duration::from_secs(30))
+            .unwrap()
+            .success()
+    );
+}
+
 /// `knead log check FILE --json`, which must pass; its report.
 fn check_passes(file: &Path) -> Value {
     let check = knead(&["log", "check", file.to_str().unwrap(), "--json"]);
@@ -71,17 +92,7 @@ fn every_field_of_every_block_reads_back_with_the_python_mcap_reader() {
     let joints = "0-1,2-3,4-5,6-7,0-2,1-3,4-6,5-7,0-4,1-5,2-6,3-7";
     let mut recorder = start_recorder_with(&prefix, &file, 500, &["--joints", joints]);
     const N: u32 = 12;
-    let mut peer = Guarded::spawn(
-        Command::new(PEER)
-            .args(["publish-pattern", &N.to_string(), "1", "2000"])
-            .env(PREFIX_ENV, &prefix)
-            .stdout(Stdio::null()),
-    );
-    assert!(
-        peer.wait_timeout(Duration::from_secs(30))
-            .unwrap()
-            .success()
-    );
+    publish_pattern(&prefix, N, 2000);
     std::thread::sleep(Duration::from_millis(200));
     recorder.signal(libc::SIGINT);
     let status = recorder
@@ -241,17 +252,7 @@ fn record_small_log(path: &Path) {
     let bus = TestBus::new("small");
     let prefix = bus.prefix.clone();
     let mut recorder = start_recorder(&prefix, path, 50);
-    let mut peer = Guarded::spawn(
-        Command::new(PEER)
-            .args(["publish-pattern", "30", "1", "500"])
-            .env(PREFIX_ENV, &prefix)
-            .stdout(Stdio::null()),
-    );
-    assert!(
-        peer.wait_timeout(Duration::from_secs(30))
-            .unwrap()
-            .success()
-    );
+    publish_pattern(&prefix, 30, 500);
     recorder.signal(libc::SIGINT);
     assert!(
         recorder

@@ -176,6 +176,36 @@ impl Reader<'_> {
         Ok(DMatrix::from_row_slice(arr.len(), c, &data))
     }
 
+    /// One value for every stage: either `parse` of the whole value (repeated), or, when
+    /// `time_varying` says the value is a list of per-stage values, one per stage.
+    fn per_stage<T: Clone>(
+        &self,
+        key: &str,
+        n_stages: usize,
+        what: &str,
+        time_varying: impl Fn(&Value) -> bool,
+        parse: impl Fn(&str, &Value) -> Result<T, ProblemFileError>,
+    ) -> Result<Vec<T>, ProblemFileError> {
+        let v = self.get(key)?;
+        if !time_varying(v) {
+            return Ok(vec![parse(key, v)?; n_stages]);
+        }
+        let list = v.as_array().expect("time-varying values are arrays");
+        if list.len() != n_stages {
+            return Err(self.err(
+                key,
+                format!(
+                    "a time-varying {key} needs N = {n_stages} {what}, got {}",
+                    list.len()
+                ),
+            ));
+        }
+        list.iter()
+            .enumerate()
+            .map(|(k, x)| parse(&format!("{key}[{k}]"), x))
+            .collect()
+    }
+
     /// A matrix, or a list of `n_stages` matrices (time varying).
     fn stages_of_matrix(
         &self,
@@ -184,62 +214,33 @@ impl Reader<'_> {
         rows: Option<usize>,
         cols: Option<usize>,
     ) -> Result<Vec<DMatrix<f64>>, ProblemFileError> {
-        let v = self.get(key)?;
-        let nested = v
-            .as_array()
-            .and_then(|a| a.first())
-            .and_then(|r| r.as_array())
-            .and_then(|r| r.first())
-            .is_some_and(|x| x.is_array());
-        if nested {
-            let list = v.as_array().expect("array");
-            if list.len() != n_stages {
-                return Err(self.err(
-                    key,
-                    format!(
-                        "a time-varying {key} needs N = {n_stages} matrices, got {}",
-                        list.len()
-                    ),
-                ));
-            }
-            list.iter()
-                .enumerate()
-                .map(|(k, m)| self.matrix(&format!("{key}[{k}]"), m, rows, cols))
-                .collect()
-        } else {
-            Ok(vec![self.matrix(key, v, rows, cols)?; n_stages])
-        }
+        let nested = |v: &Value| {
+            v.as_array()
+                .and_then(|a| a.first())
+                .and_then(|r| r.as_array())
+                .and_then(|r| r.first())
+                .is_some_and(|x| x.is_array())
+        };
+        self.per_stage(key, n_stages, "matrices", nested, |k, m| {
+            self.matrix(k, m, rows, cols)
+        })
     }
 
+    /// A vector, or a list of `n_stages` vectors (time varying).
     fn stages_of_vector(
         &self,
         key: &str,
         n_stages: usize,
         len: usize,
     ) -> Result<Vec<DVector<f64>>, ProblemFileError> {
-        let v = self.get(key)?;
-        let nested = v
-            .as_array()
-            .and_then(|a| a.first())
-            .is_some_and(|x| x.is_array());
-        if nested {
-            let list = v.as_array().expect("array");
-            if list.len() != n_stages {
-                return Err(self.err(
-                    key,
-                    format!(
-                        "a time-varying {key} needs N = {n_stages} vectors, got {}",
-                        list.len()
-                    ),
-                ));
-            }
-            list.iter()
-                .enumerate()
-                .map(|(k, x)| self.vector(&format!("{key}[{k}]"), x, Some(len)))
-                .collect()
-        } else {
-            Ok(vec![self.vector(key, v, Some(len))?; n_stages])
-        }
+        let nested = |v: &Value| {
+            v.as_array()
+                .and_then(|a| a.first())
+                .is_some_and(|x| x.is_array())
+        };
+        self.per_stage(key, n_stages, "vectors", nested, |k, x| {
+            self.vector(k, x, Some(len))
+        })
     }
 
     /// A square weight: a matrix or its diagonal.
