@@ -247,17 +247,18 @@ fn damaged_mcap_files_give_one_clear_error_and_no_panic() {
     assert!(!out_path.exists(), "no partial output");
 }
 
-/// Records a small, complete log through the real recorder.
+/// Records a small, complete log through the real recorder, stopped with SIGTERM.
 fn record_small_log(path: &Path) {
     let bus = TestBus::new("small");
     let prefix = bus.prefix.clone();
     let mut recorder = start_recorder(&prefix, path, 50);
     publish_pattern(&prefix, 30, 500);
-    recorder.signal(libc::SIGINT);
+    recorder.signal(libc::SIGTERM); // SIGTERM finishes the file like SIGINT
     assert!(
         recorder
             .wait_timeout(Duration::from_secs(20))
             .unwrap()
             .success()
     );
+    check_passes(path);
 }
