@@ -14,6 +14,7 @@ pub mod joint_law;
 pub mod lcs;
 pub mod network;
 pub mod scene;
+pub mod scene_sim;
 pub mod step;
 pub mod stiffness;
 pub mod world;

@@ -78,10 +78,10 @@ pub enum SceneError {
 }
 
 /// Errors naming the scene file and a field.
-struct Check<'a>(&'a Path);
+pub(crate) struct Check<'a>(pub(crate) &'a Path);
 
 impl Check<'_> {
-    fn field(&self, field: &str, message: String) -> SceneError {
+    pub(crate) fn field(&self, field: &str, message: String) -> SceneError {
         SceneError::Field {
             path: self.0.to_path_buf(),
             field: field.to_string(),
@@ -89,7 +89,7 @@ impl Check<'_> {
         }
     }
 
-    fn positive(&self, name: &str, v: f64) -> Result<(), SceneError> {
+    pub(crate) fn positive(&self, name: &str, v: f64) -> Result<(), SceneError> {
         if v.is_finite() && v > 0.0 {
             Ok(())
         } else {
@@ -97,7 +97,7 @@ impl Check<'_> {
         }
     }
 
-    fn non_negative(&self, name: &str, v: f64) -> Result<(), SceneError> {
+    pub(crate) fn non_negative(&self, name: &str, v: f64) -> Result<(), SceneError> {
         if v.is_finite() && v >= 0.0 {
             Ok(())
         } else {
@@ -105,7 +105,7 @@ impl Check<'_> {
         }
     }
 
-    fn finite3(&self, name: &str, v: [f64; 3]) -> Result<(), SceneError> {
+    pub(crate) fn finite3(&self, name: &str, v: [f64; 3]) -> Result<(), SceneError> {
         if v.iter().all(|x| x.is_finite()) {
             Ok(())
         } else {
@@ -232,6 +232,18 @@ pub struct SceneSpec {
     pub contact: ContactSpec,
     /// Dynamics.
     pub dynamics: DynamicsSpec,
+    /// The MPM simulator's resolution and pre-settle (`knead-sim`).
+    #[serde(default)]
+    pub mpm: crate::scene_sim::MpmSpec,
+    /// The simulated camera.
+    #[serde(default)]
+    pub camera: crate::scene_sim::CameraSpec,
+    /// The simulated robot's watchdog and hold.
+    #[serde(default)]
+    pub robot: crate::scene_sim::RobotSpec,
+    /// A scripted end-effector path for `knead sim run`.
+    #[serde(default)]
+    pub script: Option<crate::scene_sim::ScriptSpec>,
 }
 
 /// Largest network a scene may ask for (the blocks' MAX_VERTICES is 64).
@@ -423,6 +435,7 @@ fn finish_scene(
         ));
     }
     check.finite3("dynamics.gravity", spec.dynamics.gravity)?;
+    crate::scene_sim::validate(&spec, &check)?;
     let world = World {
         network,
         ee_radius: ee.radius,

@@ -215,7 +215,7 @@ impl DepthCamera {
                 continue;
             }
             seen += 1;
-            if seen % stride != 0 || n == capacity {
+            if !seen.is_multiple_of(stride) || n == capacity {
                 continue;
             }
             if self.rng.uniform() < self.settings.dropout {

@@ -6,6 +6,7 @@ mod fig2_cmd;
 mod lcp_cmd;
 mod log_cmd;
 mod plot;
+mod sim_cmd;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -64,6 +65,11 @@ enum Command {
     },
     /// Paper Fig. 2: force–displacement loops of the joint topologies (CSV, PNG).
     Fig2(fig2_cmd::Fig2Args),
+    /// The simulator alone: `knead sim run SCENE --seconds T --out FILE.mcap`.
+    Sim {
+        #[command(subcommand)]
+        command: sim_cmd::SimCommand,
+    },
     /// Block schemas and generated bindings.
     Blocks {
         #[command(subcommand)]
@@ -166,6 +172,7 @@ fn main() -> ExitCode {
         Command::C3 {
             command: C3Command::Solve { file, steps, json },
         } => c3_cmd::solve(&file, steps, json),
+        Command::Sim { command } => sim_cmd::run(command).map(|_| ExitCode::SUCCESS),
         Command::Fig2(args) => fig2_cmd::run(args).map(|_| ExitCode::SUCCESS),
         Command::Lcp {
             command:

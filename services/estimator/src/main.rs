@@ -1,0 +1,109 @@
+//! `knead-estimator --scene FILE`
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Parser;
+use knead_blocks::{Block, DeformableState, PointCloud};
+use knead_bus::{BusNode, Flow, WaitLoop, Wake, clock::monotonic_ns};
+use knead_estimator::{EstimatorStats, estimate_frame, estimator_for};
+
+/// Estimates the scene's network vertices from each camera/points frame.
+#[derive(Parser, Debug)]
+#[command(name = "knead-estimator", version)]
+struct Args {
+    /// Scene file (TOML).
+    #[arg(long)]
+    scene: PathBuf,
+    /// Write the run's counters as JSON to this file at exit.
+    #[arg(long)]
+    stats_json: Option<PathBuf>,
+}
+
+fn main() -> ExitCode {
+    match run(&Args::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("knead-estimator: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(args: &Args) -> Result<(), String> {
+    let scene = knead_model::load_scene(&args.scene).map_err(|e| e.to_string())?;
+    let mut estimator = estimator_for(&scene)?;
+    let node = BusNode::create("knead-estimator").map_err(|e| e.to_string())?;
+    node.cleanup_dead_nodes();
+    let clouds = node
+        .subscriber::<PointCloud>()
+        .create()
+        .map_err(|e| e.to_string())?;
+    let mut publisher = node
+        .publisher::<DeformableState>()
+        .create()
+        .map_err(|e| e.to_string())?;
+    eprintln!(
+        "knead-estimator: ready: {} vertices ({:?})",
+        estimator.layout().len(),
+        estimator.layout().assignment
+    );
+    let mut stats = EstimatorStats::default();
+    let mut last_scene_time = None;
+    let mut failure = None;
+    let mut wait = WaitLoop::new();
+    let id = wait.attach(&clouds);
+    wait.run(|wake| {
+        if wake != Wake::Data(id) {
+            return Flow::Continue;
+        }
+        let cloud = match clouds.latest() {
+            Ok(Some(c)) => c,
+            Ok(None) => return Flow::Continue,
+            Err(e) => {
+                failure = Some(e.to_string());
+                return Flow::Stop;
+            }
+        };
+        if let Err(r) = cloud.validate() {
+            stats.rejected += 1;
+            eprintln!("knead-estimator: rejected camera/points seq {}: {r}", cloud.header.seq);
+            return Flow::Continue;
+        }
+        let start = monotonic_ns();
+        let result = publisher.publish(|out| {
+            estimate_frame(&mut estimator, &cloud, &mut last_scene_time, &mut stats, out);
+            out.header.set_input(0, &cloud.header, cloud.recv_ns);
+        });
+        stats.busy_ns += monotonic_ns() - start;
+        if let Err(e) = result {
+            failure = Some(e.to_string());
+            return Flow::Stop;
+        }
+        Flow::Continue
+    })
+    .map_err(|e| e.to_string())?;
+    eprintln!(
+        "knead-estimator: {} frames ({} with too few points), {} rejected, {} resets, {:.1} µs per frame",
+        stats.frames,
+        stats.too_few_points,
+        stats.rejected,
+        stats.resets,
+        stats.busy_ns as f64 * 1e-3 / stats.frames.max(1) as f64
+    );
+    if let Some(path) = &args.stats_json {
+        let json = serde_json::json!({
+            "frames": stats.frames,
+            "too_few_points": stats.too_few_points,
+            "rejected": stats.rejected,
+            "resets": stats.resets,
+            "frame_us": stats.busy_ns as f64 * 1e-3 / stats.frames.max(1) as f64,
+        });
+        std::fs::write(path, serde_json::to_string_pretty(&json).expect("JSON"))
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+    }
+    match failure {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
+}

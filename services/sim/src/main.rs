@@ -1,0 +1,105 @@
+//! `knead-sim --scene FILE [--seconds T] [--lockstep] [--realtime] [--preset fine]`
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use clap::{Parser, ValueEnum};
+use knead_bus::BusNode;
+use knead_sim::{LoopOptions, Ports, Preset, SimWorld, run_loop};
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum PresetArg {
+    Default,
+    Fine,
+}
+
+/// Simulates the scene's dough and end effector; publishes robot/state at 1 kHz of scene time,
+/// camera/points and sim/truth each camera period; applies robot/command.
+#[derive(Parser, Debug)]
+#[command(name = "knead-sim", version)]
+struct Args {
+    /// Scene file (TOML).
+    #[arg(long)]
+    scene: PathBuf,
+    /// Stop after this much scene time (s); default: until SIGINT/SIGTERM.
+    #[arg(long)]
+    seconds: Option<f64>,
+    /// Wait for each tick's command and each frame's estimate and plan.
+    #[arg(long)]
+    lockstep: bool,
+    /// Wall-clock budget of one lockstep wait (ms).
+    #[arg(long, default_value_t = 1000)]
+    lockstep_timeout_ms: u64,
+    /// Pace scene time to the wall clock (default: as fast as it can).
+    #[arg(long)]
+    realtime: bool,
+    /// Resolution preset of the scene's [mpm] section.
+    #[arg(long, value_enum, default_value_t = PresetArg::Default)]
+    preset: PresetArg,
+    /// MPM worker threads (default: mpm.threads of the scene).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Write the run's statistics as JSON to this file at exit.
+    #[arg(long)]
+    stats_json: Option<PathBuf>,
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    match run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("knead-sim: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(args: &Args) -> Result<(), String> {
+    if let Some(s) = args.seconds
+        && !(s.is_finite() && s > 0.0)
+    {
+        return Err(format!("--seconds: expected a positive duration, got {s}"));
+    }
+    let scene = knead_model::load_scene(&args.scene).map_err(|e| e.to_string())?;
+    let preset = match args.preset {
+        PresetArg::Default => Preset::Default,
+        PresetArg::Fine => Preset::Fine,
+    };
+    let mut world = SimWorld::new(&scene, preset, args.threads).map_err(|e| e.to_string())?;
+    let m = &scene.spec.mpm;
+    world.settle(m.settle_seconds, m.settle_damping);
+    let node = BusNode::create("knead-sim").map_err(|e| e.to_string())?;
+    node.cleanup_dead_nodes();
+    let mut ports = Ports::open(&node)?;
+    eprintln!(
+        "knead-sim: ready: {} particles, Δx {:.2} mm, {} substep(s)/ms, {} thread(s)",
+        world.solver().particles().len(),
+        world.solver().settings().dx * 1e3,
+        world.solver().substeps_for(knead_sim::PERIOD_S),
+        world.solver().settings().threads
+    );
+    let options = LoopOptions {
+        seconds: args.seconds,
+        lockstep: args.lockstep,
+        lockstep_timeout: Duration::from_millis(args.lockstep_timeout_ms),
+        realtime: args.realtime,
+    };
+    let stats = run_loop(&node, &mut ports, &mut world, &options)?;
+    eprintln!(
+        "knead-sim: {:.3} s of scene time in {:.3} s (real-time factor {:.2}), {} frames, {} commands ({} rejected), {} reflexes",
+        stats.ticks as f64 * knead_sim::PERIOD_S,
+        stats.wall_s,
+        stats.realtime_factor,
+        stats.frames,
+        stats.commands,
+        stats.rejected_commands,
+        stats.reflexes
+    );
+    if let Some(path) = &args.stats_json {
+        let text = serde_json::to_string_pretty(&stats.to_json()).expect("JSON");
+        std::fs::write(path, text).map_err(|e| format!("{}: {e}", path.display()))?;
+    }
+    Ok(())
+}

@@ -1,0 +1,322 @@
+//! `knead-sim`'s bus loop: each millisecond of scene time it applies the newest valid command,
+//! advances the world, publishes `robot/state`; each camera period `camera/points` and
+//! `sim/truth`. Free-running by default (as fast as it can, its real-time factor reported);
+//! `--realtime` paces it to the wall clock; `--lockstep` waits for each tick's command and each
+//! frame's estimate and plan, with a wall-clock timeout after which scene time goes on and the
+//! silence counts (so the reflexes still fire).
+
+use std::time::{Duration, Instant};
+
+use knead_blocks::{DeformableState, Plan, PointCloud, RobotCommand, RobotState, SimTruth};
+use knead_bus::{BusNode, Publisher, Subscriber, clock::monotonic_ns};
+
+use crate::world::{PERIOD_S, SimWorld};
+
+/// How the loop runs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LoopOptions {
+    /// Stop after this much scene time (s); `None`: until SIGINT/SIGTERM.
+    pub seconds: Option<f64>,
+    /// Wait for each stage's output (see the module docs).
+    pub lockstep: bool,
+    /// Wall-clock budget of one lockstep wait.
+    pub lockstep_timeout: Duration,
+    /// Pace scene time to the wall clock.
+    pub realtime: bool,
+}
+
+/// What a run did.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct LoopStats {
+    /// Ticks (ms of scene time).
+    pub ticks: u64,
+    /// Camera frames.
+    pub frames: u64,
+    /// Commands applied.
+    pub commands: u64,
+    /// Commands rejected by validation (NaN, out of range).
+    pub rejected_commands: u64,
+    /// Communication reflexes.
+    pub reflexes: u64,
+    /// Lockstep waits that ran out (per stage).
+    pub lockstep_timeouts_command: u64,
+    /// See `lockstep_timeouts_command`.
+    pub lockstep_timeouts_estimate: u64,
+    /// See `lockstep_timeouts_command`.
+    pub lockstep_timeouts_plan: u64,
+    /// Scene time / wall time.
+    pub realtime_factor: f64,
+    /// MPM particle·substeps per wall second.
+    pub particle_steps_per_s: f64,
+    /// Particles retired for leaving the domain.
+    pub lost_particles: u64,
+    /// Wall time (s).
+    pub wall_s: f64,
+}
+
+impl LoopStats {
+    /// As JSON.
+    pub fn to_json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "ticks": self.ticks,
+            "frames": self.frames,
+            "commands": self.commands,
+            "rejected_commands": self.rejected_commands,
+            "reflexes": self.reflexes,
+            "lockstep_timeouts": {
+                "command": self.lockstep_timeouts_command,
+                "estimate": self.lockstep_timeouts_estimate,
+                "plan": self.lockstep_timeouts_plan,
+            },
+            "realtime_factor": self.realtime_factor,
+            "particle_steps_per_s": self.particle_steps_per_s,
+            "lost_particles": self.lost_particles,
+            "wall_s": self.wall_s,
+        })
+    }
+}
+
+/// The sim's ports.
+pub struct Ports {
+    state: Publisher<RobotState>,
+    cloud: Publisher<PointCloud>,
+    truth: Publisher<SimTruth>,
+    command: Subscriber<RobotCommand>,
+    estimate: Subscriber<DeformableState>,
+    plan: Subscriber<Plan>,
+}
+
+impl Ports {
+    /// Opens every service the sim uses.
+    pub fn open(node: &BusNode) -> Result<Self, String> {
+        let e = |e: knead_bus::OpenError| e.to_string();
+        Ok(Self {
+            state: node.publisher::<RobotState>().create().map_err(e)?,
+            cloud: node.publisher::<PointCloud>().create().map_err(e)?,
+            truth: node.publisher::<SimTruth>().create().map_err(e)?,
+            command: node.subscriber::<RobotCommand>().create().map_err(e)?,
+            estimate: node.subscriber::<DeformableState>().create().map_err(e)?,
+            plan: node.subscriber::<Plan>().create().map_err(e)?,
+        })
+    }
+}
+
+/// How often a lockstep wait looks for dead nodes.
+const DEAD_NODE_CHECK: Duration = Duration::from_millis(100);
+
+/// One look of a lockstep wait.
+enum Look {
+    /// The awaited sample arrived.
+    Done,
+    /// Not yet.
+    Pending,
+    /// Its producer is gone.
+    Gone,
+}
+
+/// Waits (wall clock, bounded) until `look` says done; false on timeout, on termination, or
+/// when the producer is gone. `look(true)` is asked after each dead-node cleanup, and should
+/// then also check that the producer still exists.
+fn wait_for(node: &BusNode, timeout: Duration, mut look: impl FnMut(bool) -> Look) -> bool {
+    let start = Instant::now();
+    let mut checked = start;
+    loop {
+        let now = Instant::now();
+        let check = now >= checked + DEAD_NODE_CHECK;
+        if check {
+            checked = now;
+            node.cleanup_dead_nodes();
+        }
+        match look(check) {
+            Look::Done => return true,
+            Look::Gone => return false,
+            Look::Pending => {}
+        }
+        if node.termination_requested() || now >= start + timeout {
+            return false;
+        }
+        std::thread::sleep(Duration::from_micros(50));
+    }
+}
+
+/// Runs the loop until the scene time is up or termination is requested.
+pub fn run_loop(
+    node: &BusNode,
+    ports: &mut Ports,
+    world: &mut SimWorld,
+    options: &LoopOptions,
+) -> Result<LoopStats, String> {
+    let start = Instant::now();
+    let steps0 = world.solver().total_particle_steps();
+    let mut stats = LoopStats::default();
+    let end_tick = options.seconds.map(|s| (s / PERIOD_S).round() as u64);
+    // The first state, at scene time 0.
+    let mut state_seq = publish_state(ports, world)?;
+    loop {
+        if node.termination_requested() || end_tick.is_some_and(|t| world.tick() >= t) {
+            break;
+        }
+        if options.lockstep && ports.command.publisher_count() > 0 {
+            let mut matched = false;
+            let ok = wait_for(node, options.lockstep_timeout, |check| {
+                take_commands(ports, world, Some(state_seq), &mut matched);
+                if matched {
+                    Look::Done
+                } else if check && ports.command.publisher_count() == 0 {
+                    Look::Gone
+                } else {
+                    Look::Pending
+                }
+            });
+            if !ok {
+                stats.lockstep_timeouts_command += 1;
+                if node.termination_requested() {
+                    break;
+                }
+            }
+        } else {
+            take_commands(ports, world, None, &mut false);
+        }
+        world.step();
+        if world.watchdog().tripped && world.watchdog().trips > stats.reflexes {
+            stats.reflexes = world.watchdog().trips;
+            eprintln!(
+                "knead-sim: communication reflex at scene time {:.3} s: no command for {} ms; EE target frozen",
+                world.scene_time_ns() as f64 * 1e-9,
+                world.watchdog().timeout_ticks
+            );
+        }
+        state_seq = publish_state(ports, world)?;
+        if world.camera_due() {
+            let elapsed = start.elapsed().as_secs_f64();
+            world.set_realtime_factor(world.tick() as f64 * PERIOD_S / elapsed.max(1e-9));
+            let cloud_seq = publish_frame(ports, world)?;
+            stats.frames += 1;
+            if options.lockstep {
+                lockstep_frame(node, ports, options, cloud_seq, &mut stats);
+            }
+        }
+        stats.ticks = world.tick();
+        if options.realtime {
+            let due = start + Duration::from_secs_f64(world.tick() as f64 * PERIOD_S);
+            if let Some(wait) = due.checked_duration_since(Instant::now()) {
+                std::thread::sleep(wait);
+            }
+        }
+    }
+    let wall = start.elapsed().as_secs_f64();
+    stats.wall_s = wall;
+    stats.commands = world.commands();
+    stats.rejected_commands = ports.command.rejected();
+    stats.realtime_factor = world.tick() as f64 * PERIOD_S / wall.max(1e-9);
+    stats.particle_steps_per_s = (world.solver().total_particle_steps() - steps0) as f64 / wall.max(1e-9);
+    stats.lost_particles = world.solver().lost_particles() as u64;
+    Ok(stats)
+}
+
+/// Applies every valid buffered command (newest last); `matched` becomes true when one answers
+/// the state `want`.
+fn take_commands(
+    ports: &mut Ports,
+    world: &mut SimWorld,
+    want: Option<u64>,
+    matched: &mut bool,
+) {
+    let (newest, rejection) = match ports.command.latest_valid() {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("knead-sim: {e}");
+            return;
+        }
+    };
+    if let Some(r) = rejection {
+        eprintln!("knead-sim: rejected robot/command: {r}");
+    }
+    if let Some(c) = newest {
+        if want.is_some_and(|seq| c.header.inputs[0].seq >= seq) {
+            *matched = true;
+        }
+        world.apply_command(&c);
+    }
+}
+
+fn publish_state(ports: &mut Ports, world: &SimWorld) -> Result<u64, String> {
+    let now = monotonic_ns();
+    ports
+        .state
+        .publish(|s| world.fill_state(s, now))
+        .map(|p| p.seq)
+        .map_err(|e| e.to_string())
+}
+
+fn publish_frame(ports: &mut Ports, world: &mut SimWorld) -> Result<u64, String> {
+    let now = monotonic_ns();
+    let seq = ports
+        .cloud
+        .publish(|c| world.fill_cloud(c, now))
+        .map(|p| p.seq)
+        .map_err(|e| e.to_string())?;
+    ports
+        .truth
+        .publish(|t| {
+            world.fill_truth(t);
+            t.header.origin_stamp_ns = now;
+        })
+        .map_err(|e| e.to_string())?;
+    Ok(seq)
+}
+
+/// Under lockstep: waits for the estimate of cloud `cloud_seq` and a plan computed from it,
+/// each only while its producer exists.
+fn lockstep_frame(
+    node: &BusNode,
+    ports: &mut Ports,
+    options: &LoopOptions,
+    cloud_seq: u64,
+    stats: &mut LoopStats,
+) {
+    if ports.estimate.publisher_count() == 0 {
+        return;
+    }
+    let mut estimate_seq = None;
+    let ok = wait_for(node, options.lockstep_timeout, |check| {
+        while let Ok(Some(e)) = ports.estimate.receive() {
+            if e.header.inputs[0].seq >= cloud_seq {
+                estimate_seq = Some(e.header.seq);
+            }
+        }
+        if estimate_seq.is_some() {
+            Look::Done
+        } else if check && ports.estimate.publisher_count() == 0 {
+            Look::Gone
+        } else {
+            Look::Pending
+        }
+    });
+    if !ok {
+        stats.lockstep_timeouts_estimate += 1;
+        return;
+    }
+    let Some(estimate_seq) = estimate_seq else { return };
+    if ports.plan.publisher_count() == 0 {
+        return;
+    }
+    let mut planned = false;
+    let ok = wait_for(node, options.lockstep_timeout, |check| {
+        while let Ok(Some(p)) = ports.plan.receive() {
+            if p.header.inputs[0].seq >= estimate_seq {
+                planned = true;
+            }
+        }
+        if planned {
+            Look::Done
+        } else if check && ports.plan.publisher_count() == 0 {
+            Look::Gone
+        } else {
+            Look::Pending
+        }
+    });
+    if !ok {
+        stats.lockstep_timeouts_plan += 1;
+    }
+}

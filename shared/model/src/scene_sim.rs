@@ -1,0 +1,415 @@
+//! The simulator's sections of a scene file: `[mpm]`, `[camera]`, `[robot]` and `[script]`.
+//! All are optional; every field has the documented default below.
+//!
+//! ```toml
+//! [mpm]
+//! dx = 0.0075                 # grid spacing (m)
+//! fine_dx = 0.00375           # the validation preset's spacing (`--preset fine`)
+//! particles_per_cell_axis = 2 # 8 particles per cell
+//! cfl = 0.5                   # Δt ≤ cfl·Δx/(c + |v|max)
+//! threads = 2                 # worker threads (deterministic for a fixed count)
+//! hardening_modulus = 0.0     # Pa per unit plastic strain
+//! settle_seconds = 0.4        # pre-settle under gravity before scene time 0
+//! settle_damping = 100.0      # 1/s, during the pre-settle only
+//! domain_margin = 0.2         # m: particles further than this from the block are retired
+//!
+//! [camera]
+//! mode = "particles"          # or "depth"
+//! period = 0.02               # s, a multiple of the 1 ms robot period
+//! position = [0.22, -0.18, 0.30]
+//! look_at = [0.0, 0.0, 0.02]
+//! width = 320
+//! height = 240
+//! fov_y_deg = 45.0
+//! noise_sigma = 0.001         # m, depth noise along each ray
+//! dropout = 0.05
+//! outlier_fraction = 0.0
+//! seed = 1
+//!
+//! [robot]
+//! communication_timeout = 0.02  # s of scene time without a command → reflex
+//! hold_stiffness = 150.0        # N/m about the start (or frozen) position
+//!
+//! [script]                    # knead sim run: linear interpolation of the EE target
+//! waypoints = [[0.0, 0.0, 0.0, 0.065], [1.0, 0.0, 0.0, 0.045], [1.5, 0.0, 0.0, 0.045], [2.5, 0.0, 0.0, 0.08]]
+//! stiffness = 400.0           # N/m
+//! ```
+
+use serde::Deserialize;
+
+use crate::scene::{Check, SceneError, SceneSpec};
+
+fn d_dx() -> f64 {
+    0.0075
+}
+fn d_fine_dx() -> f64 {
+    0.00375
+}
+fn d_ppc() -> usize {
+    2
+}
+fn d_cfl() -> f64 {
+    0.5
+}
+fn d_threads() -> usize {
+    2
+}
+fn d_settle_seconds() -> f64 {
+    0.4
+}
+fn d_settle_damping() -> f64 {
+    100.0
+}
+fn d_margin() -> f64 {
+    0.2
+}
+
+/// `[mpm]`.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MpmSpec {
+    /// Grid spacing Δx (m).
+    #[serde(default = "d_dx")]
+    pub dx: f64,
+    /// The fine validation preset's Δx (m).
+    #[serde(default = "d_fine_dx")]
+    pub fine_dx: f64,
+    /// Particles per axis per cell.
+    #[serde(default = "d_ppc")]
+    pub particles_per_cell_axis: usize,
+    /// CFL number.
+    #[serde(default = "d_cfl")]
+    pub cfl: f64,
+    /// Worker threads.
+    #[serde(default = "d_threads")]
+    pub threads: usize,
+    /// Linear hardening modulus (Pa).
+    #[serde(default)]
+    pub hardening_modulus: f64,
+    /// Pre-settle duration (s).
+    #[serde(default = "d_settle_seconds")]
+    pub settle_seconds: f64,
+    /// Pre-settle damping rate (1/s).
+    #[serde(default = "d_settle_damping")]
+    pub settle_damping: f64,
+    /// Domain margin around the block (m).
+    #[serde(default = "d_margin")]
+    pub domain_margin: f64,
+}
+
+impl Default for MpmSpec {
+    fn default() -> Self {
+        Self {
+            dx: d_dx(),
+            fine_dx: d_fine_dx(),
+            particles_per_cell_axis: d_ppc(),
+            cfl: d_cfl(),
+            threads: d_threads(),
+            hardening_modulus: 0.0,
+            settle_seconds: d_settle_seconds(),
+            settle_damping: d_settle_damping(),
+            domain_margin: d_margin(),
+        }
+    }
+}
+
+fn d_mode() -> String {
+    "particles".into()
+}
+fn d_period() -> f64 {
+    0.02
+}
+fn d_cam_pos() -> [f64; 3] {
+    [0.22, -0.18, 0.30]
+}
+fn d_look_at() -> [f64; 3] {
+    [0.0, 0.0, 0.02]
+}
+fn d_width() -> usize {
+    320
+}
+fn d_height() -> usize {
+    240
+}
+fn d_fov() -> f64 {
+    45.0
+}
+fn d_sigma() -> f64 {
+    0.001
+}
+fn d_dropout() -> f64 {
+    0.05
+}
+fn d_seed() -> u64 {
+    1
+}
+
+/// `[camera]`.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct CameraSpec {
+    /// "particles" (all particles) or "depth" (synthetic depth camera).
+    #[serde(default = "d_mode")]
+    pub mode: String,
+    /// Frame period (s).
+    #[serde(default = "d_period")]
+    pub period: f64,
+    /// Optical centre (m).
+    #[serde(default = "d_cam_pos")]
+    pub position: [f64; 3],
+    /// A point on the optical axis (m).
+    #[serde(default = "d_look_at")]
+    pub look_at: [f64; 3],
+    /// Pixels.
+    #[serde(default = "d_width")]
+    pub width: usize,
+    /// Pixels.
+    #[serde(default = "d_height")]
+    pub height: usize,
+    /// Vertical field of view (degrees).
+    #[serde(default = "d_fov")]
+    pub fov_y_deg: f64,
+    /// Depth noise σ (m).
+    #[serde(default = "d_sigma")]
+    pub noise_sigma: f64,
+    /// Pixel dropout probability.
+    #[serde(default = "d_dropout")]
+    pub dropout: f64,
+    /// Flying-pixel fraction.
+    #[serde(default)]
+    pub outlier_fraction: f64,
+    /// Noise seed.
+    #[serde(default = "d_seed")]
+    pub seed: u64,
+}
+
+impl Default for CameraSpec {
+    fn default() -> Self {
+        Self {
+            mode: d_mode(),
+            period: d_period(),
+            position: d_cam_pos(),
+            look_at: d_look_at(),
+            width: d_width(),
+            height: d_height(),
+            fov_y_deg: d_fov(),
+            noise_sigma: d_sigma(),
+            dropout: d_dropout(),
+            outlier_fraction: 0.0,
+            seed: d_seed(),
+        }
+    }
+}
+
+impl CameraSpec {
+    /// True for `mode = "depth"`.
+    pub fn is_depth(&self) -> bool {
+        self.mode == "depth"
+    }
+}
+
+fn d_timeout() -> f64 {
+    0.02
+}
+fn d_hold() -> f64 {
+    150.0
+}
+
+/// `[robot]`.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RobotSpec {
+    /// Scene time without a command before the communication reflex (s).
+    #[serde(default = "d_timeout")]
+    pub communication_timeout: f64,
+    /// Stiffness holding the EE before the first command and after a reflex (N/m).
+    #[serde(default = "d_hold")]
+    pub hold_stiffness: f64,
+}
+
+impl Default for RobotSpec {
+    fn default() -> Self {
+        Self {
+            communication_timeout: d_timeout(),
+            hold_stiffness: d_hold(),
+        }
+    }
+}
+
+fn d_script_k() -> f64 {
+    400.0
+}
+
+/// `[script]`: the EE target as a piecewise-linear path of `[t, x, y, z]` waypoints.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ScriptSpec {
+    /// `[t (s), x, y, z (m)]`, t strictly increasing from 0.
+    pub waypoints: Vec<[f64; 4]>,
+    /// Translational stiffness (N/m); damping is critical for the EE mass.
+    #[serde(default = "d_script_k")]
+    pub stiffness: f64,
+}
+
+impl ScriptSpec {
+    /// Target position and velocity at scene time `t` (held at the ends).
+    pub fn target(&self, t: f64) -> ([f64; 3], [f64; 3]) {
+        let w = &self.waypoints;
+        let first = w[0];
+        if t <= first[0] || w.len() == 1 {
+            return ([first[1], first[2], first[3]], [0.0; 3]);
+        }
+        for pair in w.windows(2) {
+            let (a, b) = (pair[0], pair[1]);
+            if t <= b[0] {
+                let s = (t - a[0]) / (b[0] - a[0]);
+                let p = std::array::from_fn(|i| a[i + 1] + s * (b[i + 1] - a[i + 1]));
+                let v = std::array::from_fn(|i| (b[i + 1] - a[i + 1]) / (b[0] - a[0]));
+                return (p, v);
+            }
+        }
+        let last = w[w.len() - 1];
+        ([last[1], last[2], last[3]], [0.0; 3])
+    }
+
+    /// Time of the last waypoint (s).
+    pub fn duration(&self) -> f64 {
+        self.waypoints.last().map(|w| w[0]).unwrap_or(0.0)
+    }
+}
+
+/// Checks the simulator sections.
+pub(crate) fn validate(spec: &SceneSpec, check: &Check<'_>) -> Result<(), SceneError> {
+    let m = &spec.mpm;
+    for (name, v) in [("mpm.dx", m.dx), ("mpm.fine_dx", m.fine_dx)] {
+        if !(v.is_finite() && v >= 5e-4 && v <= 0.05) {
+            return Err(check.field(
+                name,
+                format!("expected a grid spacing in 0.5 … 50 mm, got {v}"),
+            ));
+        }
+    }
+    if !(1..=4).contains(&m.particles_per_cell_axis) {
+        return Err(check.field(
+            "mpm.particles_per_cell_axis",
+            format!("expected 1 ..= 4, got {}", m.particles_per_cell_axis),
+        ));
+    }
+    if !(m.cfl.is_finite() && m.cfl > 0.0 && m.cfl <= 1.0) {
+        return Err(check.field(
+            "mpm.cfl",
+            format!("expected a number in (0, 1], got {}", m.cfl),
+        ));
+    }
+    if !(1..=16).contains(&m.threads) {
+        return Err(check.field(
+            "mpm.threads",
+            format!("expected 1 ..= 16, got {}", m.threads),
+        ));
+    }
+    check.non_negative("mpm.hardening_modulus", m.hardening_modulus)?;
+    check.non_negative("mpm.settle_seconds", m.settle_seconds)?;
+    check.non_negative("mpm.settle_damping", m.settle_damping)?;
+    if !(m.domain_margin.is_finite() && m.domain_margin >= 0.02 && m.domain_margin <= 2.0) {
+        return Err(check.field(
+            "mpm.domain_margin",
+            format!("expected 0.02 … 2 m, got {}", m.domain_margin),
+        ));
+    }
+    let c = &spec.camera;
+    if c.mode != "particles" && c.mode != "depth" {
+        return Err(check.field(
+            "camera.mode",
+            format!("expected \"particles\" or \"depth\", got `{}`", c.mode),
+        ));
+    }
+    let ms = c.period * 1000.0;
+    if !(c.period.is_finite()
+        && c.period >= 0.001
+        && c.period <= 10.0
+        && (ms - ms.round()).abs() < 1e-9)
+    {
+        return Err(check.field(
+            "camera.period",
+            format!(
+                "expected a whole number of milliseconds in 1 ms … 10 s, got {}",
+                c.period
+            ),
+        ));
+    }
+    check.finite3("camera.position", c.position)?;
+    check.finite3("camera.look_at", c.look_at)?;
+    if !(8..=4096).contains(&c.width) || !(8..=4096).contains(&c.height) {
+        return Err(check.field(
+            "camera.width",
+            format!(
+                "expected 8 ..= 4096 pixels a side, got {}×{}",
+                c.width, c.height
+            ),
+        ));
+    }
+    if !(c.fov_y_deg.is_finite() && c.fov_y_deg > 1.0 && c.fov_y_deg < 170.0) {
+        return Err(check.field(
+            "camera.fov_y_deg",
+            format!("expected 1 … 170, got {}", c.fov_y_deg),
+        ));
+    }
+    check.non_negative("camera.noise_sigma", c.noise_sigma)?;
+    if !(0.0..1.0).contains(&c.dropout) {
+        return Err(check.field(
+            "camera.dropout",
+            format!("expected [0, 1), got {}", c.dropout),
+        ));
+    }
+    if !(0.0..=0.5).contains(&c.outlier_fraction) {
+        return Err(check.field(
+            "camera.outlier_fraction",
+            format!("expected 0 … 0.5, got {}", c.outlier_fraction),
+        ));
+    }
+    let r = &spec.robot;
+    if !(r.communication_timeout.is_finite()
+        && r.communication_timeout >= 0.002
+        && r.communication_timeout <= 10.0)
+    {
+        return Err(check.field(
+            "robot.communication_timeout",
+            format!("expected 2 ms … 10 s, got {}", r.communication_timeout),
+        ));
+    }
+    check.positive("robot.hold_stiffness", r.hold_stiffness)?;
+    if let Some(s) = &spec.script {
+        if s.waypoints.is_empty() || s.waypoints.len() > 10_000 {
+            return Err(check.field(
+                "script.waypoints",
+                format!("expected 1 ..= 10000 waypoints, got {}", s.waypoints.len()),
+            ));
+        }
+        for (i, w) in s.waypoints.iter().enumerate() {
+            if !w.iter().all(|v| v.is_finite()) {
+                return Err(check.field(
+                    &format!("script.waypoints[{i}]"),
+                    format!("expected finite numbers, got {w:?}"),
+                ));
+            }
+            if i == 0 && w[0] != 0.0 {
+                return Err(check.field(
+                    "script.waypoints[0]",
+                    format!("expected t = 0, got {}", w[0]),
+                ));
+            }
+            if i > 0 && w[0] <= s.waypoints[i - 1][0] {
+                return Err(check.field(
+                    &format!("script.waypoints[{i}]"),
+                    format!(
+                        "times must increase: {} after {}",
+                        w[0],
+                        s.waypoints[i - 1][0]
+                    ),
+                ));
+            }
+        }
+        check.positive("script.stiffness", s.stiffness)?;
+    }
+    Ok(())
+}
