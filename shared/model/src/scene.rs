@@ -276,7 +276,7 @@ pub fn parse_scene(text: &str, path: &Path) -> Result<Scene, SceneError> {
     let spec: SceneSpec = toml::from_str(text).map_err(|e| {
         let line = e
             .span()
-            .map(|s| text[..s.start.min(text.len())].lines().count().max(1))
+            .map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1)
             .unwrap_or(1);
         let message = match key_at(text, line) {
             Some(key) => format!("{key}: {}", e.message()),

@@ -42,6 +42,12 @@ fn bad_scene_files_name_file_and_field() {
         ("scene_duplicate_joints.toml", "network.joints[1]"),
         ("scene_negative_joint_stiffness.toml", "network.joints[0].k"),
         ("scene_joint_vertex_out_of_range.toml", "network.joints[0]"),
+        ("scene_mpm_negative_dx.toml", "mpm.dx"),
+        ("scene_camera_mode.toml", "camera.mode"),
+        ("scene_camera_period.toml", "camera.period"),
+        ("scene_script_times.toml", "script.waypoints[2]"),
+        ("scene_mpm_unknown_key.toml", "substep"),
+        ("scene_mpm_wrong_type.toml", "mpm.threads"),
     ];
     for (file, needle) in expect {
         let path = root().join("tests/data/bad").join(file);
