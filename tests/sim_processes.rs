@@ -50,9 +50,21 @@ fn command(publisher: &mut Publisher<RobotCommand>, s: &RobotState, target: [f64
 fn lockstep_sim_answers_every_state_and_follows_the_impedance_target() {
     let bus = TestBus::new("simlock");
     let node = BusNode::create_on("knead-test", &bus.prefix).unwrap();
-    let states = node.subscriber::<RobotState>().every_sample().create().unwrap();
-    let clouds = node.subscriber::<PointCloud>().every_sample().create().unwrap();
-    let truths = node.subscriber::<SimTruth>().every_sample().create().unwrap();
+    let states = node
+        .subscriber::<RobotState>()
+        .every_sample()
+        .create()
+        .unwrap();
+    let clouds = node
+        .subscriber::<PointCloud>()
+        .every_sample()
+        .create()
+        .unwrap();
+    let truths = node
+        .subscriber::<SimTruth>()
+        .every_sample()
+        .create()
+        .unwrap();
     let mut commands = node.publisher::<RobotCommand>().create().unwrap();
     let mut child = sim(&bus.prefix, &["--seconds", "2", "--lockstep"]);
     // In the air: 1 cm down from the start (8 cm); the sphere stays clear of the dough.
@@ -61,7 +73,12 @@ fn lockstep_sim_answers_every_state_and_follows_the_impedance_target() {
     let (mut frames, mut truth_frames) = (0, 0);
     let done = wait_until(Duration::from_secs(120), || {
         while let Some(s) = states.receive().unwrap() {
-            seen.push((s.header.seq, s.header.scene_time_ns, s.ee_position[2], s.mode));
+            seen.push((
+                s.header.seq,
+                s.header.scene_time_ns,
+                s.ee_position[2],
+                s.mode,
+            ));
             command(&mut commands, &s, target);
         }
         while let Some(c) = clouds.receive().unwrap() {
@@ -74,9 +91,19 @@ fn lockstep_sim_answers_every_state_and_follows_the_impedance_target() {
         matches!(child.0.try_wait(), Ok(Some(_)))
     });
     assert!(done, "the sim did not finish");
-    assert!(child.wait_timeout(Duration::from_secs(5)).unwrap().success());
+    assert!(
+        child
+            .wait_timeout(Duration::from_secs(5))
+            .unwrap()
+            .success()
+    );
     while let Some(s) = states.receive().unwrap() {
-        seen.push((s.header.seq, s.header.scene_time_ns, s.ee_position[2], s.mode));
+        seen.push((
+            s.header.seq,
+            s.header.scene_time_ns,
+            s.ee_position[2],
+            s.mode,
+        ));
     }
     frames += std::iter::from_fn(|| clouds.receive().unwrap()).count();
     truth_frames += std::iter::from_fn(|| truths.receive().unwrap()).count();
@@ -98,7 +125,11 @@ fn lockstep_sim_answers_every_state_and_follows_the_impedance_target() {
 fn silent_commands_trip_the_communication_reflex_after_20_ms() {
     let bus = TestBus::new("simreflex");
     let node = BusNode::create_on("knead-test", &bus.prefix).unwrap();
-    let states = node.subscriber::<RobotState>().every_sample().create().unwrap();
+    let states = node
+        .subscriber::<RobotState>()
+        .every_sample()
+        .create()
+        .unwrap();
     let mut commands = Some(node.publisher::<RobotCommand>().create().unwrap());
     let mut child = sim(&bus.prefix, &["--seconds", "0.5", "--lockstep"]);
     let mut last_commanded: Option<i64> = None;
@@ -121,7 +152,10 @@ fn silent_commands_trip_the_communication_reflex_after_20_ms() {
     });
     assert!(done);
     let (t, flags) = reflex_at.expect("the reflex fired");
-    assert_eq!(flags & robot_error::COMMUNICATION, robot_error::COMMUNICATION);
+    assert_eq!(
+        flags & robot_error::COMMUNICATION,
+        robot_error::COMMUNICATION
+    );
     let silence_ms = (t - last_commanded.unwrap()) as f64 * 1e-6;
     assert!(
         (20.0..=22.0).contains(&silence_ms),
@@ -133,8 +167,16 @@ fn silent_commands_trip_the_communication_reflex_after_20_ms() {
 fn estimator_vertices_equal_the_truth_on_particle_clouds() {
     let bus = TestBus::new("simest");
     let node = BusNode::create_on("knead-test", &bus.prefix).unwrap();
-    let estimates = node.subscriber::<DeformableState>().every_sample().create().unwrap();
-    let truths = node.subscriber::<SimTruth>().every_sample().create().unwrap();
+    let estimates = node
+        .subscriber::<DeformableState>()
+        .every_sample()
+        .create()
+        .unwrap();
+    let truths = node
+        .subscriber::<SimTruth>()
+        .every_sample()
+        .create()
+        .unwrap();
     let mut estimator = Guarded::spawn(
         Command::new(workspace_bin("knead-estimator"))
             .arg("--scene")
@@ -142,7 +184,9 @@ fn estimator_vertices_equal_the_truth_on_particle_clouds() {
             .env(PREFIX_ENV, &bus.prefix)
             .stderr(Stdio::null()),
     );
-    assert!(wait_until(Duration::from_secs(20), || estimates.publisher_count() > 0));
+    assert!(wait_until(Duration::from_secs(20), || estimates
+        .publisher_count()
+        > 0));
     // Lockstep waits for each frame's estimate, so none is skipped.
     let mut child = sim(&bus.prefix, &["--seconds", "1", "--lockstep"]);
     let mut est = Vec::new();
@@ -164,7 +208,12 @@ fn estimator_vertices_equal_the_truth_on_particle_clouds() {
         est.len() >= truth.len()
     });
     estimator.signal(libc::SIGINT);
-    assert!(estimator.wait_timeout(Duration::from_secs(5)).unwrap().success());
+    assert!(
+        estimator
+            .wait_timeout(Duration::from_secs(5))
+            .unwrap()
+            .success()
+    );
     assert_eq!(truth.len(), 50);
     assert_eq!(est.len(), truth.len(), "one estimate per frame");
     for (e, t) in est.iter().zip(&truth) {
@@ -194,7 +243,10 @@ fn bad_scene_files_fail_with_file_and_field() {
                 .unwrap();
             let err = String::from_utf8_lossy(&out.stderr);
             assert_eq!(out.status.code(), Some(1), "{bin} {file}: {err}");
-            assert!(err.contains(file) && err.contains(needle), "{bin} {file}: {err}");
+            assert!(
+                err.contains(file) && err.contains(needle),
+                "{bin} {file}: {err}"
+            );
             assert!(!err.contains("panicked"), "{err}");
         }
     }

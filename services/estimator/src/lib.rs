@@ -63,7 +63,11 @@ pub fn estimate_frame(
     }
     *last_scene_time = Some(t);
     let n = (cloud.count as usize).min(cloud.points.len() / 3);
-    let e = estimator.update(&cloud.points[..3 * n], cloud.mode == cloud_mode::DEPTH, t as f64 * 1e-9);
+    let e = estimator.update(
+        &cloud.points[..3 * n],
+        cloud.mode == cloud_mode::DEPTH,
+        t as f64 * 1e-9,
+    );
     stats.frames += 1;
     let mut flags = 0;
     if e.too_few_points {
@@ -78,10 +82,23 @@ pub fn estimate_frame(
     out.vertex_count = estimator.positions().len() as u64;
     out.point_count = n as u64;
     out.flags = flags;
-    out.quality = if e.quality.is_finite() { e.quality } else { 0.0 };
-    for (i, (p, v)) in estimator.positions().iter().zip(estimator.velocities()).enumerate() {
+    out.quality = if e.quality.is_finite() {
+        e.quality
+    } else {
+        0.0
+    };
+    for (i, (p, v)) in estimator
+        .positions()
+        .iter()
+        .zip(estimator.velocities())
+        .enumerate()
+    {
         out.positions[3 * i..3 * i + 3].copy_from_slice(p.as_slice());
-        let v = if e.no_velocity { nalgebra::Vector3::zeros() } else { *v };
+        let v = if e.no_velocity {
+            nalgebra::Vector3::zeros()
+        } else {
+            *v
+        };
         out.velocities[3 * i..3 * i + 3].copy_from_slice(v.as_slice());
     }
 }

@@ -67,12 +67,21 @@ fn run(args: &Args) -> Result<(), String> {
         };
         if let Err(r) = cloud.validate() {
             stats.rejected += 1;
-            eprintln!("knead-estimator: rejected camera/points seq {}: {r}", cloud.header.seq);
+            eprintln!(
+                "knead-estimator: rejected camera/points seq {}: {r}",
+                cloud.header.seq
+            );
             return Flow::Continue;
         }
         let start = monotonic_ns();
         let result = publisher.publish(|out| {
-            estimate_frame(&mut estimator, &cloud, &mut last_scene_time, &mut stats, out);
+            estimate_frame(
+                &mut estimator,
+                &cloud,
+                &mut last_scene_time,
+                &mut stats,
+                out,
+            );
             out.header.set_input(0, &cloud.header, cloud.recv_ns);
         });
         stats.busy_ns += monotonic_ns() - start;

@@ -209,19 +209,15 @@ pub fn run_loop(
     stats.commands = world.commands();
     stats.rejected_commands = ports.command.rejected();
     stats.realtime_factor = world.tick() as f64 * PERIOD_S / wall.max(1e-9);
-    stats.particle_steps_per_s = (world.solver().total_particle_steps() - steps0) as f64 / wall.max(1e-9);
+    stats.particle_steps_per_s =
+        (world.solver().total_particle_steps() - steps0) as f64 / wall.max(1e-9);
     stats.lost_particles = world.solver().lost_particles() as u64;
     Ok(stats)
 }
 
 /// Applies every valid buffered command (newest last); `matched` becomes true when one answers
 /// the state `want`.
-fn take_commands(
-    ports: &mut Ports,
-    world: &mut SimWorld,
-    want: Option<u64>,
-    matched: &mut bool,
-) {
+fn take_commands(ports: &mut Ports, world: &mut SimWorld, want: Option<u64>, matched: &mut bool) {
     let (newest, rejection) = match ports.command.latest_valid() {
         Ok(r) => r,
         Err(e) => {
@@ -297,7 +293,9 @@ fn lockstep_frame(
         stats.lockstep_timeouts_estimate += 1;
         return;
     }
-    let Some(estimate_seq) = estimate_seq else { return };
+    let Some(estimate_seq) = estimate_seq else {
+        return;
+    };
     if ports.plan.publisher_count() == 0 {
         return;
     }

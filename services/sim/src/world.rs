@@ -9,7 +9,10 @@ use knead_blocks::{
     robot::{backend, robot_error, robot_mode},
 };
 use knead_model::Scene;
-use knead_mpm::{ImpedanceTarget, MpmMaterial, MpmSettings, MpmSolver, Particles, Sphere, SphereDrive, TickReport};
+use knead_mpm::{
+    ImpedanceTarget, MpmMaterial, MpmSettings, MpmSolver, Particles, Sphere, SphereDrive,
+    TickReport,
+};
 use knead_perception::{CameraSettings, DepthCamera, VertexLayout, extreme_points};
 use nalgebra::Vector3;
 
@@ -55,7 +58,9 @@ pub enum SimError {
         message: String,
     },
     /// The block has more particles than a point cloud carries.
-    #[error("{path}: mpm: {particles} particles exceed a point cloud's {MAX_POINTS}; use a coarser dx or a depth camera")]
+    #[error(
+        "{path}: mpm: {particles} particles exceed a point cloud's {MAX_POINTS}; use a coarser dx or a depth camera"
+    )]
     TooManyParticles {
         /// The scene file.
         path: String,
@@ -121,20 +126,31 @@ impl SimWorld {
             table_height: Some(table),
             table_friction: spec.table.friction,
             domain_min: [lo[0] - margin, lo[1] - margin, table - 4.0 * dx],
-            domain_max: [lo[0] + size[0] + margin, lo[1] + size[1] + margin, lo[2] + size[2] + margin],
+            domain_max: [
+                lo[0] + size[0] + margin,
+                lo[1] + size[1] + margin,
+                lo[2] + size[2] + margin,
+            ],
             threads: threads.unwrap_or(m.threads),
         };
         let material = MpmMaterial {
             youngs_modulus: spec.material.youngs_modulus,
             poisson_ratio: spec.material.poisson_ratio,
-            yield_stress: if spec.material.yield_stress > 0.0 { spec.material.yield_stress } else { f64::INFINITY },
+            yield_stress: if spec.material.yield_stress > 0.0 {
+                spec.material.yield_stress
+            } else {
+                f64::INFINITY
+            },
             hardening_modulus: m.hardening_modulus,
             density: spec.material.density,
         };
         let spacing = dx / m.particles_per_cell_axis as f64;
         let particles = Particles::block(lo, size, spacing, material.density);
         if particles.len() > MAX_POINTS && !spec.camera.is_depth() {
-            return Err(SimError::TooManyParticles { path, particles: particles.len() });
+            return Err(SimError::TooManyParticles {
+                path,
+                particles: particles.len(),
+            });
         }
         let ee = &spec.end_effector;
         let hold = m_hold(scene);
@@ -154,8 +170,13 @@ impl SimWorld {
             drive: SphereDrive::Impedance(target),
             gravity_compensated: true,
         };
-        let solver = MpmSolver::new(settings, material, particles, Some(sphere))
-            .map_err(|source| SimError::Mpm { path: path.clone(), source })?;
+        let solver =
+            MpmSolver::new(settings, material, particles, Some(sphere)).map_err(|source| {
+                SimError::Mpm {
+                    path: path.clone(),
+                    source,
+                }
+            })?;
         let camera = if spec.camera.is_depth() {
             let c = &spec.camera;
             Some(
@@ -171,13 +192,21 @@ impl SimWorld {
                     splat_radius: 0.5 * spacing,
                     seed: c.seed,
                 })
-                .map_err(|e| SimError::Camera { path: path.clone(), message: e.to_string() })?,
+                .map_err(|e| SimError::Camera {
+                    path: path.clone(),
+                    message: e.to_string(),
+                })?,
             )
         } else {
             None
         };
-        let layout = VertexLayout::new(&scene.world.network.vertices, MAX_VERTICES)
-            .map_err(|e| SimError::Layout { path: path.clone(), message: e.to_string() })?;
+        let layout =
+            VertexLayout::new(&scene.world.network.vertices, MAX_VERTICES).map_err(|e| {
+                SimError::Layout {
+                    path: path.clone(),
+                    message: e.to_string(),
+                }
+            })?;
         let n = solver.particles().len();
         Ok(Self {
             camera_every: (spec.camera.period / PERIOD_S).round() as u64,
@@ -254,7 +283,11 @@ impl SimWorld {
             velocity: c.target_linear_velocity,
             stiffness: [c.stiffness[0], c.stiffness[1], c.stiffness[2]],
             damping: [c.damping[0], c.damping[1], c.damping[2]],
-            feedforward: [c.feedforward_wrench[0], c.feedforward_wrench[1], c.feedforward_wrench[2]],
+            feedforward: [
+                c.feedforward_wrench[0],
+                c.feedforward_wrench[1],
+                c.feedforward_wrench[2],
+            ],
         };
         self.watchdog.last_command_tick = Some(self.tick);
         self.watchdog.tripped = false;
@@ -319,7 +352,11 @@ impl SimWorld {
     }
 
     fn error_flags(&self) -> u64 {
-        if self.watchdog.tripped { robot_error::COMMUNICATION } else { 0 }
+        if self.watchdog.tripped {
+            robot_error::COMMUNICATION
+        } else {
+            0
+        }
     }
 
     /// Fills a `camera/points` frame.
@@ -339,7 +376,12 @@ impl SimWorld {
                 c.camera_pose = [0.0; 7];
                 c.noise_sigma = 0.0;
                 let mut n = 0;
-                for (x, _) in p.x.iter().zip(&p.active).filter(|(_, a)| **a).take(MAX_POINTS) {
+                for (x, _) in
+                    p.x.iter()
+                        .zip(&p.active)
+                        .filter(|(_, a)| **a)
+                        .take(MAX_POINTS)
+                {
                     c.points[3 * n..3 * n + 3].copy_from_slice(x.as_slice());
                     n += 1;
                 }
@@ -355,7 +397,12 @@ impl SimWorld {
         for (x, _) in p.x.iter().zip(&p.active).filter(|(_, a)| **a) {
             self.flat.extend_from_slice(x.as_slice());
         }
-        extreme_points(&self.layout, &self.flat, &mut self.extremes, &mut self.cells);
+        extreme_points(
+            &self.layout,
+            &self.flat,
+            &mut self.extremes,
+            &mut self.cells,
+        );
         &self.extremes
     }
 
@@ -368,8 +415,11 @@ impl SimWorld {
             t.extreme_points[3 * i..3 * i + 3].copy_from_slice(e.as_slice());
         }
         t.vertex_count = m as u64;
-        let top: Vec<usize> = (0..m).filter(|&i| self.layout.directions[i].z > 1e-9).collect();
-        t.top_extreme_height = top.iter().map(|&i| self.extremes[i].z).sum::<f64>() / top.len().max(1) as f64;
+        let top: Vec<usize> = (0..m)
+            .filter(|&i| self.layout.directions[i].z > 1e-9)
+            .collect();
+        t.top_extreme_height =
+            top.iter().map(|&i| self.extremes[i].z).sum::<f64>() / top.len().max(1) as f64;
         let p = self.solver.particles();
         t.centroid = p.centroid().into();
         t.top_surface_height = top_decile_height(&self.flat);

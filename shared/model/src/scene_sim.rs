@@ -282,7 +282,7 @@ impl ScriptSpec {
 pub(crate) fn validate(spec: &SceneSpec, check: &Check<'_>) -> Result<(), SceneError> {
     let m = &spec.mpm;
     for (name, v) in [("mpm.dx", m.dx), ("mpm.fine_dx", m.fine_dx)] {
-        if !(v.is_finite() && v >= 5e-4 && v <= 0.05) {
+        if !(v.is_finite() && (5e-4..=0.05).contains(&v)) {
             return Err(check.field(
                 name,
                 format!("expected a grid spacing in 0.5 … 50 mm, got {v}"),

@@ -7,8 +7,10 @@
 //! * [`Particles`]: structure of arrays, sampled on a lattice ([`Particles::block`]).
 //! * Work splits over a fixed number of threads ([`MpmSettings::threads`]) into fixed particle
 //!   and node ranges whose partial grids are summed in a fixed order: a run is deterministic for
-//!   a given thread count. rayon (not `std::thread::scope`) because a substep is ≈ 1 ms: its
-//!   persistent pool costs a few µs per fork, where spawning threads per phase costs tens.
+//!   a given thread count. The threads are a small persistent team of std threads (not
+//!   `std::thread::scope`, which spawns per call, nor rayon, whose injector allocates every 63
+//!   calls from outside its pool): a substep is ≈ 1 ms in three phases, workers spin ≤ 200 µs
+//!   for the next phase before parking, and handing out a phase allocates nothing.
 //! * Nothing allocates per substep: the grid grows its buffers only when the dough's bounding
 //!   box outgrows every earlier one.
 
@@ -16,6 +18,7 @@ mod grid;
 mod material;
 mod math;
 mod particles;
+mod pool;
 mod settings;
 mod solver;
 mod sphere;

@@ -39,8 +39,9 @@ pub fn svd3_from(f: &Matrix3<f64>, v0: &Matrix3<f64>) -> Svd3 {
     let mut v = *v0;
     let mut s = v.transpose() * (f.transpose() * f) * v;
     let scale = s.m11.abs() + s.m22.abs() + s.m33.abs();
-    // Off-diagonals below 1e-15 of the trace change σ and V by less than rounding does.
-    let tiny = 1e-300 + scale * 1e-15;
+    // An off-diagonal ε of FᵀF moves the reconstructed F by ≈ ε/2: below 1e-13 of the trace,
+    // far under what a substep changes.
+    let tiny = 1e-300 + scale * 1e-13;
     for _ in 0..MAX_SWEEPS {
         let off = s.m12.abs() + s.m13.abs() + s.m23.abs();
         if off <= tiny {
@@ -104,7 +105,7 @@ fn any_unit(a: &Vector3<f64>, hint: &Vector3<f64>) -> Vector3<f64> {
 #[inline(always)]
 fn jacobi_rotate(s: &mut Matrix3<f64>, v: &mut Matrix3<f64>, p: usize, q: usize, tiny: f64) {
     let spq = s[(p, q)];
-    if spq.abs() <= tiny * 1e-3 {
+    if spq.abs() <= tiny {
         return;
     }
     let r = 3 - p - q;

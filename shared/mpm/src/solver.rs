@@ -4,11 +4,11 @@
 //! the fewest equal substeps the CFL condition allows, so substeps divide the period exactly.
 
 use nalgebra::{Matrix3, Vector3};
-use rayon::ThreadPool;
 
 use crate::grid::{Grid, Node};
 use crate::material::{Constants, MpmMaterial, update_particle};
 use crate::particles::{ParticleChunk, Particles};
+use crate::pool::Team;
 use crate::settings::{MAX_THREADS, MpmSettings, SettingsError, validate_material};
 use crate::sphere::{Sphere, SphereDrive};
 
@@ -82,7 +82,7 @@ pub struct MpmSolver {
     particles: Particles,
     sphere: Option<Sphere>,
     grid: Grid,
-    pool: Option<ThreadPool>,
+    team: Team,
     time: f64,
     lost: usize,
     active: usize,
@@ -92,23 +92,22 @@ pub struct MpmSolver {
     total_particle_steps: u64,
 }
 
-/// Runs `f(worker, item)` on every item, in parallel on `pool` when there is one; the split
-/// is fixed (item i on its own task), so the work each item does never depends on timing.
-fn for_each<T: Send, F: Fn(&mut T) + Sync>(pool: Option<&ThreadPool>, items: &mut [T], f: &F) {
-    fn split<T: Send, F: Fn(&mut T) + Sync>(items: &mut [T], f: &F) {
-        match items.len() {
-            0 => {}
-            1 => f(&mut items[0]),
-            n => {
-                let (a, b) = items.split_at_mut(n / 2);
-                rayon::join(|| split(a, f), || split(b, f));
-            }
+/// Runs `f` on every item, item i on worker i of `team` (so the split, and with it the result,
+/// never depends on timing).
+fn for_each<T: Send>(team: &Team, items: &mut [T], f: &(dyn Fn(&mut T) + Sync)) {
+    struct Items<T>(*mut T);
+    // SAFETY: each worker index touches only its own item (below).
+    unsafe impl<T: Send> Sync for Items<T> {}
+    let n = items.len();
+    let base = Items(items.as_mut_ptr());
+    let base = &base;
+    team.run(&move |i| {
+        if i < n {
+            // SAFETY: i < n and each index runs on exactly one thread per phase, so the
+            // mutable borrows are disjoint and end before `run` returns.
+            f(unsafe { &mut *base.0.add(i) });
         }
-    }
-    match pool {
-        Some(pool) if items.len() > 1 => pool.install(|| split(items, f)),
-        _ => items.iter_mut().for_each(f),
-    }
+    });
 }
 
 /// Quadratic B-spline weights of a particle at fractional offset `fx` from its base node.
@@ -132,20 +131,10 @@ impl MpmSolver {
     ) -> Result<Self, SettingsError> {
         settings.validate()?;
         validate_material(&material)?;
-        let pool = if settings.threads > 1 {
-            Some(
-                rayon::ThreadPoolBuilder::new()
-                    .num_threads(settings.threads)
-                    .thread_name(|i| format!("mpm-{i}"))
-                    .build()
-                    .map_err(|e| SettingsError::OutOfRange {
-                        field: "threads",
-                        message: format!("cannot start the worker threads: {e}"),
-                    })?,
-            )
-        } else {
-            None
-        };
+        let team = Team::new(settings.threads).map_err(|e| SettingsError::OutOfRange {
+            field: "threads",
+            message: format!("cannot start the worker threads: {e}"),
+        })?;
         let mut solver = Self {
             constants: material.constants(),
             material,
@@ -153,7 +142,7 @@ impl MpmSolver {
             settings,
             particles,
             sphere,
-            pool,
+            team,
             time: 0.0,
             lost: 0,
             active: 0,
@@ -344,7 +333,7 @@ impl MpmSolver {
                     scatter(p, &mut buffer[..nodes], origin, dims, dx, dt, mass, volume);
                 }
             };
-            for_each(self.pool.as_ref(), &mut jobs[..workers], &scatter);
+            for_each(&self.team, &mut jobs[..workers], &scatter);
         }
 
         // 2. Grid: sum the buffers in order, momentum to velocity, gravity, colliders.
@@ -389,7 +378,7 @@ impl MpmSolver {
                     update_nodes(&ctx, *start, mine, others, out);
                 }
             };
-            for_each(self.pool.as_ref(), &mut jobs[..workers], &update);
+            for_each(&self.team, &mut jobs[..workers], &update);
         }
         let mut sphere_impulse = [0.0; 3];
         let mut table_impulse = [0.0; 3];
@@ -430,7 +419,7 @@ impl MpmSolver {
                     gather(p, grid, origin, dims, dx, dt, &k, lo, hi, out);
                 }
             };
-            for_each(self.pool.as_ref(), &mut jobs[..workers], &g2p);
+            for_each(&self.team, &mut jobs[..workers], &g2p);
         }
         let merged = merge(&gather_out[..workers]);
         self.lost += merged.lost;

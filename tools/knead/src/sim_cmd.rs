@@ -7,8 +7,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use knead_blocks::{
-    PointCloud, RobotCommand, RobotState, SimTruth, as_bytes, boxed_zeroed,
-    kind::BlockKind, robot::command_kind,
+    PointCloud, RobotCommand, RobotState, SimTruth, as_bytes, boxed_zeroed, kind::BlockKind,
+    robot::command_kind,
 };
 use knead_bus::clock::{monotonic_ns, monotonic_to_unix_offset_ns};
 use knead_log::{LogWriter, LogWriterOptions, RunMetadata};
@@ -85,7 +85,8 @@ fn sim_run(
             "--seconds: expected 0 … 3600 s, got {seconds}"
         )));
     }
-    let mut world = SimWorld::new(&scene, preset, threads).map_err(|e| CliError::input(e.to_string()))?;
+    let mut world =
+        SimWorld::new(&scene, preset, threads).map_err(|e| CliError::input(e.to_string()))?;
     let settle_start = Instant::now();
     world.settle(scene.spec.mpm.settle_seconds, scene.spec.mpm.settle_damping);
     let settle_s = settle_start.elapsed().as_secs_f64();
@@ -152,23 +153,34 @@ fn sim_run(
         command.stiffness = [k, k, k, 0.0, 0.0, 0.0];
         command.damping = [d, d, d, 0.0, 0.0, 0.0];
         command.kind = command_kind::CARTESIAN_IMPEDANCE;
-        writer.write_block(BlockKind::RobotCommand, as_bytes(&*command), now).map_err(write_err)?;
+        writer
+            .write_block(BlockKind::RobotCommand, as_bytes(&*command), now)
+            .map_err(write_err)?;
         let report = world.step();
         substeps += report.substeps as u64;
         peak_force = peak_force.max(report.contact_force[2].abs());
-        lowest_ee = lowest_ee.min(world.solver().sphere().map_or(f64::INFINITY, |s| s.position[2]));
+        lowest_ee = lowest_ee.min(
+            world
+                .solver()
+                .sphere()
+                .map_or(f64::INFINITY, |s| s.position[2]),
+        );
         let now = monotonic_ns();
         seqs[1] += 1;
         world.fill_state(&mut state, now);
         state.header.seq = seqs[1];
         state.header.stamp_ns = now;
-        writer.write_block(BlockKind::RobotState, as_bytes(&*state), now).map_err(write_err)?;
+        writer
+            .write_block(BlockKind::RobotState, as_bytes(&*state), now)
+            .map_err(write_err)?;
         if world.camera_due() {
             seqs[2] += 1;
             world.fill_cloud(&mut cloud, now);
             cloud.header.seq = seqs[2];
             cloud.header.stamp_ns = now;
-            writer.write_block(BlockKind::PointCloud, as_bytes(&*cloud), now).map_err(write_err)?;
+            writer
+                .write_block(BlockKind::PointCloud, as_bytes(&*cloud), now)
+                .map_err(write_err)?;
             seqs[3] += 1;
             world.set_realtime_factor(t / start.elapsed().as_secs_f64().max(1e-9));
             world.fill_truth(&mut truth);
@@ -176,7 +188,9 @@ fn sim_run(
             truth.header.stamp_ns = now;
             truth.header.origin_stamp_ns = now;
             min_height = min_height.min(truth.top_surface_height);
-            writer.write_block(BlockKind::SimTruth, as_bytes(&*truth), now).map_err(write_err)?;
+            writer
+                .write_block(BlockKind::SimTruth, as_bytes(&*truth), now)
+                .map_err(write_err)?;
         }
     }
     let wall = start.elapsed().as_secs_f64();
@@ -242,13 +256,14 @@ fn sim_run(
     Ok(())
 }
 
-
 /// Height of the highest active particle within 4 mm of the vertical line through `axis` (m).
 fn surface_under(world: &SimWorld, axis: [f64; 3]) -> f64 {
     let p = world.solver().particles();
     p.x.iter()
         .zip(&p.active)
-        .filter(|(x, a)| **a && (x[0] - axis[0]).powi(2) + (x[1] - axis[1]).powi(2) <= 0.004f64.powi(2))
+        .filter(|(x, a)| {
+            **a && (x[0] - axis[0]).powi(2) + (x[1] - axis[1]).powi(2) <= 0.004f64.powi(2)
+        })
         .map(|(x, _)| x[2])
         .fold(f64::NAN, f64::max)
 }

@@ -113,16 +113,21 @@ fn utc_stamp() -> String {
         .unwrap_or_else(|| format!("run-{}", std::process::id()))
 }
 
-/// `cargo xtask bench`: the benchmarks, as JSON (the LCP one against Drake, installed into
-/// target/drake-venv on first use).
+/// `cargo xtask bench`: the benchmarks, as JSON (LCP against Drake, MPM against taichi, each
+/// peer installed into a venv under target/ on first use).
 fn bench() -> Result<(), Fail> {
     prerequisites()?;
     let drake = prereq::ensure_drake_venv()?;
+    let taichi = prereq::ensure_taichi_venv()?;
     run(cargo().args(["build", "--release", "--workspace", "--bins", "--locked"]))?;
     run(Command::new(release_bin("knead")).args(["bench", "bus", "--json"]))?;
     run(Command::new(release_bin("knead"))
         .args(["bench", "lcp", "--json", "--vs"])
-        .arg(drake))
+        .arg(drake))?;
+    run(Command::new(release_bin("knead"))
+        .args(["bench", "mpm", "--json", "--vs"])
+        .arg(taichi))?;
+    run(Command::new(release_bin("knead")).args(["bench", "estimator", "--json"]))
 }
 
 fn main() -> ExitCode {

@@ -132,27 +132,41 @@ pub fn rel(path: &Path) -> String {
 
 /// A venv at target/drake-venv with PyPI drake 1.51.1, for `knead bench lcp --vs drake`.
 pub fn ensure_drake_venv() -> Result<PathBuf, Fail> {
-    let venv = target_dir().join("drake-venv");
+    ensure_peer_venv("drake-venv", &["drake==1.51.1", "numpy"], "about 300 MB")
+}
+
+/// A venv at target/taichi-venv with PyPI taichi 1.7.4, for `knead bench mpm --vs taichi`.
+pub fn ensure_taichi_venv() -> Result<PathBuf, Fail> {
+    ensure_peer_venv("taichi-venv", &["taichi==1.7.4", "numpy"], "about 100 MB")
+}
+
+/// A venv under target/ with `packages` (a benchmark peer), made once; returns its Python.
+fn ensure_peer_venv(name: &str, packages: &[&str], size: &str) -> Result<PathBuf, Fail> {
+    let venv = target_dir().join(name);
     let python = venv.join("bin/python");
-    let stamp = venv.join(".knead-drake");
-    if python.exists() && stamp.exists() {
+    let stamp = venv.join(".knead-peer");
+    let wanted = packages.join("\n") + "\n";
+    if python.exists() && std::fs::read_to_string(&stamp).is_ok_and(|s| s == wanted) {
         return Ok(python);
     }
     eprintln!(
-        "xtask: creating {} with drake 1.51.1 (about 300 MB)",
-        venv.display()
+        "xtask: creating {} with {} ({size})",
+        venv.display(),
+        packages.join(", ")
     );
-    run(Command::new(find_python()?).args(["-m", "venv"]).arg(&venv))?;
-    run(Command::new(&python).args([
-        "-m",
-        "pip",
-        "install",
-        "--quiet",
-        "--disable-pip-version-check",
-        "drake==1.51.1",
-        "numpy",
-    ]))?;
-    std::fs::write(&stamp, "drake==1.51.1\n")
+    if !python.exists() {
+        run(Command::new(find_python()?).args(["-m", "venv"]).arg(&venv))?;
+    }
+    run(Command::new(&python)
+        .args([
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--disable-pip-version-check",
+        ])
+        .args(packages))?;
+    std::fs::write(&stamp, wanted)
         .map_err(|e| Fail(format!("cannot write {}: {e}", stamp.display())))?;
     Ok(python)
 }

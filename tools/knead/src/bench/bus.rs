@@ -80,16 +80,7 @@ fn send_all(senders: &mut [Box<dyn KindSender>], duration: Duration) -> Result<u
 }
 
 fn recorder_exe() -> Result<PathBuf, String> {
-    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
-    let path = exe.with_file_name("knead-recorder");
-    if path.exists() {
-        Ok(path)
-    } else {
-        Err(format!(
-            "{} not found: build it (`cargo build --release -p knead-recorder`)",
-            path.display()
-        ))
-    }
+    super::sibling_exe("knead-recorder")
 }
 
 struct RecorderProcess {

@@ -2,9 +2,11 @@
 
 mod bus;
 mod c3;
+mod estimator;
 mod latency;
 mod lcp;
 mod load;
+mod mpm;
 mod peer;
 mod ports;
 
@@ -14,6 +16,20 @@ use std::process::ExitCode;
 use clap::Subcommand;
 
 use crate::CliError;
+
+/// A binary built beside this one (`knead-sim`, `knead-recorder`).
+pub fn sibling_exe(name: &str) -> Result<PathBuf, String> {
+    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+    let path = exe.with_file_name(name);
+    if path.exists() {
+        Ok(path)
+    } else {
+        Err(format!(
+            "{} not found: build it (`cargo build --release --workspace --bins`)",
+            path.display()
+        ))
+    }
+}
 
 #[derive(Subcommand, Debug)]
 pub enum BenchCommand {
@@ -61,6 +77,38 @@ pub enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// MPM particle·steps/s and real-time factor (1 and 2 threads, default and fine presets,
+    /// the sim process alone and beside estimator and recorder).
+    Mpm {
+        /// Scene file (default: shared/scenes/flatten.toml).
+        #[arg(long)]
+        scene: Option<PathBuf>,
+        /// Scene seconds timed per case (the fine preset runs half).
+        #[arg(long, default_value_t = 2.0)]
+        seconds: f64,
+        /// Also run taichi 1.7.4 on the same scene (`taichi`: target/taichi-venv or
+        /// $KNEAD_TAICHI_PYTHON; or the path of a Python with taichi).
+        #[arg(long)]
+        vs: Option<String>,
+        /// Also measure vertex error against resolution (Δx 15 … 3.75 mm).
+        #[arg(long)]
+        accuracy: bool,
+        /// With --accuracy: plot speed against error into this PNG.
+        #[arg(long)]
+        png: Option<PathBuf>,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Estimator vertex error against the sim's truth and time per frame.
+    Estimator {
+        /// Scene file (default: shared/scenes/flatten.toml).
+        #[arg(long)]
+        scene: Option<PathBuf>,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
     /// (internal) the receiving process of `bench bus`.
     #[command(hide = true)]
     BusPeer {
@@ -98,6 +146,57 @@ pub fn run(command: BenchCommand) -> Result<ExitCode, CliError> {
                 println!("{report}");
             } else {
                 bus::print(&report);
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        BenchCommand::Mpm {
+            scene,
+            seconds,
+            vs,
+            accuracy,
+            png,
+            json,
+        } => {
+            if !(seconds.is_finite() && seconds > 0.0 && seconds <= 600.0) {
+                return Err(CliError::input(format!(
+                    "--seconds must be in (0, 600], got {seconds}"
+                )));
+            }
+            let taichi = match vs.as_deref() {
+                None => None,
+                Some("taichi") => Some(PathBuf::from(
+                    std::env::var("KNEAD_TAICHI_PYTHON")
+                        .unwrap_or_else(|_| "target/taichi-venv/bin/python".into()),
+                )),
+                Some(other) if other.contains('/') => Some(PathBuf::from(other)),
+                Some(other) => {
+                    return Err(CliError::input(format!(
+                        "--vs `{other}`: expected `taichi` or the path of a Python with taichi"
+                    )));
+                }
+            };
+            let report = mpm::run(&mpm::MpmBenchOptions {
+                scene: scene.unwrap_or_else(mpm::default_scene),
+                seconds,
+                taichi,
+                accuracy,
+                png,
+            })
+            .map_err(CliError::input)?;
+            if json {
+                println!("{report}");
+            } else {
+                mpm::print(&report);
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        BenchCommand::Estimator { scene, json } => {
+            let report = estimator::run(&scene.unwrap_or_else(mpm::default_scene))
+                .map_err(CliError::input)?;
+            if json {
+                println!("{report}");
+            } else {
+                estimator::print(&report);
             }
             Ok(ExitCode::SUCCESS)
         }
