@@ -78,10 +78,11 @@ fn demo() -> Result<(), Fail> {
     prerequisites()?;
     run(cargo().args(["build", "--release", "--workspace", "--bins", "--locked"]))?;
     println!(
-        "knead demo: the closed loop on the default flatten scene (sim, estimator, planner,\n\
-         bridge) is not built yet. What exists is the transport and logging layer, so the demo\n\
-         runs `knead bench bus` with the recorder: every block at its nominal rate between two\n\
-         processes over iceoryx2, recorded to MCAP and checked.\n"
+        "knead demo: the closed loop on the default flatten scene (planner and bridge) is not\n\
+         built yet. The demo runs the simulator alone on the default scene: the MPM dough block\n\
+         settles on the table, the end-effector sphere presses it 2 cm under Cartesian impedance,\n\
+         holds and lifts (the scene's [script]); every state, command, camera frame and ground\n\
+         truth is recorded to MCAP and checked.\n"
     );
     let stamp = utc_stamp();
     let dir = workspace_root().join("runs").join(&stamp);
@@ -89,8 +90,9 @@ fn demo() -> Result<(), Fail> {
         .map_err(|e| Fail(format!("cannot create {}: {e}", dir.display())))?;
     let mcap = dir.join("run.mcap");
     run(Command::new(release_bin("knead"))
-        .args(["bench", "bus", "--seconds", "5", "--record"])
-        .arg(&mcap))?;
+        .args(["sim", "run", "shared/scenes/flatten.toml", "--out"])
+        .arg(&mcap)
+        .current_dir(workspace_root()))?;
     println!();
     run(Command::new(release_bin("knead"))
         .args(["log", "check"])

@@ -335,7 +335,8 @@ fn accuracy(scene: &Scene, png: Option<&Path>) -> Result<Value, String> {
     }
     let reference = runs.last().expect("runs").4.clone();
     let mut rows = Vec::new();
-    let mut points = Vec::new();
+    let mut p50s = Vec::new();
+    let mut maxes = Vec::new();
     for (dx, particles, pst, rtf, samples) in &runs {
         let mut errs: Vec<f64> = samples
             .iter()
@@ -346,7 +347,8 @@ fn accuracy(scene: &Scene, png: Option<&Path>) -> Result<Value, String> {
         let pick = |q: f64| errs[((errs.len() - 1) as f64 * q).round() as usize] * 1e3;
         let (p50, max) = (pick(0.5), pick(1.0));
         if *dx != dxs[dxs.len() - 1] {
-            points.push((*rtf, max));
+            p50s.push((*rtf, p50));
+            maxes.push((*rtf, max));
         }
         rows.push(json!({
             "dx_mm": dx * 1e3,
@@ -361,12 +363,18 @@ fn accuracy(scene: &Scene, png: Option<&Path>) -> Result<Value, String> {
         crate::plot::panels(
             path,
             "MPM resolution: speed against vertex error (scripted press, vs Δx 3.75 mm)",
-            "real-time factor (2 threads)",
-            "max vertex error (mm)",
-            &[crate::plot::Series {
-                label: "Δx 15, 10, 7.5, 5 mm",
-                points: &points,
-            }],
+            "real-time factor (2 threads; Δx 15, 10, 7.5, 5 mm)",
+            "vertex error (mm)",
+            &[
+                crate::plot::Series {
+                    label: "p50 over vertices and frames",
+                    points: &p50s,
+                },
+                crate::plot::Series {
+                    label: "max",
+                    points: &maxes,
+                },
+            ],
         )?;
     }
     Ok(json!({ "reference_dx_mm": dxs[dxs.len() - 1] * 1e3, "rows": rows }))
