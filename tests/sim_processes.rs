@@ -263,14 +263,22 @@ fn sim_run_log_reads_back_with_the_python_mcap_reader() {
         .arg(&out)
         .output()
         .unwrap();
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
     let summary: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
     let py = Command::new(knead_tests::venv_python())
         .arg(workspace_root().join("tests/python/sim_log.py"))
         .arg(&out)
         .output()
         .unwrap();
-    assert!(py.status.success(), "{}", String::from_utf8_lossy(&py.stderr));
+    assert!(
+        py.status.success(),
+        "{}",
+        String::from_utf8_lossy(&py.stderr)
+    );
     let log: serde_json::Value = serde_json::from_slice(&py.stdout).unwrap();
     assert_eq!(log["counts"]["/knead/robot/state"], 1200);
     assert_eq!(log["counts"]["/knead/robot/command"], 1200);
@@ -281,7 +289,10 @@ fn sim_run_log_reads_back_with_the_python_mcap_reader() {
     // The press went down into the dough (sphere bottom below the 4 cm block top) …
     let ee_z_min = log["ee_z_min"].as_f64().unwrap();
     let radius = 0.02;
-    assert!(ee_z_min - radius < 0.035, "sphere bottom reached {ee_z_min}");
+    assert!(
+        ee_z_min - radius < 0.035,
+        "sphere bottom reached {ee_z_min}"
+    );
     // … and the reader agrees with knead's own summary.
     let deepest = summary["deepest_sphere_bottom_mm"].as_f64().unwrap();
     assert!(((ee_z_min - radius) * 1e3 - deepest).abs() < 1e-9);

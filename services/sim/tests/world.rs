@@ -51,7 +51,10 @@ fn blocks_validate_and_clouds_hold_the_dough() {
         // Every point lies on or in the dough, give or take the depth noise.
         let tol = if depth { 0.006 } else { 1e-9 };
         for p in cloud.points[..3 * n].chunks_exact(3) {
-            assert!(p[0].abs() <= 0.031 + tol && p[1].abs() <= 0.031 + tol, "{p:?}");
+            assert!(
+                p[0].abs() <= 0.031 + tol && p[1].abs() <= 0.031 + tol,
+                "{p:?}"
+            );
             assert!(p[2] >= -tol && p[2] <= 0.04 + tol, "{p:?}");
         }
         assert_eq!(truth.vertex_count, 8);
