@@ -31,6 +31,11 @@ fn sim(prefix: &str, args: &[&str]) -> Guarded {
     )
 }
 
+/// A subscriber that sees every sample of `B`.
+fn every<B: knead_blocks::Block>(node: &BusNode) -> knead_bus::Subscriber<B> {
+    node.subscriber::<B>().every_sample().create().unwrap()
+}
+
 /// Answers state `s` with an impedance command toward `target`.
 fn command(publisher: &mut Publisher<RobotCommand>, s: &RobotState, target: [f64; 3]) {
     publisher
@@ -50,21 +55,9 @@ fn command(publisher: &mut Publisher<RobotCommand>, s: &RobotState, target: [f64
 fn lockstep_sim_answers_every_state_and_follows_the_impedance_target() {
     let bus = TestBus::new("simlock");
     let node = BusNode::create_on("knead-test", &bus.prefix).unwrap();
-    let states = node
-        .subscriber::<RobotState>()
-        .every_sample()
-        .create()
-        .unwrap();
-    let clouds = node
-        .subscriber::<PointCloud>()
-        .every_sample()
-        .create()
-        .unwrap();
-    let truths = node
-        .subscriber::<SimTruth>()
-        .every_sample()
-        .create()
-        .unwrap();
+    let states = every::<RobotState>(&node);
+    let clouds = every::<PointCloud>(&node);
+    let truths = every::<SimTruth>(&node);
     let mut commands = node.publisher::<RobotCommand>().create().unwrap();
     let mut child = sim(&bus.prefix, &["--seconds", "2", "--lockstep"]);
     // In the air: 1 cm down from the start (8 cm); the sphere stays clear of the dough.
@@ -125,11 +118,7 @@ fn lockstep_sim_answers_every_state_and_follows_the_impedance_target() {
 fn silent_commands_trip_the_communication_reflex_after_20_ms() {
     let bus = TestBus::new("simreflex");
     let node = BusNode::create_on("knead-test", &bus.prefix).unwrap();
-    let states = node
-        .subscriber::<RobotState>()
-        .every_sample()
-        .create()
-        .unwrap();
+    let states = every::<RobotState>(&node);
     let mut commands = Some(node.publisher::<RobotCommand>().create().unwrap());
     let mut child = sim(&bus.prefix, &["--seconds", "0.5", "--lockstep"]);
     let mut last_commanded: Option<i64> = None;
@@ -167,16 +156,8 @@ fn silent_commands_trip_the_communication_reflex_after_20_ms() {
 fn estimator_vertices_equal_the_truth_on_particle_clouds() {
     let bus = TestBus::new("simest");
     let node = BusNode::create_on("knead-test", &bus.prefix).unwrap();
-    let estimates = node
-        .subscriber::<DeformableState>()
-        .every_sample()
-        .create()
-        .unwrap();
-    let truths = node
-        .subscriber::<SimTruth>()
-        .every_sample()
-        .create()
-        .unwrap();
+    let estimates = every::<DeformableState>(&node);
+    let truths = every::<SimTruth>(&node);
     let mut estimator = Guarded::spawn(
         Command::new(workspace_bin("knead-estimator"))
             .arg("--scene")

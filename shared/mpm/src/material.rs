@@ -186,6 +186,21 @@ mod tests {
     }
 
     #[test]
+    fn hardening_raises_the_yield_surface_with_plastic_strain() {
+        let m = MpmMaterial {
+            hardening_modulus: 2000.0,
+            ..dough()
+        };
+        let k = m.constants();
+        let f = Matrix3::from_diagonal(&Vector3::new(1.2, 1.0 / 1.2, 1.0));
+        let fresh = update_particle(&k, &f, 0.0, &Matrix3::identity());
+        let worked = update_particle(&k, &f, 0.1, &Matrix3::identity());
+        // τ_Y/2μ grows by (h/2μ)·α: the worked particle yields less.
+        let expected = fresh.plastic_increment - 2000.0 / (2.0 * m.mu()) * 0.1;
+        assert!((worked.plastic_increment - expected).abs() < 1e-12);
+    }
+
+    #[test]
     fn inverted_or_collapsed_gradients_give_finite_stress() {
         let k = dough().constants();
         for f in [

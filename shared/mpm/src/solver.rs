@@ -316,18 +316,11 @@ impl MpmSolver {
         {
             let mass = self.particles.mass;
             let volume = self.particles.volume;
-            let mut rest = self.particles.chunk(0..n);
-            let mut buffers = self.grid.buffers.iter_mut();
-            let mut jobs: [Option<(ParticleChunk<'_>, &mut Vec<Node>)>; MAX_THREADS] =
-                std::array::from_fn(|_| None);
-            let mut start = 0;
-            for (w, job) in jobs.iter_mut().enumerate().take(workers) {
-                let end = (w + 1) * n / workers;
-                let (mine, others) = rest.split_at(end - start);
-                rest = others;
-                start = end;
-                *job = Some((mine, buffers.next().expect("one buffer per worker")));
-            }
+            let mut jobs = share_particles(
+                self.particles.chunk(0..n),
+                workers,
+                self.grid.buffers.iter_mut(),
+            );
             let scatter = |job: &mut Option<(ParticleChunk<'_>, &mut Vec<Node>)>| {
                 if let Some((p, buffer)) = job.as_mut() {
                     scatter(p, &mut buffer[..nodes], origin, dims, dx, dt, mass, volume);
@@ -402,18 +395,8 @@ impl MpmSolver {
             let k = self.constants;
             let lo = std::array::from_fn(|i| self.settings.domain_min[i] + 2.0 * dx);
             let hi = std::array::from_fn(|i| self.settings.domain_max[i] - 2.0 * dx);
-            let mut rest = self.particles.chunk(0..n);
-            let mut jobs: [Option<(ParticleChunk<'_>, &mut GatherOut)>; MAX_THREADS] =
-                std::array::from_fn(|_| None);
-            let mut outs = gather_out.iter_mut();
-            let mut start = 0;
-            for (w, job) in jobs.iter_mut().enumerate().take(workers) {
-                let end = (w + 1) * n / workers;
-                let (mine, others) = rest.split_at(end - start);
-                rest = others;
-                start = end;
-                *job = Some((mine, outs.next().expect("an output per worker")));
-            }
+            let mut jobs =
+                share_particles(self.particles.chunk(0..n), workers, gather_out.iter_mut());
             let g2p = |job: &mut Option<(ParticleChunk<'_>, &mut GatherOut)>| {
                 if let Some((p, out)) = job.as_mut() {
                     gather(p, grid, origin, dims, dx, dt, &k, lo, hi, out);
@@ -465,6 +448,27 @@ impl MpmSolver {
             self.grid.cover(out.lo, out.hi);
         }
     }
+}
+
+/// Splits the particles into `workers` contiguous, nearly equal ranges, each paired with the
+/// next item of `extra` (that worker's buffer or output).
+fn share_particles<'a, T>(
+    all: ParticleChunk<'a>,
+    workers: usize,
+    mut extra: impl Iterator<Item = T>,
+) -> [Option<(ParticleChunk<'a>, T)>; MAX_THREADS] {
+    let n = all.x.len();
+    let mut jobs: [Option<(ParticleChunk<'a>, T)>; MAX_THREADS] = std::array::from_fn(|_| None);
+    let mut rest = all;
+    let mut start = 0;
+    for (w, job) in jobs.iter_mut().enumerate().take(workers) {
+        let end = (w + 1) * n / workers;
+        let (mine, others) = rest.split_at(end - start);
+        rest = others;
+        start = end;
+        *job = Some((mine, extra.next().expect("one per worker")));
+    }
+    jobs
 }
 
 fn merge(outs: &[GatherOut]) -> GatherOut {

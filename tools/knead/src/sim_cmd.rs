@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use knead_blocks::{
-    PointCloud, RobotCommand, RobotState, SimTruth, as_bytes, boxed_zeroed, kind::BlockKind,
+    Block, PointCloud, RobotCommand, RobotState, SimTruth, as_bytes, boxed_zeroed, kind::BlockKind,
     robot::command_kind,
 };
 use knead_bus::clock::{monotonic_ns, monotonic_to_unix_offset_ns};
@@ -142,9 +142,6 @@ fn sim_run(
         };
         world.set_target(target);
         let now = monotonic_ns();
-        seqs[0] += 1;
-        command.header.seq = seqs[0];
-        command.header.stamp_ns = now;
         command.header.scene_time_ns = world.scene_time_ns();
         command.header.origin_stamp_ns = now;
         command.target_position = position;
@@ -153,9 +150,14 @@ fn sim_run(
         command.stiffness = [k, k, k, 0.0, 0.0, 0.0];
         command.damping = [d, d, d, 0.0, 0.0, 0.0];
         command.kind = command_kind::CARTESIAN_IMPEDANCE;
-        writer
-            .write_block(BlockKind::RobotCommand, as_bytes(&*command), now)
-            .map_err(write_err)?;
+        record(
+            &mut writer,
+            BlockKind::RobotCommand,
+            &mut *command,
+            &mut seqs[0],
+            now,
+        )
+        .map_err(write_err)?;
         let report = world.step();
         substeps += report.substeps as u64;
         peak_force = peak_force.max(report.contact_force[2].abs());
@@ -166,31 +168,37 @@ fn sim_run(
                 .map_or(f64::INFINITY, |s| s.position[2]),
         );
         let now = monotonic_ns();
-        seqs[1] += 1;
         world.fill_state(&mut state, now);
-        state.header.seq = seqs[1];
-        state.header.stamp_ns = now;
-        writer
-            .write_block(BlockKind::RobotState, as_bytes(&*state), now)
-            .map_err(write_err)?;
+        record(
+            &mut writer,
+            BlockKind::RobotState,
+            &mut *state,
+            &mut seqs[1],
+            now,
+        )
+        .map_err(write_err)?;
         if world.camera_due() {
-            seqs[2] += 1;
             world.fill_cloud(&mut cloud, now);
-            cloud.header.seq = seqs[2];
-            cloud.header.stamp_ns = now;
-            writer
-                .write_block(BlockKind::PointCloud, as_bytes(&*cloud), now)
-                .map_err(write_err)?;
-            seqs[3] += 1;
+            record(
+                &mut writer,
+                BlockKind::PointCloud,
+                &mut *cloud,
+                &mut seqs[2],
+                now,
+            )
+            .map_err(write_err)?;
             world.set_realtime_factor(t / start.elapsed().as_secs_f64().max(1e-9));
             world.fill_truth(&mut truth);
-            truth.header.seq = seqs[3];
-            truth.header.stamp_ns = now;
             truth.header.origin_stamp_ns = now;
+            record(
+                &mut writer,
+                BlockKind::SimTruth,
+                &mut *truth,
+                &mut seqs[3],
+                now,
+            )
+            .map_err(write_err)?;
             min_height = min_height.min(truth.top_surface_height);
-            writer
-                .write_block(BlockKind::SimTruth, as_bytes(&*truth), now)
-                .map_err(write_err)?;
         }
     }
     let wall = start.elapsed().as_secs_f64();
@@ -266,4 +274,18 @@ fn surface_under(world: &SimWorld, axis: [f64; 3]) -> f64 {
         })
         .map(|(x, _)| x[2])
         .fold(f64::NAN, f64::max)
+}
+
+/// Numbers `block` (next `seq`), stamps it `now` and writes it.
+fn record<B: Block>(
+    writer: &mut LogWriter,
+    kind: BlockKind,
+    block: &mut B,
+    seq: &mut u64,
+    now: u64,
+) -> Result<(), knead_log::WriteError> {
+    *seq += 1;
+    block.header_mut().seq = *seq;
+    block.header_mut().stamp_ns = now;
+    writer.write_block(kind, as_bytes(&*block), now)
 }
