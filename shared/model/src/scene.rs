@@ -241,6 +241,9 @@ pub struct SceneSpec {
     /// The simulated robot's watchdog and hold.
     #[serde(default)]
     pub robot: crate::scene_sim::RobotSpec,
+    /// The bridge's impedance, limits and safety.
+    #[serde(default)]
+    pub bridge: crate::scene_sim::BridgeSpec,
     /// A scripted end-effector path for `knead sim run`.
     #[serde(default)]
     pub script: Option<crate::scene_sim::ScriptSpec>,

@@ -30,6 +30,18 @@
 //! communication_timeout = 0.02  # s of scene time without a command → reflex
 //! hold_stiffness = 150.0        # N/m about the start (or frozen) position
 //!
+//! [bridge]                    # knead-bridge
+//! stiffness = 150.0             # N/m translational (D = 2√K unless given)
+//! rotational_stiffness = 10.0   # N·m/rad
+//! stale_budget = 0.06           # s: three periods of the 50 Hz planner
+//! max_velocity = 0.5            # m/s of the commanded target
+//! max_acceleration = 5.0        # m/s² of the commanded target
+//! max_external_force = 30.0     # N measured at the EE → HOLD
+//! workspace_min = [-0.3, -0.3, -0.01]
+//! workspace_max = [0.3, 0.3, 0.4]
+//! hold_ramp = 0.2               # s to blend into the hold pose and drop the feed-forward
+//! rearm = "auto"                # or "never": HOLD latches until restart
+//!
 //! [script]                    # knead sim run: linear interpolation of the EE target
 //! waypoints = [[0.0, 0.0, 0.0, 0.065], [1.0, 0.0, 0.0, 0.045], [1.5, 0.0, 0.0, 0.045], [2.5, 0.0, 0.0, 0.08]]
 //! stiffness = 400.0           # N/m
@@ -278,6 +290,125 @@ impl ScriptSpec {
     }
 }
 
+fn d_k() -> f64 {
+    150.0
+}
+fn d_kr() -> f64 {
+    10.0
+}
+fn d_stale() -> f64 {
+    0.06
+}
+fn d_vmax() -> f64 {
+    0.5
+}
+fn d_amax() -> f64 {
+    5.0
+}
+fn d_fmax() -> f64 {
+    30.0
+}
+fn d_ws_min() -> [f64; 3] {
+    [-0.3, -0.3, -0.01]
+}
+fn d_ws_max() -> [f64; 3] {
+    [0.3, 0.3, 0.4]
+}
+fn d_ramp() -> f64 {
+    0.2
+}
+fn d_rearm() -> String {
+    "auto".into()
+}
+
+/// `[bridge]`: the 1 kHz bridge's impedance, limits and safety.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct BridgeSpec {
+    /// Translational stiffness K (N/m).
+    #[serde(default = "d_k")]
+    pub stiffness: f64,
+    /// Rotational stiffness (N·m/rad).
+    #[serde(default = "d_kr")]
+    pub rotational_stiffness: f64,
+    /// Translational damping (N·s/m); default 2√K.
+    #[serde(default)]
+    pub damping: Option<f64>,
+    /// Plan age beyond which the bridge holds (s).
+    #[serde(default = "d_stale")]
+    pub stale_budget: f64,
+    /// Speed limit of the commanded target (m/s).
+    #[serde(default = "d_vmax")]
+    pub max_velocity: f64,
+    /// Acceleration limit of the commanded target (m/s²).
+    #[serde(default = "d_amax")]
+    pub max_acceleration: f64,
+    /// Measured external force beyond which the bridge holds (N).
+    #[serde(default = "d_fmax")]
+    pub max_external_force: f64,
+    /// Workspace box, lower corner (m).
+    #[serde(default = "d_ws_min")]
+    pub workspace_min: [f64; 3],
+    /// Workspace box, upper corner (m).
+    #[serde(default = "d_ws_max")]
+    pub workspace_max: [f64; 3],
+    /// Blend time into HOLD (s).
+    #[serde(default = "d_ramp")]
+    pub hold_ramp: f64,
+    /// "auto": a fresh plan re-arms; "never": HOLD latches until restart.
+    #[serde(default = "d_rearm")]
+    pub rearm: String,
+}
+
+impl Default for BridgeSpec {
+    fn default() -> Self {
+        Self {
+            stiffness: d_k(),
+            rotational_stiffness: d_kr(),
+            damping: None,
+            stale_budget: d_stale(),
+            max_velocity: d_vmax(),
+            max_acceleration: d_amax(),
+            max_external_force: d_fmax(),
+            workspace_min: d_ws_min(),
+            workspace_max: d_ws_max(),
+            hold_ramp: d_ramp(),
+            rearm: d_rearm(),
+        }
+    }
+}
+
+fn validate_bridge(b: &BridgeSpec, check: &Check<'_>) -> Result<(), SceneError> {
+    check.positive("bridge.stiffness", b.stiffness)?;
+    check.positive("bridge.rotational_stiffness", b.rotational_stiffness)?;
+    if let Some(d) = b.damping {
+        check.positive("bridge.damping", d)?;
+    }
+    check.positive("bridge.stale_budget", b.stale_budget)?;
+    check.positive("bridge.max_velocity", b.max_velocity)?;
+    check.positive("bridge.max_acceleration", b.max_acceleration)?;
+    check.positive("bridge.max_external_force", b.max_external_force)?;
+    check.finite3("bridge.workspace_min", b.workspace_min)?;
+    check.finite3("bridge.workspace_max", b.workspace_max)?;
+    if (0..3).any(|i| b.workspace_min[i] >= b.workspace_max[i]) {
+        return Err(check.field(
+            "bridge.workspace_max",
+            format!(
+                "expected every coordinate above workspace_min {:?}, got {:?}",
+                b.workspace_min, b.workspace_max
+            ),
+        ));
+    }
+    check.non_negative("bridge.hold_ramp", b.hold_ramp)?;
+    if b.rearm != "auto" && b.rearm != "never" {
+        return Err(check.field(
+            "bridge.rearm",
+            format!("expected \"auto\" or \"never\", got `{}`", b.rearm),
+        ));
+    }
+    Ok(())
+}
+
 /// Checks the simulator sections.
 pub(crate) fn validate(spec: &SceneSpec, check: &Check<'_>) -> Result<(), SceneError> {
     let m = &spec.mpm;
@@ -367,6 +498,7 @@ pub(crate) fn validate(spec: &SceneSpec, check: &Check<'_>) -> Result<(), SceneE
             format!("expected 0 … 0.5, got {}", c.outlier_fraction),
         ));
     }
+    validate_bridge(&spec.bridge, check)?;
     let r = &spec.robot;
     if !(r.communication_timeout.is_finite()
         && r.communication_timeout >= 0.002

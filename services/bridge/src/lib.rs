@@ -1,0 +1,10 @@
+//! The 1 kHz bridge (`knead-bridge`): one tick per robot state — newest plan, cubic Hermite
+//! interpolation in scene time ([`interp`]), Cartesian impedance with the planned force as
+//! feed-forward, limits, and the safety state machine it owns ([`core`]) — to `knead-sim` over
+//! shared memory.
+
+pub mod core;
+pub mod interp;
+
+pub use core::{BridgeCore, BridgeSettings, TickOutput};
+pub use interp::{PlanSample, sample};

@@ -1,0 +1,194 @@
+//! Real-time settings applied by a process to its own threads. Memory locking does not survive
+//! `exec` and a thread that does not exist yet cannot be scheduled from outside, so `knead
+//! launch` hands these settings to each process, which applies them here and reports exactly
+//! what took effect and why not.
+//!
+//! ```
+//! let report = knead_rt::RtSettings::default().apply_to_current_thread();
+//! assert!(report.is_empty(), "nothing asked, nothing reported");
+//! ```
+
+use std::fmt;
+
+/// What a thread asks for.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct RtSettings {
+    /// SCHED_FIFO priority (1 ..= 99); `None` keeps SCHED_OTHER.
+    pub fifo_priority: Option<i32>,
+    /// CPUs to pin the thread to; empty keeps the inherited set.
+    pub cpus: Vec<usize>,
+    /// Lock all current and future pages of the process (`mlockall`).
+    pub lock_memory: bool,
+}
+
+/// The outcome of one setting.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Outcome {
+    /// It took effect.
+    Applied(String),
+    /// It could not: what and why (the OS error and the likely cause).
+    Refused(String),
+}
+
+/// Everything [`RtSettings::apply_to_current_thread`] did, in order.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct RtReport(pub Vec<Outcome>);
+
+impl RtReport {
+    /// True when nothing was asked.
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+
+    /// True when every requested setting took effect.
+    pub fn all_applied(&self) -> bool {
+        self.0.iter().all(|o| matches!(o, Outcome::Applied(_)))
+    }
+}
+
+impl fmt::Display for RtReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        for (i, o) in self.0.iter().enumerate() {
+            if i > 0 {
+                f.write_str("; ")?;
+            }
+            match o {
+                Outcome::Applied(s) => write!(f, "{s}")?,
+                Outcome::Refused(s) => write!(f, "NOT APPLIED: {s}")?,
+            }
+        }
+        Ok(())
+    }
+}
+
+fn os_error() -> std::io::Error {
+    std::io::Error::last_os_error()
+}
+
+/// True on a PREEMPT_RT kernel (`/sys/kernel/realtime` = 1).
+pub fn preempt_rt() -> bool {
+    std::fs::read_to_string("/sys/kernel/realtime").is_ok_and(|s| s.trim() == "1")
+}
+
+impl RtSettings {
+    /// Parses `"1,3"` into CPUs.
+    pub fn parse_cpus(text: &str) -> Result<Vec<usize>, String> {
+        text.split(',')
+            .filter(|s| !s.trim().is_empty())
+            .map(|s| {
+                s.trim()
+                    .parse::<usize>()
+                    .map_err(|_| format!("expected CPU numbers like `1,3`, got `{text}`"))
+            })
+            .collect()
+    }
+
+    /// Applies the settings to the calling thread (and, for memory locking, the process).
+    pub fn apply_to_current_thread(&self) -> RtReport {
+        let mut out = Vec::new();
+        if self.lock_memory {
+            // SAFETY: mlockall has no memory-safety preconditions.
+            let rc = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
+            out.push(if rc == 0 {
+                Outcome::Applied("mlockall".into())
+            } else {
+                Outcome::Refused(format!(
+                    "mlockall: {} (raise the memlock limit: ulimit -l unlimited, or LimitMEMLOCK=infinity)",
+                    os_error()
+                ))
+            });
+        }
+        if !self.cpus.is_empty() {
+            // SAFETY: a zeroed cpu_set_t is a valid empty set; CPU_SET writes within it.
+            let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+            let max = 8 * std::mem::size_of::<libc::cpu_set_t>();
+            let mut bad = None;
+            for &c in &self.cpus {
+                if c >= max {
+                    bad = Some(c);
+                } else {
+                    // SAFETY: c < CPU_SETSIZE.
+                    unsafe { libc::CPU_SET(c, &mut set) };
+                }
+            }
+            let cpus = format!("{:?}", self.cpus);
+            out.push(if let Some(c) = bad {
+                Outcome::Refused(format!("affinity {cpus}: CPU {c} beyond {max}"))
+            } else {
+                // SAFETY: pid 0 = the calling thread; `set` is a valid cpu_set_t.
+                let rc = unsafe {
+                    libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
+                };
+                if rc == 0 {
+                    Outcome::Applied(format!("affinity {cpus}"))
+                } else {
+                    Outcome::Refused(format!("affinity {cpus}: {} (is that CPU online?)", os_error()))
+                }
+            });
+        }
+        if let Some(p) = self.fifo_priority {
+            out.push(if !(1..=99).contains(&p) {
+                Outcome::Refused(format!("SCHED_FIFO {p}: priorities are 1 ..= 99"))
+            } else {
+                let param = libc::sched_param { sched_priority: p };
+                // SAFETY: pid 0 = the calling thread; `param` is valid.
+                let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
+                if rc == 0 {
+                    let kernel = if preempt_rt() { "PREEMPT_RT" } else { "not a PREEMPT_RT kernel" };
+                    Outcome::Applied(format!("SCHED_FIFO {p} ({kernel})"))
+                } else {
+                    Outcome::Refused(format!(
+                        "SCHED_FIFO {p}: {} (needs CAP_SYS_NICE or an rtprio limit: ulimit -r 99, or LimitRTPRIO=99)",
+                        os_error()
+                    ))
+                }
+            });
+        }
+        RtReport(out)
+    }
+}
+
+/// The calling thread's scheduling policy and priority, as the kernel reports it.
+pub fn current_scheduling() -> (i32, i32) {
+    // SAFETY: pid 0 = the calling thread; `param` is written by the call.
+    unsafe {
+        let policy = libc::sched_getscheduler(0);
+        let mut param = libc::sched_param { sched_priority: 0 };
+        libc::sched_getparam(0, &mut param);
+        (policy, param.sched_priority)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cpus_parse_and_bad_requests_are_refused_with_a_reason() {
+        assert_eq!(RtSettings::parse_cpus("0, 1").unwrap(), vec![0, 1]);
+        assert!(RtSettings::parse_cpus("a").is_err());
+        let r = RtSettings {
+            fifo_priority: Some(120),
+            cpus: vec![100_000],
+            lock_memory: false,
+        }
+        .apply_to_current_thread();
+        assert!(!r.all_applied());
+        let text = r.to_string();
+        assert!(text.contains("1 ..= 99") && text.contains("CPU 100000"), "{text}");
+    }
+
+    #[test]
+    fn affinity_to_cpu_0_takes_effect_in_a_thread() {
+        std::thread::spawn(|| {
+            let r = RtSettings {
+                cpus: vec![0],
+                ..RtSettings::default()
+            }
+            .apply_to_current_thread();
+            assert!(r.all_applied(), "{r}");
+        })
+        .join()
+        .unwrap();
+    }
+}
