@@ -1,5 +1,6 @@
 //! `knead bench …`: measurements that print figures (never assertions).
 
+mod bridge;
 mod bus;
 mod c3;
 mod estimator;
@@ -100,6 +101,19 @@ pub enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// The bridge's tick compute time and wake-up lateness at 1 kHz against a clock_nanosleep
+    /// baseline in the same run.
+    Bridge {
+        /// Scene file (default: shared/scenes/flatten.toml).
+        #[arg(long)]
+        scene: Option<PathBuf>,
+        /// Seconds at 1 kHz.
+        #[arg(long, default_value_t = 60.0)]
+        seconds: f64,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
     /// Estimator vertex error against the sim's truth and time per frame.
     Estimator {
         /// Scene file (default: shared/scenes/flatten.toml).
@@ -187,6 +201,25 @@ pub fn run(command: BenchCommand) -> Result<ExitCode, CliError> {
                 println!("{report}");
             } else {
                 mpm::print(&report);
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        BenchCommand::Bridge {
+            scene,
+            seconds,
+            json,
+        } => {
+            if !(seconds.is_finite() && seconds > 0.0 && seconds <= 3600.0) {
+                return Err(CliError::input(format!(
+                    "--seconds must be in (0, 3600], got {seconds}"
+                )));
+            }
+            let report = bridge::run(&scene.unwrap_or_else(mpm::default_scene), seconds)
+                .map_err(CliError::input)?;
+            if json {
+                println!("{report}");
+            } else {
+                bridge::print(&report);
             }
             Ok(ExitCode::SUCCESS)
         }
