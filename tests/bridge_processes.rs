@@ -44,9 +44,21 @@ fn plan_at(p: &mut Plan, t_ns: i64) {
 fn bridge_arms_holds_presses_and_holds_again_when_plans_stop() {
     let bus = TestBus::new("bridge");
     let node = BusNode::create_on("knead-test", &bus.prefix).unwrap();
-    let states = node.subscriber::<RobotState>().every_sample().create().unwrap();
-    let statuses = node.subscriber::<BridgeStatus>().every_sample().create().unwrap();
-    let truths = node.subscriber::<SimTruth>().every_sample().create().unwrap();
+    let states = node
+        .subscriber::<RobotState>()
+        .every_sample()
+        .create()
+        .unwrap();
+    let statuses = node
+        .subscriber::<BridgeStatus>()
+        .every_sample()
+        .create()
+        .unwrap();
+    let truths = node
+        .subscriber::<SimTruth>()
+        .every_sample()
+        .create()
+        .unwrap();
     let commands = node.subscriber::<RobotCommand>().create().unwrap();
     let mut plans = node.publisher::<Plan>().create().unwrap();
     let scene = workspace_root().join("shared/scenes/flatten.toml");
@@ -57,7 +69,9 @@ fn bridge_arms_holds_presses_and_holds_again_when_plans_stop() {
             .env(PREFIX_ENV, &bus.prefix)
             .stderr(Stdio::null()),
     );
-    assert!(wait_until(Duration::from_secs(20), || commands.publisher_count() > 0));
+    assert!(wait_until(Duration::from_secs(20), || commands
+        .publisher_count()
+        > 0));
     let mut sim = Guarded::spawn(
         Command::new(workspace_bin("knead-sim"))
             .arg("--scene")
@@ -88,7 +102,12 @@ fn bridge_arms_holds_presses_and_holds_again_when_plans_stop() {
             }
         }
         while let Some(st) = statuses.receive().unwrap() {
-            status_log.push((st.header.scene_time_ns, st.mode, st.hold_reason, st.tracking_error));
+            status_log.push((
+                st.header.scene_time_ns,
+                st.mode,
+                st.hold_reason,
+                st.tracking_error,
+            ));
         }
         while let Some(tr) = truths.receive().unwrap() {
             last_truth = Some(*tr);
@@ -98,24 +117,50 @@ fn bridge_arms_holds_presses_and_holds_again_when_plans_stop() {
     assert!(finished, "the sim did not finish");
     assert!(sim.wait_timeout(Duration::from_secs(5)).unwrap().success());
     while let Some(st) = statuses.receive().unwrap() {
-        status_log.push((st.header.scene_time_ns, st.mode, st.hold_reason, st.tracking_error));
+        status_log.push((
+            st.header.scene_time_ns,
+            st.mode,
+            st.hold_reason,
+            st.tracking_error,
+        ));
     }
     // One status per state: every tick answered (lockstep).
     assert!(status_log.len() >= 2600, "{} statuses", status_log.len());
     // Armed on the first plan and never held while plans came.
-    let armed: Vec<_> = status_log.iter().filter(|s| s.0 > 5 * MS && s.0 < stop_planning_at).collect();
-    assert!(armed.iter().all(|s| s.1 == bridge_mode::ARMED), "held while planning");
+    let armed: Vec<_> = status_log
+        .iter()
+        .filter(|s| s.0 > 5 * MS && s.0 < stop_planning_at)
+        .collect();
+    assert!(
+        armed.iter().all(|s| s.1 == bridge_mode::ARMED),
+        "held while planning"
+    );
     // Holding the start pose: the EE stays within 1 mm of it.
     let held = ee.iter().filter(|(t, _)| *t > 200 * MS && *t < 500 * MS);
     for (t, p) in held {
-        assert!((p[2] - 0.08).abs() < 1e-3 && p[0].abs() < 1e-3, "at {t}: {p:?}");
+        assert!(
+            (p[2] - 0.08).abs() < 1e-3 && p[0].abs() < 1e-3,
+            "at {t}: {p:?}"
+        );
     }
     // The press: the dough pushes back and the EE stops above its target.
     let truth = last_truth.expect("ground truth frames");
-    let z_end = ee.iter().rev().find(|(t, _)| *t < stop_planning_at).unwrap().1[2];
+    let z_end = ee
+        .iter()
+        .rev()
+        .find(|(t, _)| *t < stop_planning_at)
+        .unwrap()
+        .1[2];
     assert!(z_end < 0.055, "the sphere went into the dough: {z_end}");
-    assert!(truth.ee_contact_force[2] > 0.1, "contact force {:?}", truth.ee_contact_force);
-    eprintln!("press: EE z {z_end:.4} m, contact force {:.2} N", truth.ee_contact_force[2]);
+    assert!(
+        truth.ee_contact_force[2] > 0.1,
+        "contact force {:?}",
+        truth.ee_contact_force
+    );
+    eprintln!(
+        "press: EE z {z_end:.4} m, contact force {:.2} N",
+        truth.ee_contact_force[2]
+    );
     // Plans stopped at 2.4 s: HOLD for STALE_PLAN once the last is 60 ms old.
     let hold = status_log
         .iter()
@@ -123,5 +168,8 @@ fn bridge_arms_holds_presses_and_holds_again_when_plans_stop() {
         .expect("the bridge held");
     assert_eq!(hold.2, hold_reason::STALE_PLAN);
     let age_ms = (hold.0 - last_plan_time) as f64 * 1e-6;
-    assert!((60.0..=62.0).contains(&age_ms), "held {age_ms} ms after the last plan");
+    assert!(
+        (60.0..=62.0).contains(&age_ms),
+        "held {age_ms} ms after the last plan"
+    );
 }

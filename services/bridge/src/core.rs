@@ -44,6 +44,8 @@ pub struct BridgeSettings {
     pub rearm_auto: bool,
     /// The robot period (s).
     pub period_s: f64,
+    /// The EE's effective mass (kg): the sim backend's inertia feed-forward m·a_d.
+    pub ee_mass: f64,
 }
 
 impl BridgeSettings {
@@ -65,6 +67,7 @@ impl BridgeSettings {
             hold_ramp_s: b.hold_ramp,
             rearm_auto: b.rearm == "auto",
             period_s: 1e-3,
+            ee_mass: 1.0,
         }
     }
 }
@@ -84,6 +87,8 @@ pub struct TickOutput {
     pub velocity: [f64; 3],
     /// u_d (N).
     pub feedforward: [f64; 3],
+    /// a_d (m/s²), limited to the acceleration limit: the backends add the inertia term.
+    pub acceleration: [f64; 3],
     /// Orientation held (x y z w).
     pub orientation: [f64; 4],
     /// Stiffness in use.
@@ -160,6 +165,7 @@ impl BridgeCore {
                 position: [0.0; 3],
                 velocity: [0.0; 3],
                 feedforward: [0.0; 3],
+                acceleration: [0.0; 3],
                 orientation: [0.0, 0.0, 0.0, 1.0],
                 stiffness: settings.stiffness,
                 damping: settings.damping,
@@ -208,7 +214,12 @@ impl BridgeCore {
 
     /// One tick: the robot's `state`, the newest `plan` received (if any) and whether the
     /// planner's node is alive.
-    pub fn tick(&mut self, state: &RobotState, plan: Option<&Plan>, planner_alive: bool) -> TickOutput {
+    pub fn tick(
+        &mut self,
+        state: &RobotState,
+        plan: Option<&Plan>,
+        planner_alive: bool,
+    ) -> TickOutput {
         self.ticks += 1;
         let t = state.header.scene_time_ns;
         // The plan first: a hold entered below then counts it as already seen, so only a
@@ -243,7 +254,11 @@ impl BridgeCore {
         if robot_error {
             self.enter_hold(hold_reason::ROBOT_ERROR, t);
         }
-        let force = [state.external_wrench[0], state.external_wrench[1], state.external_wrench[2]];
+        let force = [
+            state.external_wrench[0],
+            state.external_wrench[1],
+            state.external_wrench[2],
+        ];
         let force_high = state_ok && norm(&force) > self.settings.max_external_force;
         if force_high {
             self.enter_hold(hold_reason::EXTERNAL_FORCE, t);
@@ -293,8 +308,13 @@ impl BridgeCore {
         }
         let finite = finite3(&out.position)
             && finite3(&out.velocity)
+            && finite3(&out.acceleration)
             && finite3(&out.feedforward)
-            && out.stiffness.iter().chain(&out.damping).all(|x| x.is_finite() && *x >= 0.0);
+            && out
+                .stiffness
+                .iter()
+                .chain(&out.damping)
+                .all(|x| x.is_finite() && *x >= 0.0);
         if !finite {
             // Unreachable with validated inputs; kept so that no NaN can ever leave.
             self.enter_hold(hold_reason::BAD_PLAN, t);
@@ -302,6 +322,7 @@ impl BridgeCore {
                 position: self.measured,
                 velocity: [0.0; 3],
                 feedforward: [0.0; 3],
+                acceleration: [0.0; 3],
                 orientation: self.orientation,
                 stiffness: self.settings.stiffness,
                 damping: self.settings.damping,
@@ -320,7 +341,11 @@ impl BridgeCore {
             for i in 0..6 {
                 if plan_k[i] > 0.0 {
                     k[i] = plan_k[i];
-                    d[i] = if plan_d[i] > 0.0 { plan_d[i] } else { 2.0 * k[i].sqrt() };
+                    d[i] = if plan_d[i] > 0.0 {
+                        plan_d[i]
+                    } else {
+                        2.0 * k[i].sqrt()
+                    };
                 }
             }
             (k, d)
@@ -333,6 +358,7 @@ impl BridgeCore {
                     position: s.position,
                     velocity: s.velocity,
                     feedforward: s.force,
+                    acceleration: s.acceleration,
                     orientation: self.orientation,
                     stiffness: k,
                     damping: d,
@@ -355,6 +381,7 @@ impl BridgeCore {
                     position: std::array::from_fn(|i| h.from[i] + r * (h.to[i] - h.from[i])),
                     velocity: [0.0; 3],
                     feedforward: std::array::from_fn(|i| (1.0 - r) * h.feedforward[i]),
+                    acceleration: [0.0; 3],
                     orientation: self.orientation,
                     stiffness: self.last.stiffness,
                     damping: self.last.damping,
@@ -365,6 +392,7 @@ impl BridgeCore {
                 position: self.last.position,
                 velocity: [0.0; 3],
                 feedforward: [0.0; 3],
+                acceleration: [0.0; 3],
                 orientation: self.orientation,
                 stiffness: self.settings.stiffness,
                 damping: self.settings.damping,
@@ -378,6 +406,7 @@ impl BridgeCore {
         let dt = self.settings.period_s;
         let vmax = self.settings.max_velocity;
         let mut saturated = clamp_norm(&mut out.velocity, vmax);
+        saturated |= clamp_norm(&mut out.acceleration, self.settings.max_acceleration);
         let mut dv: [f64; 3] = std::array::from_fn(|i| out.velocity[i] - self.last.velocity[i]);
         if clamp_norm(&mut dv, self.settings.max_acceleration * dt) {
             out.velocity = std::array::from_fn(|i| self.last.velocity[i] + dv[i]);
@@ -401,7 +430,16 @@ impl BridgeCore {
         c.target_angular_velocity = [0.0; 3];
         c.stiffness = out.stiffness;
         c.damping = out.damping;
-        c.feedforward_wrench = [out.feedforward[0], out.feedforward[1], out.feedforward[2], 0.0, 0.0, 0.0];
+        // The sim's EE is a point mass: its inertia feed-forward is m·a_d.
+        let m = self.settings.ee_mass;
+        c.feedforward_wrench = [
+            out.feedforward[0] + m * out.acceleration[0],
+            out.feedforward[1] + m * out.acceleration[1],
+            out.feedforward[2] + m * out.acceleration[2],
+            0.0,
+            0.0,
+            0.0,
+        ];
         c.kind = command_kind::CARTESIAN_IMPEDANCE;
         c.holding = u64::from(out.holding);
     }

@@ -13,6 +13,8 @@ pub struct PlanSample {
     pub velocity: [f64; 3],
     /// u_d, the planned EE force (N).
     pub force: [f64; 3],
+    /// a_d (m/s²), for the inertia feed-forward.
+    pub acceleration: [f64; 3],
 }
 
 fn knot(v: &[f64], k: usize) -> [f64; 3] {
@@ -27,16 +29,26 @@ pub fn sample(plan: &Plan, t_ns: i64) -> PlanSample {
     if n == 1 || s <= 0.0 {
         return PlanSample {
             position: knot(&plan.ee_position, 0),
-            velocity: if n == 1 || s < 0.0 { [0.0; 3] } else { knot(&plan.ee_velocity, 0) },
+            velocity: if n == 1 || s < 0.0 {
+                [0.0; 3]
+            } else {
+                knot(&plan.ee_velocity, 0)
+            },
             force: knot(&plan.ee_force, 0),
+            acceleration: [0.0; 3],
         };
     }
     let last = (n - 1) as f64;
     if s >= last {
         return PlanSample {
             position: knot(&plan.ee_position, n - 1),
-            velocity: if s > last { [0.0; 3] } else { knot(&plan.ee_velocity, n - 1) },
+            velocity: if s > last {
+                [0.0; 3]
+            } else {
+                knot(&plan.ee_velocity, n - 1)
+            },
             force: knot(&plan.ee_force, n - 1),
+            acceleration: [0.0; 3],
         };
     }
     let k = (s.floor() as usize).min(n - 2);
@@ -54,14 +66,18 @@ pub fn sample(plan: &Plan, t_ns: i64) -> PlanSample {
     let d10 = 3.0 * u2 - 4.0 * u + 1.0;
     let d01 = -6.0 * u2 + 6.0 * u;
     let d11 = 3.0 * u2 - 2.0 * u;
+    let (a00, a10, a01, a11) = (12.0 * u - 6.0, 6.0 * u - 4.0, 6.0 - 12.0 * u, 6.0 * u - 2.0);
     let mut out = PlanSample {
         position: [0.0; 3],
         velocity: [0.0; 3],
         force: [0.0; 3],
+        acceleration: [0.0; 3],
     };
     for i in 0..3 {
         out.position[i] = h00 * p0[i] + h10 * dt * v0[i] + h01 * p1[i] + h11 * dt * v1[i];
         out.velocity[i] = (d00 * p0[i] + d01 * p1[i]) / dt + d10 * v0[i] + d11 * v1[i];
+        out.acceleration[i] =
+            (a00 * p0[i] + a01 * p1[i]) / (dt * dt) + (a10 * v0[i] + a11 * v1[i]) / dt;
         out.force[i] = (1.0 - u) * f0[i] + u * f1[i];
     }
     out

@@ -7,6 +7,7 @@ use std::time::{Duration, Instant};
 use clap::Parser;
 use hdrhistogram::Histogram;
 use knead_blocks::{BridgeStatus, Plan, RobotCommand, RobotState, status::hold_reason};
+use knead_bridge::fci::{FciOptions, Ports};
 use knead_bridge::{BridgeCore, BridgeSettings};
 use knead_bus::{BusNode, Flow, WaitLoop, Wake, clock::monotonic_ns};
 use knead_rt::RtSettings;
@@ -19,9 +20,15 @@ struct Args {
     /// Scene file (TOML); its [bridge] section sets gains, limits and safety.
     #[arg(long)]
     scene: PathBuf,
-    /// Robot backend: `sim` (knead-sim over shared memory).
+    /// Robot backend: `sim` (knead-sim over shared memory) or `fci://HOST` (a Franka).
     #[arg(long, default_value = "sim")]
     robot: String,
+    /// FCI: `enforce` (a PREEMPT_RT box) or `ignore` (any kernel, e.g. against franka-sim).
+    #[arg(long, default_value = "enforce")]
+    fci_realtime: String,
+    /// FCI: recover from robot errors (reflexes) automatically and go on.
+    #[arg(long)]
+    auto_recover: bool,
     /// SCHED_FIFO priority of the loop thread (1 ..= 99).
     #[arg(long)]
     rt_priority: Option<i32>,
@@ -57,7 +64,8 @@ struct Timing {
 
 impl Timing {
     fn new() -> Result<Self, String> {
-        let h = || Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3).map_err(|e| e.to_string());
+        let h =
+            || Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3).map_err(|e| e.to_string());
         Ok(Self {
             compute: h()?,
             lateness: h()?,
@@ -76,12 +84,26 @@ fn quantiles_us(h: &Histogram<u64>) -> serde_json::Value {
 }
 
 fn run(args: &Args) -> Result<(), String> {
-    if args.robot != "sim" {
-        return Err(format!(
-            "--robot `{}`: only `sim` is built (the FCI backend is not yet)",
-            args.robot
-        ));
-    }
+    let fci_host = match args.robot.as_str() {
+        "sim" => None,
+        r => match r.strip_prefix("fci://") {
+            Some(host) if !host.is_empty() => Some(host.to_string()),
+            _ => {
+                return Err(format!(
+                    "--robot `{r}`: expected `sim` or `fci://HOST` (e.g. fci://172.16.0.2)"
+                ));
+            }
+        },
+    };
+    let realtime = match args.fci_realtime.as_str() {
+        "enforce" => franka::RealtimeConfig::Enforce,
+        "ignore" => franka::RealtimeConfig::Ignore,
+        other => {
+            return Err(format!(
+                "--fci-realtime `{other}`: expected `enforce` or `ignore`"
+            ));
+        }
+    };
     let scene = knead_model::load_scene(&args.scene).map_err(|e| e.to_string())?;
     let rt = RtSettings {
         fifo_priority: args.rt_priority,
@@ -98,11 +120,63 @@ fn run(args: &Args) -> Result<(), String> {
     let node = BusNode::create("knead-bridge").map_err(|e| e.to_string())?;
     node.cleanup_dead_nodes();
     let e = |e: knead_bus::OpenError| e.to_string();
+    let mut ports = Ports {
+        plans: node.subscriber::<Plan>().create().map_err(e)?,
+        commands: node.publisher::<RobotCommand>().create().map_err(e)?,
+        status: node.publisher::<BridgeStatus>().create().map_err(e)?,
+    };
+    let mut core = BridgeCore::new(BridgeSettings {
+        ee_mass: scene.spec.end_effector.mass,
+        ..BridgeSettings::from_spec(&scene.spec.bridge)
+    });
+    if let Some(host) = fci_host {
+        let mut states = node.publisher::<RobotState>().create().map_err(e)?;
+        let options = FciOptions {
+            host,
+            realtime,
+            auto_recover: args.auto_recover,
+        };
+        let stats = knead_bridge::fci::run(
+            &node,
+            &mut core,
+            &mut ports,
+            &mut states,
+            &scene.spec.robot,
+            &options,
+        )?;
+        eprintln!(
+            "knead-bridge: FCI {} stopped: {} ticks, {} states lost, max torque step {:.3} N·m, {} torque saturations, {} recoveries",
+            stats.version,
+            stats.ticks,
+            stats.lost,
+            stats.max_torque_step,
+            stats.torque_saturations,
+            stats.recoveries
+        );
+        if let Some(path) = &args.stats_json {
+            let json = serde_json::json!({
+                "backend": "fci",
+                "fci_version": stats.version,
+                "ticks": stats.ticks,
+                "lost": stats.lost,
+                "lost_per_10k": stats.lost as f64 * 1e4 / stats.ticks.max(1) as f64,
+                "max_torque_step_nm": stats.max_torque_step,
+                "torque_saturations": stats.torque_saturations,
+                "recoveries": stats.recoveries,
+                "compute_us": stats.compute.as_ref().map(quantiles_us),
+                "rt": report.to_string(),
+            });
+            std::fs::write(path, serde_json::to_string_pretty(&json).expect("JSON"))
+                .map_err(|e| format!("{}: {e}", path.display()))?;
+        }
+        return Ok(());
+    }
     let states = node.subscriber::<RobotState>().create().map_err(e)?;
-    let plans = node.subscriber::<Plan>().create().map_err(e)?;
-    let mut commands = node.publisher::<RobotCommand>().create().map_err(e)?;
-    let mut status = node.publisher::<BridgeStatus>().create().map_err(e)?;
-    let mut core = BridgeCore::new(BridgeSettings::from_spec(&scene.spec.bridge));
+    let Ports {
+        plans,
+        mut commands,
+        mut status,
+    } = ports;
     let mut timing = Timing::new()?;
     let mut planner_alive = true;
     let mut last_check = Instant::now();

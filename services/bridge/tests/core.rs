@@ -66,7 +66,11 @@ fn plan(seq: u64, t0_ms: i64, n: usize, f: impl Fn(f64) -> ([f64; 3], [f64; 3]))
 }
 
 fn cubic(t: f64) -> ([f64; 3], [f64; 3]) {
-    let c = [[0.1, 0.02, -0.3, 0.5], [0.0, -0.1, 0.2, 0.1], [0.2, 0.01, 0.0, -0.4]];
+    let c = [
+        [0.1, 0.02, -0.3, 0.5],
+        [0.0, -0.1, 0.2, 0.1],
+        [0.2, 0.01, 0.0, -0.4],
+    ];
     let p = std::array::from_fn(|i| c[i][0] + c[i][1] * t + c[i][2] * t * t + c[i][3] * t * t * t);
     let v = std::array::from_fn(|i| c[i][1] + 2.0 * c[i][2] * t + 3.0 * c[i][3] * t * t);
     (p, v)
@@ -80,8 +84,16 @@ fn hermite_interpolation_is_exact_on_cubic_plans() {
         let s = sample(&p, (t * 1e9).round() as i64);
         let (pos, vel) = cubic(t);
         for i in 0..3 {
-            assert!((s.position[i] - pos[i]).abs() < 1e-12, "t {t}: {:?} vs {pos:?}", s.position);
-            assert!((s.velocity[i] - vel[i]).abs() < 1e-10, "t {t}: {:?} vs {vel:?}", s.velocity);
+            assert!(
+                (s.position[i] - pos[i]).abs() < 1e-12,
+                "t {t}: {:?} vs {pos:?}",
+                s.position
+            );
+            assert!(
+                (s.velocity[i] - vel[i]).abs() < 1e-10,
+                "t {t}: {:?} vs {vel:?}",
+                s.velocity
+            );
         }
         // The force is linear between knots: −k at knot k.
         let expect = -((t - 0.1) / 0.05).min(9.0);
@@ -98,7 +110,11 @@ fn armed(settings: BridgeSettings) -> BridgeCore {
     let mut core = BridgeCore::new(settings);
     core.tick(&state(0, [0.0, 0.0, 0.1]), None, true);
     assert_eq!(core.mode(), bridge_mode::WAITING);
-    core.tick(&state(10, [0.0, 0.0, 0.1]), Some(&plan(1, 10, 10, hold_at(0.0))), true);
+    core.tick(
+        &state(10, [0.0, 0.0, 0.1]),
+        Some(&plan(1, 10, 10, hold_at(0.0))),
+        true,
+    );
     assert_eq!(core.mode(), bridge_mode::ARMED);
     core
 }
@@ -109,15 +125,23 @@ fn every_cause_enters_hold_and_hold_latches_until_a_fresh_plan() {
     let causes: [(u64, Fault); 7] = [
         (hold_reason::STALE_PLAN, |_, _, _, t| *t = 85),
         (hold_reason::PLANNER_DEAD, |_, _, alive, _| *alive = false),
-        (hold_reason::BAD_PLAN, |_, p, _, _| p.ee_position[4] = f64::NAN),
-        (hold_reason::BAD_STATE, |s, _, _, _| s.ee_position[2] = f64::INFINITY),
+        (hold_reason::BAD_PLAN, |_, p, _, _| {
+            p.ee_position[4] = f64::NAN
+        }),
+        (hold_reason::BAD_STATE, |s, _, _, _| {
+            s.ee_position[2] = f64::INFINITY
+        }),
         (hold_reason::WORKSPACE, |_, p, _, _| {
             for k in 0..10 {
                 p.ee_position[3 * k] = 5.0;
             }
         }),
-        (hold_reason::EXTERNAL_FORCE, |s, _, _, _| s.external_wrench[2] = -45.0),
-        (hold_reason::ROBOT_ERROR, |s, _, _, _| s.error_flags = robot_error::COMMUNICATION),
+        (hold_reason::EXTERNAL_FORCE, |s, _, _, _| {
+            s.external_wrench[2] = -45.0
+        }),
+        (hold_reason::ROBOT_ERROR, |s, _, _, _| {
+            s.error_flags = robot_error::COMMUNICATION
+        }),
     ];
     for (reason, fault) in causes {
         for rearm_auto in [true, false] {
@@ -140,8 +164,16 @@ fn every_cause_enters_hold_and_hold_latches_until_a_fresh_plan() {
             core.tick(&state(t2, [0.0, 0.0, 0.1]), None, true);
             assert_eq!(core.mode(), bridge_mode::HOLD, "latched, cause {reason}");
             // A fresh plan within budget re-arms only under `rearm = auto`.
-            core.tick(&state(t2 + 1, [0.0, 0.0, 0.1]), Some(&plan(3, t2 + 1, 10, hold_at(0.0))), true);
-            let want = if rearm_auto { bridge_mode::ARMED } else { bridge_mode::HOLD };
+            core.tick(
+                &state(t2 + 1, [0.0, 0.0, 0.1]),
+                Some(&plan(3, t2 + 1, 10, hold_at(0.0))),
+                true,
+            );
+            let want = if rearm_auto {
+                bridge_mode::ARMED
+            } else {
+                bridge_mode::HOLD
+            };
             assert_eq!(core.mode(), want, "cause {reason}, rearm_auto {rearm_auto}");
         }
     }
@@ -160,7 +192,11 @@ fn hold_blends_to_the_measured_pose_and_drops_the_feed_forward() {
     let measured = [0.01, 0.0, 0.1];
     let first = core.tick(&state(81, measured), None, true);
     assert_eq!(core.hold_reason(), hold_reason::STALE_PLAN);
-    assert!(first.feedforward[2] < -2.9, "ramped, not dropped: {:?}", first.feedforward);
+    assert!(
+        first.feedforward[2] < -2.9,
+        "ramped, not dropped: {:?}",
+        first.feedforward
+    );
     let later = core.tick(&state(81 + 200, measured), None, true);
     assert_eq!(later.feedforward, [0.0; 3]);
     assert_eq!(later.position, measured);
@@ -173,7 +209,9 @@ fn the_target_respects_speed_limits() {
     let mut core = armed(settings);
     // A plan 10 cm away: the target walks there at max_velocity.
     let far = plan(2, 20, 10, hold_at(0.1));
-    let mut last = core.tick(&state(20, [0.0, 0.0, 0.1]), Some(&far), true).position;
+    let mut last = core
+        .tick(&state(20, [0.0, 0.0, 0.1]), Some(&far), true)
+        .position;
     for t in 21..60 {
         let out = core.tick(&state(t, [0.0, 0.0, 0.1]), None, true);
         let step = ((out.position[0] - last[0]).powi(2)).sqrt();
@@ -192,7 +230,15 @@ fn nothing_non_finite_ever_leaves_whatever_comes_in() {
         rng ^= rng << 17;
         rng
     };
-    let specials = [f64::NAN, f64::INFINITY, -f64::INFINITY, 1e300, -1e300, 0.0, 0.1];
+    let specials = [
+        f64::NAN,
+        f64::INFINITY,
+        -f64::INFINITY,
+        1e300,
+        -1e300,
+        0.0,
+        0.1,
+    ];
     let mut cmd = boxed_zeroed::<RobotCommand>();
     for t in 20..5000 {
         let mut s = state(t, [0.0, 0.0, 0.1]);

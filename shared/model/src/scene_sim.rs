@@ -227,7 +227,23 @@ fn d_hold() -> f64 {
     150.0
 }
 
-/// `[robot]`.
+fn d_base() -> [f64; 3] {
+    [-0.5, 0.0, 0.0]
+}
+fn d_tool_mass() -> f64 {
+    0.2
+}
+fn d_tool_com() -> [f64; 3] {
+    [0.0, 0.0, 0.05]
+}
+fn d_ns_k() -> f64 {
+    10.0
+}
+fn d_rate() -> f64 {
+    1.0
+}
+
+/// `[robot]`: the simulated robot's watchdog, and the real one's mounting, tool and posture.
 #[derive(Debug, Clone, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct RobotSpec {
@@ -237,6 +253,40 @@ pub struct RobotSpec {
     /// Stiffness holding the EE before the first command and after a reflex (N/m).
     #[serde(default = "d_hold")]
     pub hold_stiffness: f64,
+    /// The robot base's position in the world (scene) frame (m); axes aligned.
+    #[serde(default = "d_base")]
+    pub base_in_world: [f64; 3],
+    /// Mass of the sphere tool set as the robot's load (kg).
+    #[serde(default = "d_tool_mass")]
+    pub tool_mass: f64,
+    /// The tool's centre of mass in the flange frame (m).
+    #[serde(default = "d_tool_com")]
+    pub tool_com: [f64; 3],
+    /// Rest posture the nullspace term pulls toward (rad); default: the posture the arm is in
+    /// when the bridge starts.
+    #[serde(default)]
+    pub rest_posture: Option<[f64; 7]>,
+    /// Nullspace stiffness toward the rest posture (N·m/rad).
+    #[serde(default = "d_ns_k")]
+    pub nullspace_stiffness: f64,
+    /// Largest torque change per 1 ms tick (N·m).
+    #[serde(default = "d_rate")]
+    pub torque_rate_limit: f64,
+    /// Coulomb friction of each joint to compensate along the desired joint velocity (N·m);
+    /// zero (default) for none. The FR3's is about 1.1 N·m on joints 1–4.
+    #[serde(default)]
+    pub friction_compensation: [f64; 7],
+    /// FCI: integral action on the position error, as a rate (1/s): the force K·k_i·∫e dt
+    /// removes what friction leaves; 0 (default) for none.
+    #[serde(default)]
+    pub position_integral_gain: f64,
+    /// FCI: bound of that integral force (N), reset whenever the bridge is not following a plan.
+    #[serde(default = "d_i_limit")]
+    pub position_integral_limit: f64,
+}
+
+fn d_i_limit() -> f64 {
+    5.0
 }
 
 impl Default for RobotSpec {
@@ -244,6 +294,15 @@ impl Default for RobotSpec {
         Self {
             communication_timeout: d_timeout(),
             hold_stiffness: d_hold(),
+            base_in_world: d_base(),
+            tool_mass: d_tool_mass(),
+            tool_com: d_tool_com(),
+            rest_posture: None,
+            nullspace_stiffness: d_ns_k(),
+            torque_rate_limit: d_rate(),
+            friction_compensation: [0.0; 7],
+            position_integral_gain: 0.0,
+            position_integral_limit: d_i_limit(),
         }
     }
 }
@@ -510,6 +569,46 @@ pub(crate) fn validate(spec: &SceneSpec, check: &Check<'_>) -> Result<(), SceneE
         ));
     }
     check.positive("robot.hold_stiffness", r.hold_stiffness)?;
+    check.finite3("robot.base_in_world", r.base_in_world)?;
+    check.non_negative("robot.tool_mass", r.tool_mass)?;
+    check.finite3("robot.tool_com", r.tool_com)?;
+    if let Some(rest) = r.rest_posture
+        && !rest.iter().all(|q| q.is_finite() && q.abs() < 5.0)
+    {
+        return Err(check.field(
+            "robot.rest_posture",
+            format!(
+                "expected seven joint angles in rad, got {:?}",
+                r.rest_posture
+            ),
+        ));
+    }
+    check.non_negative("robot.nullspace_stiffness", r.nullspace_stiffness)?;
+    check.non_negative("robot.position_integral_gain", r.position_integral_gain)?;
+    check.non_negative("robot.position_integral_limit", r.position_integral_limit)?;
+    if !r
+        .friction_compensation
+        .iter()
+        .all(|f| f.is_finite() && (0.0..=5.0).contains(f))
+    {
+        return Err(check.field(
+            "robot.friction_compensation",
+            format!(
+                "expected seven torques in 0 … 5 N·m, got {:?}",
+                r.friction_compensation
+            ),
+        ));
+    }
+    if !(r.torque_rate_limit.is_finite() && r.torque_rate_limit > 0.0 && r.torque_rate_limit <= 1.0)
+    {
+        return Err(check.field(
+            "robot.torque_rate_limit",
+            format!(
+                "expected 0 < limit ≤ 1 N·m per tick (the FCI limit), got {}",
+                r.torque_rate_limit
+            ),
+        ));
+    }
     if let Some(s) = &spec.script {
         if s.waypoints.is_empty() || s.waypoints.len() > 10_000 {
             return Err(check.field(

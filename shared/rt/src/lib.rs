@@ -122,7 +122,10 @@ impl RtSettings {
                 if rc == 0 {
                     Outcome::Applied(format!("affinity {cpus}"))
                 } else {
-                    Outcome::Refused(format!("affinity {cpus}: {} (is that CPU online?)", os_error()))
+                    Outcome::Refused(format!(
+                        "affinity {cpus}: {} (is that CPU online?)",
+                        os_error()
+                    ))
                 }
             });
         }
@@ -175,7 +178,10 @@ mod tests {
         .apply_to_current_thread();
         assert!(!r.all_applied());
         let text = r.to_string();
-        assert!(text.contains("1 ..= 99") && text.contains("CPU 100000"), "{text}");
+        assert!(
+            text.contains("1 ..= 99") && text.contains("CPU 100000"),
+            "{text}"
+        );
     }
 
     #[test]

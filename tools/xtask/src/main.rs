@@ -36,12 +36,17 @@ pub fn run(cmd: &mut Command) -> Result<(), Fail> {
 fn cargo() -> Command {
     let mut cmd = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
     cmd.env("KNEAD_VENV_PYTHON", prereq::venv_python());
+    cmd.env(
+        "KNEAD_FR3_MJCF",
+        prereq::target_dir().join("franka-sim/fr3.xml"),
+    );
     cmd
 }
 
 fn prerequisites() -> Result<(), Fail> {
     prereq::ensure_libclang()?;
-    prereq::ensure_venv()
+    prereq::ensure_venv()?;
+    prereq::ensure_fr3_mjcf().map(|_| ())
 }
 
 /// `cargo xtask test`: the whole test suite.

@@ -130,6 +130,24 @@ pub fn rel(path: &Path) -> String {
         .to_string()
 }
 
+/// target/franka-sim/fr3.xml (and its meshes), the FR3 model franka-sim loads offline; the
+/// tests find it through `KNEAD_FR3_MJCF`.
+pub fn ensure_fr3_mjcf() -> Result<PathBuf, Fail> {
+    let dir = target_dir().join("franka-sim");
+    let xml = dir.join("fr3.xml");
+    if xml.exists() {
+        return Ok(xml);
+    }
+    eprintln!(
+        "xtask: unpacking the FR3 MJCF for franka-sim into {}",
+        dir.display()
+    );
+    run(Command::new(venv_python())
+        .arg(workspace_root().join("tools/xtask/fr3_assets.py"))
+        .arg(&dir))?;
+    Ok(xml)
+}
+
 /// A venv at target/drake-venv with PyPI drake 1.51.1, for `knead bench lcp --vs drake`.
 pub fn ensure_drake_venv() -> Result<PathBuf, Fail> {
     ensure_peer_venv("drake-venv", &["drake==1.51.1", "numpy"], "about 300 MB")

@@ -23,7 +23,12 @@ fn sleep_until(deadline_ns: u64) {
     };
     // SAFETY: a valid timespec; a null remainder is allowed with TIMER_ABSTIME.
     unsafe {
-        libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut());
+        libc::clock_nanosleep(
+            libc::CLOCK_MONOTONIC,
+            libc::TIMER_ABSTIME,
+            &ts,
+            std::ptr::null_mut(),
+        );
     }
 }
 
@@ -62,8 +67,14 @@ pub fn run(scene: &Path, seconds: f64) -> Result<Value, String> {
     let dir = tempfile::tempdir().map_err(|e| e.to_string())?;
     let stats = dir.path().join("bridge.json");
     let node = BusNode::create_on("knead-bench", &prefix).map_err(|e| e.to_string())?;
-    let mut states = node.publisher::<RobotState>().create().map_err(|e| e.to_string())?;
-    let mut plans = node.publisher::<Plan>().create().map_err(|e| e.to_string())?;
+    let mut states = node
+        .publisher::<RobotState>()
+        .create()
+        .map_err(|e| e.to_string())?;
+    let mut plans = node
+        .publisher::<Plan>()
+        .create()
+        .map_err(|e| e.to_string())?;
     let commands = node
         .subscriber::<knead_blocks::RobotCommand>()
         .create()
@@ -138,9 +149,8 @@ pub fn run(scene: &Path, seconds: f64) -> Result<Value, String> {
     }
     let text = std::fs::read_to_string(&stats).map_err(|e| e.to_string())?;
     let b: Value = serde_json::from_str(&text).map_err(|e| e.to_string())?;
-    let strip = |v: &Value| {
-        json!({ "p50": v["p50"], "p99": v["p99"], "p999": v["p999"], "max": v["max"] })
-    };
+    let strip =
+        |v: &Value| json!({ "p50": v["p50"], "p99": v["p99"], "p999": v["p999"], "max": v["max"] });
     let base_q = quantiles_us(&base);
     let ratio = b["lateness_us"]["p99"].as_f64().unwrap_or(f64::NAN)
         / base_q["p99"].as_f64().unwrap_or(f64::NAN);
@@ -151,9 +161,61 @@ pub fn run(scene: &Path, seconds: f64) -> Result<Value, String> {
         "ticks": b["ticks"],
         "published_states": ticks,
         "skipped_states": b["skipped_states"],
-        "fci": Value::Null,
-        "fci_note": "the FCI backend is not built yet",
     }))
+    .map(|mut out| {
+        match fci_scenario() {
+            Ok(Some(fci)) => {
+                out["backends"]["fci"] = json!({
+                    "compute_us": fci["compute_us"],
+                    "lateness_us": Value::Null,
+                });
+                out["fci"] = fci;
+            }
+            Ok(None) => {
+                out["fci"] = Value::Null;
+                out["fci_note"] = json!(
+                    "franka-sim is not in the xtask venv (target/venv): run `cargo xtask test` once"
+                );
+            }
+            Err(e) => {
+                out["fci"] = Value::Null;
+                out["fci_note"] = json!(format!("the FCI run failed: {e}"));
+            }
+        }
+        out
+    })
+}
+
+/// The FCI scenario of `tests/fci_sim.rs` (franka-sim in `unshare -n`), when franka-sim is
+/// installed in the xtask venv.
+fn fci_scenario() -> Result<Option<Value>, String> {
+    let workspace = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let target = std::env::var_os("CARGO_TARGET_DIR")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| workspace.join("target"));
+    let dir = tempfile::tempdir().map_err(|e| e.to_string())?;
+    let setup = knead_bridge::scenario::default_setup(
+        &workspace,
+        &target,
+        super::sibling_exe("knead-bridge")?,
+        format!("kbfci{}_", std::process::id()),
+        dir.path().to_path_buf(),
+    );
+    if !setup.server.exists() || !setup.fr3_mjcf.exists() {
+        return Ok(None);
+    }
+    let r = knead_bridge::scenario::run_line_scenario(&setup);
+    knead_bus::remove_bus_resources(&setup.prefix);
+    let r = r?;
+    Ok(Some(json!({
+        "tracking_error_mm": { "hold": r.hold_error_mm, "line": r.line_error_mm },
+        "lost_per_10k": r.lost_per_10k,
+        "max_torque_step_nm": r.max_torque_step_nm,
+        "state_rate_hz": r.state_rate_hz,
+        "ticks": r.ticks,
+        "reflex": r.reflex,
+        "compute_us": { "p50": r.compute_us[0], "p99": r.compute_us[1], "p999": r.compute_us[2], "max": r.compute_us[3] },
+    })))
 }
 
 /// A table for people.
@@ -168,12 +230,38 @@ pub fn print(r: &Value) {
             v["max"].as_f64().unwrap_or(f64::NAN)
         )
     };
-    println!("{:<28} {:>9} {:>9} {:>9} {:>9}", "µs", "p50", "p99", "p99.9", "max");
+    println!(
+        "{:<28} {:>9} {:>9} {:>9} {:>9}",
+        "µs", "p50", "p99", "p99.9", "max"
+    );
     row("sim: compute", &r["backends"]["sim"]["compute_us"]);
-    row("sim: wake-up lateness", &r["backends"]["sim"]["lateness_us"]);
+    row(
+        "sim: wake-up lateness",
+        &r["backends"]["sim"]["lateness_us"],
+    );
     row("baseline clock_nanosleep", &r["baseline_lateness_us"]);
+    if r["fci"].is_object() {
+        row("fci: compute", &r["fci"]["compute_us"]);
+        println!(
+            "fci (franka-sim): tracking error hold {:.3} mm, line {:.3} mm; lost {:.1} per 10⁴; max torque step {:.3} N·m; {:.0} state packets/s",
+            r["fci"]["tracking_error_mm"]["hold"]
+                .as_f64()
+                .unwrap_or(f64::NAN),
+            r["fci"]["tracking_error_mm"]["line"]
+                .as_f64()
+                .unwrap_or(f64::NAN),
+            r["fci"]["lost_per_10k"].as_f64().unwrap_or(f64::NAN),
+            r["fci"]["max_torque_step_nm"].as_f64().unwrap_or(f64::NAN),
+            r["fci"]["state_rate_hz"].as_f64().unwrap_or(f64::NAN)
+        );
+    } else if let Some(note) = r["fci_note"].as_str() {
+        println!("fci: {note}");
+    }
     println!(
         "ticks {} of {} states ({} skipped); lateness p99 / baseline p99 = {:.2}",
-        r["ticks"], r["published_states"], r["skipped_states"], r["lateness_p99_over_baseline"].as_f64().unwrap_or(f64::NAN)
+        r["ticks"],
+        r["published_states"],
+        r["skipped_states"],
+        r["lateness_p99_over_baseline"].as_f64().unwrap_or(f64::NAN)
     );
 }

@@ -1,0 +1,43 @@
+//! The FCI backend against a real protocol peer: PyPI franka-sim 1.1.7 (MuJoCo FR3, the
+//! 20-lost-cycles reflex and the FCI motion limits enforced), started in a network namespace
+//! of its own (`unshare -n`) with `knead-bridge --robot fci://127.0.0.1` beside it
+//! (`knead_bridge::scenario`). The test is the planner: hold the pose for 2 s, then 5 cm along
+//! x at 2.5 cm/s.
+
+use knead_bridge::scenario::{ScenarioSetup, run_line_scenario};
+use knead_tests::{TestBus, venv_python, workspace_bin, workspace_root};
+
+#[test]
+fn fci_bridge_holds_and_follows_a_line_on_franka_sim() {
+    let bus = TestBus::new("fci");
+    let dir = tempfile::tempdir().unwrap();
+    let fr3 = std::env::var_os("KNEAD_FR3_MJCF")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| workspace_root().join("target/franka-sim/fr3.xml"));
+    assert!(
+        fr3.exists(),
+        "{} is missing: `cargo xtask test` unpacks it",
+        fr3.display()
+    );
+    let setup = ScenarioSetup {
+        bridge: workspace_bin("knead-bridge"),
+        server: venv_python().with_file_name("run-franka-sim-server"),
+        fr3_mjcf: fr3,
+        scene: workspace_root().join("tests/data/fci_scene.toml"),
+        prefix: bus.prefix.clone(),
+        dir: dir.path().to_path_buf(),
+    };
+    let r = run_line_scenario(&setup).unwrap();
+    eprintln!("franka-sim: {r:?}");
+    assert!(r.hold_error_mm <= 2.0, "hold error {} mm", r.hold_error_mm);
+    assert!(r.line_error_mm <= 5.0, "line error {} mm", r.line_error_mm);
+    assert!(
+        r.max_torque_step_nm <= 1.0 + 1e-9,
+        "torque step {}",
+        r.max_torque_step_nm
+    );
+    assert!(!r.reflex, "a reflex fired");
+    assert!(!r.held, "the bridge held");
+    assert!(r.lost_per_10k <= 10.0, "{} lost per 10⁴", r.lost_per_10k);
+    assert!(r.ticks >= 4500);
+}
