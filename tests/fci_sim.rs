@@ -26,6 +26,7 @@ fn fci_bridge_holds_and_follows_a_line_on_franka_sim() {
         scene: workspace_root().join("tests/data/fci_scene.toml"),
         prefix: bus.prefix.clone(),
         dir: dir.path().to_path_buf(),
+        seconds: 4.5,
     };
     let r = run_line_scenario(&setup).unwrap();
     eprintln!("franka-sim: {r:?}");

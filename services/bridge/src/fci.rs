@@ -73,6 +73,10 @@ pub struct FciStats {
     pub version: String,
     /// Tick compute time, state received → torques written (ns).
     pub compute: Option<hdrhistogram::Histogram<u64>>,
+    /// Arrival lateness of each robot state against the 1 ms period (ns).
+    pub lateness: Option<hdrhistogram::Histogram<u64>>,
+    /// Distance of the robot's flange from the DH kinematics at start (mm).
+    pub kinematics_gap_mm: f64,
 }
 
 /// The bus ports of the bridge.
@@ -306,11 +310,31 @@ pub fn run(
         integral_limit: robot_spec.position_integral_limit,
     };
     let start = robot.read_once().map_err(|e| cmd_err("read_once", e))?;
+    // Our modified-DH flange against the robot's (O_T_EE · F_T_EE⁻¹): a different arm, or a
+    // wrong end-effector frame in Desk, shows here rather than as a strange motion. franka-sim
+    // 1.1.7 reports O_T_EE at the joint-7 frame, 107 mm short of the flange (the DH table's
+    // last row), so a gap is reported loudly rather than refused.
+    let o_t_ee = nalgebra::Matrix4::from_column_slice(&start.O_T_EE);
+    let f_t_ee = nalgebra::Matrix4::from_column_slice(&start.F_T_EE);
+    let kinematics_gap = f_t_ee.try_inverse().map_or(f64::NAN, |inv| {
+        let theirs = o_t_ee * inv;
+        let ours = crate::kinematics::flange_pose(&start.q);
+        (theirs.fixed_view::<3, 1>(0, 3) - ours.fixed_view::<3, 1>(0, 3)).norm()
+    });
+    if !(kinematics_gap <= 1e-3) {
+        eprintln!(
+            "knead-bridge: WARNING: fci://{host}: the robot reports its flange {:.1} mm from the FR3/Panda kinematics at q = {:?} (franka-sim: 107 mm, its O_T_EE is the joint-7 frame); check the end-effector frame in Desk on a real arm",
+            kinematics_gap * 1e3,
+            start.q
+        );
+    }
     law.rest = SVector::<f64, 7>::from_column_slice(&robot_spec.rest_posture.unwrap_or(start.q));
     let comm_index = franka::Errors::index_of("communication_constraints_violation");
     let mut stats = FciStats {
         version: format!("{version:?}"),
+        kinematics_gap_mm: kinematics_gap * 1e3,
         compute: hdrhistogram::Histogram::new_with_bounds(1, 10_000_000_000, 3).ok(),
+        lateness: hdrhistogram::Histogram::new_with_bounds(1, 10_000_000_000, 3).ok(),
         ..FciStats::default()
     };
     eprintln!("knead-bridge: ready (robot: fci://{host}, FCI {version:?})");
@@ -318,6 +342,7 @@ pub fn run(
     let mut seq = 0u64;
     let mut scene_time_ns = 0i64;
     let mut planner_alive = true;
+    let mut last_recv = 0u64;
     'session: loop {
         let mut law_state = LawState {
             integral: Vector3::zeros(),
@@ -345,6 +370,12 @@ pub fn run(
             };
             // ---- the tick: no allocation, locking, I/O or logging from here …
             let recv = monotonic_ns();
+            if last_recv != 0
+                && let Some(h) = stats.lateness.as_mut()
+            {
+                let _ = h.record(recv.saturating_sub(last_recv + 1_000_000).max(1));
+            }
+            last_recv = recv;
             let period_ms = (period.as_secs_f64() * 1000.0).round() as i64;
             if stats.ticks > 0 && period_ms > 1 {
                 stats.lost += (period_ms - 1) as u64;

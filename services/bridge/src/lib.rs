@@ -6,6 +6,7 @@
 pub mod core;
 pub mod fci;
 pub mod interp;
+pub mod kinematics;
 pub mod scenario;
 
 pub use core::{BridgeCore, BridgeSettings, TickOutput};

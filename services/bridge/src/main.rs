@@ -164,6 +164,8 @@ fn run(args: &Args) -> Result<(), String> {
                 "torque_saturations": stats.torque_saturations,
                 "recoveries": stats.recoveries,
                 "compute_us": stats.compute.as_ref().map(quantiles_us),
+                "lateness_us": stats.lateness.as_ref().map(quantiles_us),
+                "kinematics_gap_mm": stats.kinematics_gap_mm,
                 "rt": report.to_string(),
             });
             std::fs::write(path, serde_json::to_string_pretty(&json).expect("JSON"))

@@ -30,6 +30,8 @@ pub struct ScenarioSetup {
     pub prefix: String,
     /// A scratch folder (logs, statistics).
     pub dir: PathBuf,
+    /// Robot time to run (s, at least 4.5: the hold and the line, then holding the end).
+    pub seconds: f64,
 }
 
 /// What the scenario measured.
@@ -37,7 +39,7 @@ pub struct ScenarioSetup {
 pub struct ScenarioReport {
     /// Largest |p − path| while holding (0.2 … 2 s), mm.
     pub hold_error_mm: f64,
-    /// Largest |p − path| along the line and after (2 … 4.5 s), mm.
+    /// Largest |p − path| along the line and after (from 2 s), mm.
     pub line_error_mm: f64,
     /// Largest change of any joint torque between consecutive commands (N·m).
     pub max_torque_step_nm: f64,
@@ -53,6 +55,8 @@ pub struct ScenarioReport {
     pub held: bool,
     /// The bridge's tick compute time, µs (p50, p99, p99.9, max).
     pub compute_us: [f64; 4],
+    /// Arrival lateness of the robot states against the 1 ms period, µs (same quantiles).
+    pub lateness_us: [f64; 4],
 }
 
 /// Hold `p0` until 2 s, then +x at 2.5 cm/s for 2 s, then hold.
@@ -126,7 +130,7 @@ pub fn run_line_scenario(s: &ScenarioSetup) -> Result<ScenarioReport, String> {
     let mut taus: Vec<[f64; 7]> = Vec::new();
     let mut held = false;
     let mut first_state = None;
-    let end = 4_500 * MS;
+    let end = (s.seconds.max(4.5) * 1e3) as i64 * MS;
     let deadline = Instant::now() + Duration::from_secs(120);
     while log.last().is_none_or(|l| l.0 < end) {
         if Instant::now() > deadline {
@@ -197,9 +201,10 @@ pub fn run_line_scenario(s: &ScenarioSetup) -> Result<ScenarioReport, String> {
         })
         .fold(0.0, f64::max);
     let q = |k: &str| report["compute_us"][k].as_f64().unwrap_or(f64::NAN);
+    let l = |k: &str| report["lateness_us"][k].as_f64().unwrap_or(f64::NAN);
     Ok(ScenarioReport {
         hold_error_mm: err(0.2, 2.0) * 1e3,
-        line_error_mm: err(2.0, 4.5) * 1e3,
+        line_error_mm: err(2.0, f64::INFINITY) * 1e3,
         max_torque_step_nm: step.max(report["max_torque_step_nm"].as_f64().unwrap_or(0.0)),
         lost_per_10k: report["lost_per_10k"].as_f64().unwrap_or(f64::NAN),
         ticks: report["ticks"].as_u64().unwrap_or(0),
@@ -207,6 +212,7 @@ pub fn run_line_scenario(s: &ScenarioSetup) -> Result<ScenarioReport, String> {
         reflex: log.iter().any(|l| l.2 == robot_mode::REFLEX || l.3 != 0),
         held,
         compute_us: [q("p50"), q("p99"), q("p999"), q("max")],
+        lateness_us: [l("p50"), l("p99"), l("p999"), l("max")],
     })
 }
 
@@ -217,8 +223,10 @@ pub fn default_setup(
     bridge: PathBuf,
     prefix: String,
     dir: PathBuf,
+    seconds: f64,
 ) -> ScenarioSetup {
     ScenarioSetup {
+        seconds,
         bridge,
         server: target_dir.join("venv/bin/run-franka-sim-server"),
         fr3_mjcf: target_dir.join("franka-sim/fr3.xml"),

@@ -163,11 +163,11 @@ pub fn run(scene: &Path, seconds: f64) -> Result<Value, String> {
         "skipped_states": b["skipped_states"],
     }))
     .map(|mut out| {
-        match fci_scenario() {
+        match fci_scenario(seconds) {
             Ok(Some(fci)) => {
                 out["backends"]["fci"] = json!({
                     "compute_us": fci["compute_us"],
-                    "lateness_us": Value::Null,
+                    "lateness_us": fci["lateness_us"],
                 });
                 out["fci"] = fci;
             }
@@ -188,7 +188,7 @@ pub fn run(scene: &Path, seconds: f64) -> Result<Value, String> {
 
 /// The FCI scenario of `tests/fci_sim.rs` (franka-sim in `unshare -n`), when franka-sim is
 /// installed in the xtask venv.
-fn fci_scenario() -> Result<Option<Value>, String> {
+fn fci_scenario(seconds: f64) -> Result<Option<Value>, String> {
     let workspace = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     let target = std::env::var_os("CARGO_TARGET_DIR")
         .map(std::path::PathBuf::from)
@@ -200,6 +200,7 @@ fn fci_scenario() -> Result<Option<Value>, String> {
         super::sibling_exe("knead-bridge")?,
         format!("kbfci{}_", std::process::id()),
         dir.path().to_path_buf(),
+        seconds,
     );
     if !setup.server.exists() || !setup.fr3_mjcf.exists() {
         return Ok(None);
@@ -215,6 +216,7 @@ fn fci_scenario() -> Result<Option<Value>, String> {
         "ticks": r.ticks,
         "reflex": r.reflex,
         "compute_us": { "p50": r.compute_us[0], "p99": r.compute_us[1], "p999": r.compute_us[2], "max": r.compute_us[3] },
+        "lateness_us": { "p50": r.lateness_us[0], "p99": r.lateness_us[1], "p999": r.lateness_us[2], "max": r.lateness_us[3] },
     })))
 }
 
@@ -242,6 +244,7 @@ pub fn print(r: &Value) {
     row("baseline clock_nanosleep", &r["baseline_lateness_us"]);
     if r["fci"].is_object() {
         row("fci: compute", &r["fci"]["compute_us"]);
+        row("fci: state lateness vs 1 ms", &r["fci"]["lateness_us"]);
         println!(
             "fci (franka-sim): tracking error hold {:.3} mm, line {:.3} mm; lost {:.1} per 10⁴; max torque step {:.3} N·m; {:.0} state packets/s",
             r["fci"]["tracking_error_mm"]["hold"]
