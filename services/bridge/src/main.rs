@@ -113,10 +113,16 @@ fn run(args: &Args) -> Result<(), String> {
         },
         lock_memory: args.mlockall,
     };
-    let report = rt.apply_to_current_thread();
-    if !report.is_empty() {
-        eprintln!("knead-bridge: real-time settings of the loop thread: {report}");
-    }
+    // The loop runs on this thread: named so `knead launch` can find and check it.
+    let report = if rt == RtSettings::default() {
+        knead_rt::apply_from_env("knead-bridge", "bridge-loop")
+    } else {
+        knead_rt::name_current_thread("bridge-loop");
+        let r = rt.apply_to_current_thread();
+        eprintln!("knead-bridge: real-time settings of the loop thread: {r}");
+        r
+    };
+    let mut notifier = knead_rt::SystemdNotifier::from_env();
     let node = BusNode::create("knead-bridge").map_err(|e| e.to_string())?;
     node.cleanup_dead_nodes();
     let e = |e: knead_bus::OpenError| e.to_string();
@@ -188,14 +194,17 @@ fn run(args: &Args) -> Result<(), String> {
     let mut last_state: Option<Box<RobotState>> = Some(knead_blocks::boxed_zeroed());
     let mut have_state = false;
     eprintln!("knead-bridge: ready (robot: sim)");
+    notifier.ready();
 
-    let mut wait = WaitLoop::new();
+    // The interval keeps systemd's watchdog fed while no robot states come.
+    let mut wait = WaitLoop::new().interval(Duration::from_millis(500));
     if args.poll_us > 0 {
         wait = wait.poll_after_wake(Duration::from_micros(args.poll_us));
     }
     let id = wait.attach(&states);
     let exit = wait.run(|wake| {
         if wake != Wake::Data(id) {
+            notifier.keep_alive();
             return Flow::Continue;
         }
         // ---- the tick: no allocation, locking, I/O or logging from here …
@@ -245,6 +254,7 @@ fn run(args: &Args) -> Result<(), String> {
             last_check = Instant::now();
             node.cleanup_dead_nodes();
             planner_alive = plans.publisher_count() > 0;
+            notifier.keep_alive();
         }
         Flow::Continue
     });

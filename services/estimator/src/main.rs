@@ -33,7 +33,9 @@ fn main() -> ExitCode {
 fn run(args: &Args) -> Result<(), String> {
     let scene = knead_model::load_scene(&args.scene).map_err(|e| e.to_string())?;
     let mut estimator = estimator_for(&scene)?;
+    knead_rt::apply_from_env("knead-estimator", "estimator");
     let node = BusNode::create("knead-estimator").map_err(|e| e.to_string())?;
+    let mut notifier = knead_rt::SystemdNotifier::from_env();
     node.cleanup_dead_nodes();
     let clouds = node
         .subscriber::<PointCloud>()
@@ -48,12 +50,15 @@ fn run(args: &Args) -> Result<(), String> {
         estimator.layout().len(),
         estimator.layout().assignment
     );
+    notifier.ready();
     let mut stats = EstimatorStats::default();
     let mut last_scene_time = None;
     let mut failure = None;
-    let mut wait = WaitLoop::new();
+    // The interval keeps systemd's watchdog fed while no camera frames come.
+    let mut wait = WaitLoop::new().interval(std::time::Duration::from_millis(500));
     let id = wait.attach(&clouds);
     wait.run(|wake| {
+        notifier.keep_alive();
         if wake != Wake::Data(id) {
             return Flow::Continue;
         }

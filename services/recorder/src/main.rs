@@ -54,6 +54,7 @@ fn main() -> ExitCode {
 }
 
 fn run(args: Args) -> Result<ExitCode, String> {
+    knead_rt::apply_from_env("knead-recorder", "recorder");
     let out = args.out.unwrap_or_else(default_out);
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)

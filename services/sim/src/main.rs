@@ -70,6 +70,7 @@ fn run(args: &Args) -> Result<(), String> {
     let mut world = SimWorld::new(&scene, preset, args.threads).map_err(|e| e.to_string())?;
     let m = &scene.spec.mpm;
     world.settle(m.settle_seconds, m.settle_damping);
+    knead_rt::apply_from_env("knead-sim", "sim-loop");
     let node = BusNode::create("knead-sim").map_err(|e| e.to_string())?;
     node.cleanup_dead_nodes();
     let mut ports = Ports::open(&node)?;
@@ -86,6 +87,7 @@ fn run(args: &Args) -> Result<(), String> {
         lockstep_timeout: Duration::from_millis(args.lockstep_timeout_ms),
         realtime: args.realtime,
     };
+    knead_rt::SystemdNotifier::from_env().ready();
     let stats = run_loop(&node, &mut ports, &mut world, &options)?;
     eprintln!(
         "knead-sim: {:.3} s of scene time in {:.3} s (real-time factor {:.2}), {} frames, {} commands ({} rejected), {} reflexes",

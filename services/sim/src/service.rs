@@ -152,7 +152,9 @@ pub fn run_loop(
     let end_tick = options.seconds.map(|s| (s / PERIOD_S).round() as u64);
     // The first state, at scene time 0.
     let mut state_seq = publish_state(ports, world)?;
+    let mut notifier = knead_rt::SystemdNotifier::from_env();
     loop {
+        notifier.keep_alive();
         if node.termination_requested() || end_tick.is_some_and(|t| world.tick() >= t) {
             break;
         }

@@ -64,6 +64,17 @@ impl Header {
         original_stamp_ns: 0,
     };
 
+    /// The header at the start of a block's raw bytes (every block begins with it); `None` when
+    /// there are too few bytes.
+    pub fn read_from(bytes: &[u8]) -> Option<Header> {
+        if bytes.len() < core::mem::size_of::<Header>() {
+            return None;
+        }
+        // SAFETY: enough bytes; Header is #[repr(C)] of u64/i64 only, so any bit pattern is a
+        // valid value, and read_unaligned needs no alignment.
+        Some(unsafe { core::ptr::read_unaligned(bytes.as_ptr() as *const Header) })
+    }
+
     /// Records `input` (received at `recv_ns`) in slot `slot` (0 or 1).
     pub fn set_input(&mut self, slot: usize, input: &Header, recv_ns: u64) {
         self.inputs[slot] = InputSlot {

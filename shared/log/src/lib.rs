@@ -9,6 +9,7 @@
 //! I/O stays at the edges: [`LogWriter`] writes, [`stream_records`] reads front to back
 //! (working on truncated files), [`check`] and [`recover`] build on the stream.
 
+pub mod blocks;
 mod cdr;
 pub mod check;
 mod error;
@@ -17,6 +18,7 @@ pub mod recover;
 pub mod scene;
 pub mod writer;
 
+pub use blocks::{BlockSample, BlockScan, read_blocks};
 pub use cdr::CdrWriter;
 pub use check::{LogReport, TopicReport, check};
 pub use error::{ReadError, WriteError};

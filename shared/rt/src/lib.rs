@@ -198,3 +198,111 @@ mod tests {
         .unwrap();
     }
 }
+
+/// Environment variables through which `knead launch` hands a process its real-time settings.
+pub mod env {
+    /// SCHED_FIFO priority (1 ..= 99).
+    pub const PRIORITY: &str = "KNEAD_RT_PRIORITY";
+    /// CPUs, e.g. `1,3`.
+    pub const CPUS: &str = "KNEAD_RT_CPUS";
+    /// `1`: mlockall.
+    pub const MLOCKALL: &str = "KNEAD_RT_MLOCKALL";
+}
+
+impl RtSettings {
+    /// The settings handed over in the environment ([`env`]); `None` when none were.
+    pub fn from_env() -> Result<Option<RtSettings>, String> {
+        let priority = match std::env::var(env::PRIORITY) {
+            Ok(p) => Some(p.trim().parse::<i32>().map_err(|_| {
+                format!("{}: expected a priority 1 ..= 99, got `{p}`", env::PRIORITY)
+            })?),
+            Err(_) => None,
+        };
+        let cpus = match std::env::var(env::CPUS) {
+            Ok(c) => Self::parse_cpus(&c).map_err(|e| format!("{}: {e}", env::CPUS))?,
+            Err(_) => Vec::new(),
+        };
+        let lock_memory = std::env::var(env::MLOCKALL).is_ok_and(|v| v == "1");
+        let s = RtSettings {
+            fifo_priority: priority,
+            cpus,
+            lock_memory,
+        };
+        Ok((s != RtSettings::default()).then_some(s))
+    }
+}
+
+/// Names the calling thread (as `/proc/PID/task/TID/comm` shows it; at most 15 bytes), so a
+/// launcher can find and check the thread it handed settings for.
+pub fn name_current_thread(name: &str) {
+    let mut bytes: Vec<u8> = name.bytes().take(15).collect();
+    bytes.push(0);
+    // SAFETY: PR_SET_NAME reads a NUL-terminated string of at most 16 bytes.
+    unsafe { libc::prctl(libc::PR_SET_NAME, bytes.as_ptr() as libc::c_ulong, 0, 0, 0) };
+}
+
+/// Names the calling thread `thread` and applies the settings from the environment to it;
+/// prints what took effect (prefixed with `who`). Returns the report.
+pub fn apply_from_env(who: &str, thread: &str) -> RtReport {
+    name_current_thread(thread);
+    match RtSettings::from_env() {
+        Ok(Some(s)) => {
+            let r = s.apply_to_current_thread();
+            eprintln!("{who}: real-time settings of thread {thread}: {r}");
+            r
+        }
+        Ok(None) => RtReport::default(),
+        Err(e) => {
+            eprintln!("{who}: {e}; running without real-time settings");
+            RtReport(vec![Outcome::Refused(e)])
+        }
+    }
+}
+
+/// systemd's notification socket (`Type=notify`, `WatchdogSec=`): READY=1 once, WATCHDOG=1 at
+/// half the watchdog period. Does nothing outside systemd.
+pub struct SystemdNotifier {
+    socket: Option<(std::os::unix::net::UnixDatagram, std::path::PathBuf)>,
+    period: Option<std::time::Duration>,
+    last: std::time::Instant,
+}
+
+impl SystemdNotifier {
+    /// From `NOTIFY_SOCKET` and `WATCHDOG_USEC`.
+    pub fn from_env() -> Self {
+        let socket = std::env::var_os("NOTIFY_SOCKET").and_then(|p| {
+            let path = std::path::PathBuf::from(p);
+            std::os::unix::net::UnixDatagram::unbound().ok().map(|s| (s, path))
+        });
+        let period = std::env::var("WATCHDOG_USEC")
+            .ok()
+            .and_then(|u| u.parse::<u64>().ok())
+            .map(|u| std::time::Duration::from_micros(u / 2));
+        Self {
+            socket,
+            period,
+            last: std::time::Instant::now(),
+        }
+    }
+
+    fn send(&self, msg: &str) {
+        if let Some((s, path)) = &self.socket {
+            let _ = s.send_to(msg.as_bytes(), path);
+        }
+    }
+
+    /// READY=1.
+    pub fn ready(&self) {
+        self.send("READY=1");
+    }
+
+    /// WATCHDOG=1 when half the period has passed; call from the main loop (not a hot tick).
+    pub fn keep_alive(&mut self) {
+        if let Some(p) = self.period
+            && self.last.elapsed() >= p
+        {
+            self.last = std::time::Instant::now();
+            self.send("WATCHDOG=1");
+        }
+    }
+}

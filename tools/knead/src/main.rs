@@ -3,6 +3,7 @@
 mod bench;
 mod c3_cmd;
 mod fig2_cmd;
+mod latency_cmd;
 mod lcp_cmd;
 mod log_cmd;
 mod plot;
@@ -65,6 +66,8 @@ enum Command {
     },
     /// Paper Fig. 2: force–displacement loops of the joint topologies (CSV, PNG).
     Fig2(fig2_cmd::Fig2Args),
+    /// Per-stage latency of a recorded run: transport, compute, end-to-end, 1 kHz periods.
+    Latency(latency_cmd::LatencyArgs),
     /// The simulator alone: `knead sim run SCENE --seconds T --out FILE.mcap`.
     Sim {
         #[command(subcommand)]
@@ -172,6 +175,7 @@ fn main() -> ExitCode {
         Command::C3 {
             command: C3Command::Solve { file, steps, json },
         } => c3_cmd::solve(&file, steps, json),
+        Command::Latency(args) => latency_cmd::run(args).map(|_| ExitCode::SUCCESS),
         Command::Sim { command } => sim_cmd::run(command).map(|_| ExitCode::SUCCESS),
         Command::Fig2(args) => fig2_cmd::run(args).map(|_| ExitCode::SUCCESS),
         Command::Lcp {

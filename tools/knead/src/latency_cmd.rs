@@ -1,0 +1,285 @@
+//! `knead latency FILE.mcap [--json] [--plot OUT.png] [--deadline-us D] [--compare A B]`:
+//! per-stage latency from the header stamps every block carries. For a block computed from
+//! inputs: transport = input received − input published, compute = published − first input
+//! received, end-to-end = published − origin (the sensor sample at the head of the chain).
+//! For the 1 kHz streams: the period between consecutive publish stamps, and the periods over
+//! the deadline. The recorder's own transport is its receive time − the publish stamp.
+//! Percentiles are nearest-rank over all samples: the value at rank ⌈q·n⌉.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use knead_blocks::{BlockKind, Header};
+use serde_json::{Value, json};
+
+use crate::CliError;
+
+/// `knead latency` arguments.
+#[derive(clap::Args, Debug)]
+pub struct LatencyArgs {
+    /// The MCAP file (a second one with --compare).
+    files: Vec<PathBuf>,
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
+    /// Draw latency CDFs per stage and the 1 kHz loop's period over time into this PNG.
+    #[arg(long)]
+    plot: Option<PathBuf>,
+    /// A period above this is a deadline miss (µs).
+    #[arg(long, default_value_t = 1500.0)]
+    deadline_us: f64,
+    /// Two runs side by side: `--compare A.mcap B.mcap`.
+    #[arg(long)]
+    compare: bool,
+}
+
+/// The stage a block's producer is.
+fn stage(kind: BlockKind) -> &'static str {
+    match kind {
+        BlockKind::RobotState => "robot",
+        BlockKind::RobotCommand => "bridge",
+        BlockKind::PointCloud => "camera",
+        BlockKind::DeformableState => "estimator",
+        BlockKind::Plan => "planner",
+        BlockKind::BridgeStatus => "bridge_status",
+        BlockKind::SimTruth => "sim_truth",
+    }
+}
+
+/// The 1 kHz streams whose period is checked.
+const LOOPS: [BlockKind; 3] = [BlockKind::RobotState, BlockKind::RobotCommand, BlockKind::BridgeStatus];
+
+/// Latency samples (ns) of one stage.
+#[derive(Default)]
+struct Stage {
+    transport: Vec<f64>,
+    compute: Vec<f64>,
+    end_to_end: Vec<f64>,
+}
+
+/// Everything measured in one file.
+#[derive(Default)]
+pub struct Latency {
+    stages: BTreeMap<&'static str, Stage>,
+    loops: BTreeMap<&'static str, (Vec<f64>, Vec<(f64, f64)>)>,
+}
+
+/// Nearest-rank percentile of sorted `v` (ns) in µs.
+fn pct(v: &[f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    let rank = ((q * v.len() as f64).ceil() as usize).clamp(1, v.len());
+    v[rank - 1] * 1e-3
+}
+
+fn summary(v: &mut [f64]) -> Value {
+    v.sort_by(f64::total_cmp);
+    json!({
+        "p50": pct(v, 0.5),
+        "p90": pct(v, 0.9),
+        "p99": pct(v, 0.99),
+        "p999": pct(v, 0.999),
+        "max": v.last().map_or(f64::NAN, |m| m * 1e-3),
+        "count": v.len(),
+    })
+}
+
+/// Reads the stamps of `path`.
+pub fn measure(path: &Path) -> Result<Latency, String> {
+    let mut out = Latency::default();
+    let mut headers: Vec<(BlockKind, u64, Header)> = Vec::new();
+    let scan = knead_log::read_blocks(path, |s| {
+        if let Some(h) = Header::read_from(s.body) {
+            headers.push((s.kind, s.log_time, h));
+        }
+    })
+    .map_err(|e| e.to_string())?;
+    if !scan.end.is_complete() && headers.is_empty() {
+        return Err(format!("{}: no block samples could be read ({:?})", path.display(), scan.end));
+    }
+    let offset = scan.monotonic_to_unix_ns().unwrap_or(0);
+    let mut last_stamp: BTreeMap<BlockKind, (u64, u64)> = BTreeMap::new();
+    let first_stamp = headers.iter().map(|h| h.2.stamp_ns).min().unwrap_or(0);
+    for (kind, log_time, h) in &headers {
+        let st = out.stages.entry(stage(*kind)).or_default();
+        for input in &h.inputs {
+            if input.stamp_ns != 0 && input.recv_ns >= input.stamp_ns {
+                st.transport.push((input.recv_ns - input.stamp_ns) as f64);
+            }
+        }
+        let first = &h.inputs[0];
+        if first.stamp_ns != 0 && h.stamp_ns >= first.recv_ns {
+            st.compute.push((h.stamp_ns - first.recv_ns) as f64);
+        }
+        if h.origin_stamp_ns != 0 && h.stamp_ns >= h.origin_stamp_ns && first.stamp_ns != 0 {
+            st.end_to_end.push((h.stamp_ns - h.origin_stamp_ns) as f64);
+        }
+        let published_unix = h.stamp_ns as i128 + offset;
+        if offset != 0 && (*log_time as i128) >= published_unix {
+            out.stages
+                .entry("recorder")
+                .or_default()
+                .transport
+                .push((*log_time as i128 - published_unix) as f64);
+        }
+        if LOOPS.contains(kind) {
+            if let Some((seq, stamp)) = last_stamp.get(kind)
+                && h.seq == seq + 1
+                && h.stamp_ns >= *stamp
+            {
+                let period = (h.stamp_ns - stamp) as f64;
+                let l = out.loops.entry(stage(*kind)).or_default();
+                l.0.push(period);
+                l.1.push(((h.stamp_ns - first_stamp) as f64 * 1e-9, period * 1e-3));
+            }
+            last_stamp.insert(*kind, (h.seq, h.stamp_ns));
+        }
+    }
+    Ok(out)
+}
+
+/// The JSON of the output contract.
+pub fn to_json(l: &mut Latency, deadline_us: f64) -> Value {
+    let mut stages = serde_json::Map::new();
+    for (name, st) in l.stages.iter_mut() {
+        stages.insert(
+            name.to_string(),
+            json!({
+                "transport_us": summary(&mut st.transport),
+                "compute_us": summary(&mut st.compute),
+                "end_to_end_us": summary(&mut st.end_to_end),
+            }),
+        );
+    }
+    let mut loops = serde_json::Map::new();
+    for (name, (periods, _)) in l.loops.iter_mut() {
+        let misses = periods.iter().filter(|p| **p * 1e-3 > deadline_us).count();
+        loops.insert(
+            name.to_string(),
+            json!({
+                "period_us": summary(periods),
+                "deadline_misses": misses,
+                "ticks": periods.len() + 1,
+                "deadline_us": deadline_us,
+            }),
+        );
+    }
+    json!({ "stages": stages, "loops": loops })
+}
+
+fn print_table(title: &str, r: &Value) {
+    println!("{title}");
+    println!(
+        "{:<14} {:<10} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "stage", "µs", "count", "p50", "p90", "p99", "p99.9", "max"
+    );
+    let f = |v: &Value| v.as_f64().map_or("—".to_string(), |x| format!("{x:.1}"));
+    if let Some(stages) = r["stages"].as_object() {
+        for (name, s) in stages {
+            for metric in ["transport_us", "compute_us", "end_to_end_us"] {
+                let m = &s[metric];
+                if m["count"].as_u64().unwrap_or(0) == 0 {
+                    continue;
+                }
+                println!(
+                    "{:<14} {:<10} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9}",
+                    name,
+                    metric.trim_end_matches("_us"),
+                    m["count"],
+                    f(&m["p50"]),
+                    f(&m["p90"]),
+                    f(&m["p99"]),
+                    f(&m["p999"]),
+                    f(&m["max"])
+                );
+            }
+        }
+    }
+    if let Some(loops) = r["loops"].as_object() {
+        for (name, l) in loops {
+            let p = &l["period_us"];
+            println!(
+                "{:<14} {:<10} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9}   {} over {} µs",
+                name,
+                "period",
+                p["count"],
+                f(&p["p50"]),
+                f(&p["p90"]),
+                f(&p["p99"]),
+                f(&p["p999"]),
+                f(&p["max"]),
+                l["deadline_misses"],
+                l["deadline_us"]
+            );
+        }
+    }
+}
+
+fn plot(l: &Latency, path: &Path) -> Result<(), String> {
+    let mut series: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
+    for (name, st) in &l.stages {
+        for (metric, v) in [("compute", &st.compute), ("end-to-end", &st.end_to_end)] {
+            if v.is_empty() {
+                continue;
+            }
+            let mut s = v.clone();
+            s.sort_by(f64::total_cmp);
+            let n = s.len() as f64;
+            let pts = s.iter().enumerate().map(|(i, x)| (x * 1e-3, (i + 1) as f64 / n)).collect();
+            series.push((format!("{name} {metric}: CDF over µs"), pts));
+        }
+    }
+    if let Some((name, (_, timeline))) = l.loops.iter().next() {
+        series.push((format!("{name} period (µs) over time (s)"), timeline.clone()));
+    }
+    let panels: Vec<crate::plot::Series<'_>> = series
+        .iter()
+        .map(|(label, points)| crate::plot::Series { label, points })
+        .collect();
+    crate::plot::panels(path, "knead latency", "µs  (last panel: s)", "fraction  (last panel: µs)", &panels)
+}
+
+pub fn run(args: LatencyArgs) -> Result<(), CliError> {
+    let want = if args.compare { 2 } else { 1 };
+    if args.files.len() != want {
+        return Err(CliError::input(format!(
+            "expected {want} MCAP file(s){}, got {}",
+            if args.compare { " with --compare" } else { "" },
+            args.files.len()
+        )));
+    }
+    if !(args.deadline_us.is_finite() && args.deadline_us > 0.0) {
+        return Err(CliError::input(format!("--deadline-us: expected a positive number, got {}", args.deadline_us)));
+    }
+    let mut reports = Vec::new();
+    for f in &args.files {
+        let mut l = measure(f).map_err(CliError::input)?;
+        if let Some(p) = &args.plot {
+            let target = if args.compare {
+                p.with_file_name(format!(
+                    "{}-{}.png",
+                    p.file_stem().and_then(|s| s.to_str()).unwrap_or("latency"),
+                    reports.len()
+                ))
+            } else {
+                p.clone()
+            };
+            plot(&l, &target).map_err(CliError::input)?;
+        }
+        reports.push(to_json(&mut l, args.deadline_us));
+    }
+    if args.json {
+        if args.compare {
+            println!("{}", json!({ "a": reports[0], "b": reports[1] }));
+        } else {
+            println!("{}", reports[0]);
+        }
+    } else {
+        for (r, f) in reports.iter().zip(&args.files) {
+            print_table(&f.display().to_string(), r);
+            println!();
+        }
+    }
+    Ok(())
+}
