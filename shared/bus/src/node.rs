@@ -59,6 +59,8 @@ pub struct Cleanup {
 pub struct BusNode {
     pub(crate) node: Node<ipc::Service>,
     pub(crate) config: Config,
+    /// iceoryx2 reports a termination request once: latched here so every later ask sees it.
+    terminated: std::sync::atomic::AtomicBool,
 }
 
 impl BusNode {
@@ -85,7 +87,11 @@ impl BusNode {
                 name: name.to_string(),
                 detail: format!("{e:?}"),
             })?;
-        Ok(BusNode { node, config })
+        Ok(BusNode {
+            node,
+            config,
+            terminated: std::sync::atomic::AtomicBool::new(false),
+        })
     }
 
     /// The iceoryx2 node.
@@ -106,15 +112,31 @@ impl BusNode {
 
     /// True once SIGINT or SIGTERM has been received.
     pub fn termination_requested(&self) -> bool {
-        matches!(
+        use std::sync::atomic::Ordering;
+        if self.terminated.load(Ordering::Relaxed) {
+            return true;
+        }
+        let now = matches!(
             self.node.wait(Duration::ZERO),
             Err(NodeWaitFailure::TerminationRequest | NodeWaitFailure::Interrupt)
-        )
+        );
+        if now {
+            self.terminated.store(true, Ordering::Relaxed);
+        }
+        now
     }
 
     /// Sleeps for `period` unless a termination signal arrives first; false on termination.
     pub fn sleep(&self, period: Duration) -> bool {
-        self.node.wait(period).is_ok()
+        if self.terminated.load(std::sync::atomic::Ordering::Relaxed) {
+            return false;
+        }
+        let ok = self.node.wait(period).is_ok();
+        if !ok {
+            self.terminated
+                .store(true, std::sync::atomic::Ordering::Relaxed);
+        }
+        ok
     }
 }
 

@@ -56,7 +56,8 @@ pub fn read_blocks(
         }
         Record::Channel(ch) => {
             let schema = schemas.get(&ch.schema_id).cloned().unwrap_or_default();
-            let kind = BlockKind::from_topic(&ch.topic).filter(|k| k.info().schema_name() == schema);
+            let kind =
+                BlockKind::from_topic(&ch.topic).filter(|k| k.info().schema_name() == schema);
             channels.insert(ch.id, kind);
         }
         Record::Message { header, data } => {

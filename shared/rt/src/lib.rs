@@ -272,7 +272,9 @@ impl SystemdNotifier {
     pub fn from_env() -> Self {
         let socket = std::env::var_os("NOTIFY_SOCKET").and_then(|p| {
             let path = std::path::PathBuf::from(p);
-            std::os::unix::net::UnixDatagram::unbound().ok().map(|s| (s, path))
+            std::os::unix::net::UnixDatagram::unbound()
+                .ok()
+                .map(|s| (s, path))
         });
         let period = std::env::var("WATCHDOG_USEC")
             .ok()

@@ -104,9 +104,28 @@ fn main() {
             let _ = std::io::stdout().flush();
             std::thread::sleep(Duration::from_secs(30));
         }
+        Some("exit-after") => {
+            // A process for the launcher's tests: runs MS milliseconds, exits with CODE.
+            let ms: u64 = args[1].parse().expect("MS");
+            let code: i32 = args[2].parse().expect("CODE");
+            std::thread::sleep(Duration::from_millis(ms));
+            std::process::exit(code);
+        }
+        Some("wait-signal") => {
+            // Runs until SIGINT/SIGTERM, then appends NAME to FILE (the launcher's stop order).
+            let name = &args[1];
+            let file = &args[2];
+            while node.sleep(Duration::from_millis(10)) {}
+            let mut f = std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(file)
+                .expect("order file");
+            writeln!(f, "{name}").expect("write");
+        }
         _ => {
             eprintln!(
-                "usage: knead-test-peer publish-pattern COUNT SUBSCRIBERS [PERIOD_US] | publish-until-killed PERIOD_US | fake-layout"
+                "usage: knead-test-peer publish-pattern COUNT SUBSCRIBERS [PERIOD_US] | publish-until-killed PERIOD_US | fake-layout | exit-after MS CODE | wait-signal NAME FILE"
             );
             std::process::exit(2);
         }

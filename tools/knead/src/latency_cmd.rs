@@ -47,7 +47,11 @@ fn stage(kind: BlockKind) -> &'static str {
 }
 
 /// The 1 kHz streams whose period is checked.
-const LOOPS: [BlockKind; 3] = [BlockKind::RobotState, BlockKind::RobotCommand, BlockKind::BridgeStatus];
+const LOOPS: [BlockKind; 3] = [
+    BlockKind::RobotState,
+    BlockKind::RobotCommand,
+    BlockKind::BridgeStatus,
+];
 
 /// Latency samples (ns) of one stage.
 #[derive(Default)]
@@ -96,7 +100,11 @@ pub fn measure(path: &Path) -> Result<Latency, String> {
     })
     .map_err(|e| e.to_string())?;
     if !scan.end.is_complete() && headers.is_empty() {
-        return Err(format!("{}: no block samples could be read ({:?})", path.display(), scan.end));
+        return Err(format!(
+            "{}: no block samples could be read ({:?})",
+            path.display(),
+            scan.end
+        ));
     }
     let offset = scan.monotonic_to_unix_ns().unwrap_or(0);
     let mut last_stamp: BTreeMap<BlockKind, (u64, u64)> = BTreeMap::new();
@@ -226,18 +234,31 @@ fn plot(l: &Latency, path: &Path) -> Result<(), String> {
             let mut s = v.clone();
             s.sort_by(f64::total_cmp);
             let n = s.len() as f64;
-            let pts = s.iter().enumerate().map(|(i, x)| (x * 1e-3, (i + 1) as f64 / n)).collect();
+            let pts = s
+                .iter()
+                .enumerate()
+                .map(|(i, x)| (x * 1e-3, (i + 1) as f64 / n))
+                .collect();
             series.push((format!("{name} {metric}: CDF over µs"), pts));
         }
     }
     if let Some((name, (_, timeline))) = l.loops.iter().next() {
-        series.push((format!("{name} period (µs) over time (s)"), timeline.clone()));
+        series.push((
+            format!("{name} period (µs) over time (s)"),
+            timeline.clone(),
+        ));
     }
     let panels: Vec<crate::plot::Series<'_>> = series
         .iter()
         .map(|(label, points)| crate::plot::Series { label, points })
         .collect();
-    crate::plot::panels(path, "knead latency", "µs  (last panel: s)", "fraction  (last panel: µs)", &panels)
+    crate::plot::panels(
+        path,
+        "knead latency",
+        "µs  (last panel: s)",
+        "fraction  (last panel: µs)",
+        &panels,
+    )
 }
 
 pub fn run(args: LatencyArgs) -> Result<(), CliError> {
@@ -250,7 +271,10 @@ pub fn run(args: LatencyArgs) -> Result<(), CliError> {
         )));
     }
     if !(args.deadline_us.is_finite() && args.deadline_us > 0.0) {
-        return Err(CliError::input(format!("--deadline-us: expected a positive number, got {}", args.deadline_us)));
+        return Err(CliError::input(format!(
+            "--deadline-us: expected a positive number, got {}",
+            args.deadline_us
+        )));
     }
     let mut reports = Vec::new();
     for f in &args.files {

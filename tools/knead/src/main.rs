@@ -4,6 +4,7 @@ mod bench;
 mod c3_cmd;
 mod fig2_cmd;
 mod latency_cmd;
+mod launch;
 mod lcp_cmd;
 mod log_cmd;
 mod plot;
@@ -66,6 +67,8 @@ enum Command {
     },
     /// Paper Fig. 2: force–displacement loops of the joint topologies (CSV, PNG).
     Fig2(fig2_cmd::Fig2Args),
+    /// Start, supervise and stop a process set from a launch file.
+    Launch(launch::LaunchArgs),
     /// Per-stage latency of a recorded run: transport, compute, end-to-end, 1 kHz periods.
     Latency(latency_cmd::LatencyArgs),
     /// The simulator alone: `knead sim run SCENE --seconds T --out FILE.mcap`.
@@ -175,6 +178,13 @@ fn main() -> ExitCode {
         Command::C3 {
             command: C3Command::Solve { file, steps, json },
         } => c3_cmd::solve(&file, steps, json),
+        Command::Launch(args) => launch::run(args).map(|ok| {
+            if ok {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::FAILURE
+            }
+        }),
         Command::Latency(args) => latency_cmd::run(args).map(|_| ExitCode::SUCCESS),
         Command::Sim { command } => sim_cmd::run(command).map(|_| ExitCode::SUCCESS),
         Command::Fig2(args) => fig2_cmd::run(args).map(|_| ExitCode::SUCCESS),
