@@ -321,7 +321,7 @@ pub fn run(
         let ours = crate::kinematics::flange_pose(&start.q);
         (theirs.fixed_view::<3, 1>(0, 3) - ours.fixed_view::<3, 1>(0, 3)).norm()
     });
-    if !(kinematics_gap <= 1e-3) {
+    if kinematics_gap.is_nan() || kinematics_gap > 1e-3 {
         eprintln!(
             "knead-bridge: WARNING: fci://{host}: the robot reports its flange {:.1} mm from the FR3/Panda kinematics at q = {:?} (franka-sim: 107 mm, its O_T_EE is the joint-7 frame); check the end-effector frame in Desk on a real arm",
             kinematics_gap * 1e3,

@@ -61,11 +61,14 @@ struct Stage {
     end_to_end: Vec<f64>,
 }
 
+/// A 1 kHz stream's periods (ns) and its timeline (s, µs).
+type Loop = (Vec<f64>, Vec<(f64, f64)>);
+
 /// Everything measured in one file.
 #[derive(Default)]
 pub struct Latency {
     stages: BTreeMap<&'static str, Stage>,
-    loops: BTreeMap<&'static str, (Vec<f64>, Vec<(f64, f64)>)>,
+    loops: BTreeMap<&'static str, Loop>,
 }
 
 /// Nearest-rank percentile of sorted `v` (ns) in µs.

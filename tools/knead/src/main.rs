@@ -8,6 +8,7 @@ mod launch;
 mod lcp_cmd;
 mod log_cmd;
 mod plot;
+mod replay_cmd;
 mod sim_cmd;
 
 use std::path::PathBuf;
@@ -69,6 +70,8 @@ enum Command {
     Fig2(fig2_cmd::Fig2Args),
     /// Start, supervise and stop a process set from a launch file.
     Launch(launch::LaunchArgs),
+    /// Republish a recording onto the bus (spacing, speed, window, topics, lockstep).
+    Replay(replay_cmd::ReplayArgs),
     /// Per-stage latency of a recorded run: transport, compute, end-to-end, 1 kHz periods.
     Latency(latency_cmd::LatencyArgs),
     /// The simulator alone: `knead sim run SCENE --seconds T --out FILE.mcap`.
@@ -185,6 +188,7 @@ fn main() -> ExitCode {
                 ExitCode::FAILURE
             }
         }),
+        Command::Replay(args) => replay_cmd::run(args).map(|_| ExitCode::SUCCESS),
         Command::Latency(args) => latency_cmd::run(args).map(|_| ExitCode::SUCCESS),
         Command::Sim { command } => sim_cmd::run(command).map(|_| ExitCode::SUCCESS),
         Command::Fig2(args) => fig2_cmd::run(args).map(|_| ExitCode::SUCCESS),

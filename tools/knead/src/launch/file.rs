@@ -249,7 +249,7 @@ pub fn load(
             ("restart_window", p.restart_window),
             ("restart_backoff", p.restart_backoff),
         ] {
-            if !(v.is_finite() && v >= 0.0 && v <= 3600.0) {
+            if !(v.is_finite() && (0.0..=3600.0).contains(&v)) {
                 return Err(field(f(k), format!("expected 0 … 3600 s, got {v}")));
             }
         }
