@@ -9,6 +9,7 @@ mod lcp_cmd;
 mod log_cmd;
 mod plot;
 mod replay_cmd;
+mod script_plans;
 mod sim_cmd;
 
 use std::path::PathBuf;
@@ -70,6 +71,8 @@ enum Command {
     Fig2(fig2_cmd::Fig2Args),
     /// Start, supervise and stop a process set from a launch file.
     Launch(launch::LaunchArgs),
+    /// A scripted stand-in for the planner: plans from the scene's [script], one per estimate.
+    ScriptPlans(script_plans::ScriptPlansArgs),
     /// Republish a recording onto the bus (spacing, speed, window, topics, lockstep).
     Replay(replay_cmd::ReplayArgs),
     /// Per-stage latency of a recorded run: transport, compute, end-to-end, 1 kHz periods.
@@ -188,6 +191,7 @@ fn main() -> ExitCode {
                 ExitCode::FAILURE
             }
         }),
+        Command::ScriptPlans(args) => script_plans::run(args).map(|_| ExitCode::SUCCESS),
         Command::Replay(args) => replay_cmd::run(args).map(|_| ExitCode::SUCCESS),
         Command::Latency(args) => latency_cmd::run(args).map(|_| ExitCode::SUCCESS),
         Command::Sim { command } => sim_cmd::run(command).map(|_| ExitCode::SUCCESS),

@@ -83,42 +83,23 @@ fn demo() -> Result<(), Fail> {
     prerequisites()?;
     run(cargo().args(["build", "--release", "--workspace", "--bins", "--locked"]))?;
     println!(
-        "knead demo: the closed loop on the default flatten scene (planner and bridge) is not\n\
-         built yet. The demo runs the simulator alone on the default scene: the MPM dough block\n\
-         settles on the table, the end-effector sphere presses it 2 cm under Cartesian impedance,\n\
-         holds and lifts (the scene's [script]); every state, command, camera frame and ground\n\
-         truth is recorded to MCAP and checked.\n"
+        "knead demo: the process set of shared/launch/sim.toml on the default flatten scene —\n\
+         knead-sim (MPM dough, lockstep), knead-estimator, knead-bridge, knead-recorder and, until\n\
+         the C3+ planner exists, `knead script-plans` standing in for it (plans that follow the\n\
+         scene's [script]: press 2 cm, hold, lift) — for 3 s of scene time, recorded to MCAP,\n\
+         checked, and its per-stage latency.\n"
     );
-    let stamp = utc_stamp();
-    let dir = workspace_root().join("runs").join(&stamp);
-    std::fs::create_dir_all(&dir)
-        .map_err(|e| Fail(format!("cannot create {}: {e}", dir.display())))?;
-    let mcap = dir.join("run.mcap");
     run(Command::new(release_bin("knead"))
-        .args(["sim", "run", "shared/scenes/flatten.toml", "--out"])
-        .arg(&mcap)
+        .args(["launch", "shared/launch/sim.toml", "--duration", "3s", "--json"])
         .current_dir(workspace_root()))?;
     println!();
     run(Command::new(release_bin("knead"))
-        .args(["log", "check"])
-        .arg(&mcap))?;
-    let latest = workspace_root().join("runs/latest");
-    let _ = std::fs::remove_file(&latest);
-    let _ = std::os::unix::fs::symlink(&stamp, &latest);
-    println!("\nrecorded run: {} (runs/latest)", prereq::rel(&mcap));
+        .args(["latency", "runs/latest/run.mcap"])
+        .current_dir(workspace_root()))?;
+    println!("\nrecorded run: runs/latest/run.mcap (summary: runs/latest/summary.json)");
     Ok(())
 }
 
-/// `YYYYMMDD-HHMMSS` (UTC), the name of a run folder.
-fn utc_stamp() -> String {
-    Command::new("date")
-        .args(["-u", "+%Y%m%d-%H%M%S"])
-        .output()
-        .ok()
-        .filter(|o| o.status.success())
-        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
-        .unwrap_or_else(|| format!("run-{}", std::process::id()))
-}
 
 /// `cargo xtask bench`: the benchmarks, as JSON (LCP against Drake, MPM against taichi, each
 /// peer installed into a venv under target/ on first use).

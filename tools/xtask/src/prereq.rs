@@ -1,7 +1,7 @@
 //! What a fresh machine lacks: Debian's libclang-dev (iceoryx2's bindgen) and the Python
 //! venv under target/ with the packages the tests use.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::Command;
 
 use crate::{Fail, run, workspace_root};
@@ -122,13 +122,6 @@ pub fn has_nextest() -> bool {
         .unwrap_or(false)
 }
 
-/// A path relative to the workspace root, for messages.
-pub fn rel(path: &Path) -> String {
-    path.strip_prefix(workspace_root())
-        .unwrap_or(path)
-        .display()
-        .to_string()
-}
 
 /// target/franka-sim/fr3.xml (and its meshes), the FR3 model franka-sim loads offline; the
 /// tests find it through `KNEAD_FR3_MJCF`.
