@@ -142,42 +142,51 @@ impl<'a> WaitLoop<'a> {
             None => None,
         };
         let mut stopped = false;
-        let result = waitset
-            .wait_and_process(|id| {
-                let mut flow = Flow::Continue;
-                if tick.as_ref().is_some_and(|t| id.has_event_from(t)) {
-                    flow = on_wake(Wake::Tick);
-                }
-                for (i, guard) in guards.iter().enumerate() {
+        loop {
+            let result = waitset
+                .wait_and_process(|id| {
+                    let mut flow = Flow::Continue;
+                    if tick.as_ref().is_some_and(|t| id.has_event_from(t)) {
+                        flow = on_wake(Wake::Tick);
+                    }
+                    for (i, guard) in guards.iter().enumerate() {
+                        if flow == Flow::Stop {
+                            break;
+                        }
+                        if id.has_event_from(guard) {
+                            let _ = self.sources[i].0.wake_listener().try_wait(|_| {});
+                            flow = on_wake(Wake::Data(i));
+                        } else if id.has_missed_deadline(guard) {
+                            flow = on_wake(Wake::Deadline(i));
+                        }
+                    }
+                    if flow == Flow::Continue
+                        && let Some(budget) = self.poll_after_wake
+                    {
+                        flow = self.poll(budget, &mut on_wake);
+                    }
                     if flow == Flow::Stop {
-                        break;
+                        stopped = true;
+                        CallbackProgression::Stop
+                    } else {
+                        CallbackProgression::Continue
                     }
-                    if id.has_event_from(guard) {
-                        let _ = self.sources[i].0.wake_listener().try_wait(|_| {});
-                        flow = on_wake(Wake::Data(i));
-                    } else if id.has_missed_deadline(guard) {
-                        flow = on_wake(Wake::Deadline(i));
-                    }
-                }
-                if flow == Flow::Continue
-                    && let Some(budget) = self.poll_after_wake
+                })
+                .map_err(|e| WaitError::Wait(format!("{e:?}")))?;
+            return Ok(match result {
+                WaitSetRunResult::TerminationRequest => WaitExit::Terminated,
+                // Any signal interrupts the wait (SIGSTOP/SIGCONT, SIGCHLD, …): only SIGINT and
+                // SIGTERM end it; for the others, wait again.
+                WaitSetRunResult::Interrupt
+                    if !stopped
+                        && !iceoryx2_bb_posix::signal::SignalHandler::termination_requested() =>
                 {
-                    flow = self.poll(budget, &mut on_wake);
+                    continue;
                 }
-                if flow == Flow::Stop {
-                    stopped = true;
-                    CallbackProgression::Stop
-                } else {
-                    CallbackProgression::Continue
-                }
-            })
-            .map_err(|e| WaitError::Wait(format!("{e:?}")))?;
-        Ok(match result {
-            WaitSetRunResult::TerminationRequest => WaitExit::Terminated,
-            WaitSetRunResult::Interrupt => WaitExit::Interrupted,
-            _ if stopped => WaitExit::Stopped,
-            _ => WaitExit::Stopped,
-        })
+                WaitSetRunResult::Interrupt => WaitExit::Interrupted,
+                _ => WaitExit::Stopped,
+            });
+        }
     }
 
     fn poll(&self, budget: Duration, on_wake: &mut impl FnMut(Wake) -> Flow) -> Flow {

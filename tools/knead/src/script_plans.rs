@@ -7,7 +7,10 @@
 
 use std::path::PathBuf;
 
-use knead_blocks::{DeformableState, Plan, RobotState, plan::{plan_phase, plan_status}};
+use knead_blocks::{
+    DeformableState, Plan, RobotState,
+    plan::{plan_phase, plan_status},
+};
 use knead_bus::{BusNode, Flow, WaitLoop, Wake};
 
 use crate::CliError;
@@ -27,7 +30,10 @@ pub struct ScriptPlansArgs {
 pub fn run(args: ScriptPlansArgs) -> Result<(), CliError> {
     let scene = knead_model::load_scene(&args.scene).map_err(|e| CliError::input(e.to_string()))?;
     let script = scene.spec.script.clone().ok_or_else(|| {
-        CliError::input(format!("{}: script: `knead script-plans` needs a [script] section", args.scene.display()))
+        CliError::input(format!(
+            "{}: script: `knead script-plans` needs a [script] section",
+            args.scene.display()
+        ))
     })?;
     let e = |e: knead_bus::OpenError| CliError::input(e.to_string());
     let node = BusNode::create("knead-script-plans").map_err(|e| CliError::input(e.to_string()))?;

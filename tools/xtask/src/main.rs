@@ -90,7 +90,13 @@ fn demo() -> Result<(), Fail> {
          checked, and its per-stage latency.\n"
     );
     run(Command::new(release_bin("knead"))
-        .args(["launch", "shared/launch/sim.toml", "--duration", "3s", "--json"])
+        .args([
+            "launch",
+            "shared/launch/sim.toml",
+            "--duration",
+            "3s",
+            "--json",
+        ])
         .current_dir(workspace_root()))?;
     println!();
     run(Command::new(release_bin("knead"))
@@ -99,7 +105,6 @@ fn demo() -> Result<(), Fail> {
     println!("\nrecorded run: runs/latest/run.mcap (summary: runs/latest/summary.json)");
     Ok(())
 }
-
 
 /// `cargo xtask bench`: the benchmarks, as JSON (LCP against Drake, MPM against taichi, each
 /// peer installed into a venv under target/ on first use).

@@ -122,7 +122,6 @@ pub fn has_nextest() -> bool {
         .unwrap_or(false)
 }
 
-
 /// target/franka-sim/fr3.xml (and its meshes), the FR3 model franka-sim loads offline; the
 /// tests find it through `KNEAD_FR3_MJCF`.
 pub fn ensure_fr3_mjcf() -> Result<PathBuf, Fail> {

@@ -194,6 +194,7 @@ fn spawn(p: &mut Proc) -> Result<(), String> {
     // The Child handle is dropped without waiting: `reap` collects the status and CPU time.
     drop(child);
     p.pid = Some(pid);
+    eprintln!("knead launch: started {} (pid {pid})", p.spec.name);
     Ok(())
 }
 

@@ -1,0 +1,236 @@
+//! Process faults on the simulated set under `knead launch` (sim in lockstep with wall-clock
+//! timeouts, so a dead or stalled stage lets scene time go on and the reflexes fire):
+//! `kill -9` of the bridge — the sim's 20 ms communication reflex freezes the EE, and the set
+//! still stops cleanly with a complete MCAP (a *required* bridge's exit tears the set down at
+//! once, before any reflex could show: that policy is tested in tests/launch.rs); `SIGSTOP`
+//! of the estimator for 500 ms — no estimates, no plans, the bridge holds (STALE_PLAN) and
+//! re-arms after SIGCONT.
+
+use std::io::{BufRead, BufReader};
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::sync::mpsc;
+use std::time::Duration;
+
+use knead_blocks::{
+    BridgeStatus, RobotState,
+    robot::{robot_error, robot_mode},
+    status::{bridge_mode, hold_reason},
+};
+use knead_bus::{BusNode, PREFIX_ENV};
+use knead_tests::{Guarded, TestBus, wait_until, workspace_bin, workspace_root};
+
+/// The simulated set, every binary by absolute path, the run folder in `dir`.
+fn launch_file(dir: &Path, bridge_required: bool) -> std::path::PathBuf {
+    let bin = |n: &str| workspace_bin(n).display().to_string();
+    let text = format!(
+        r#"[launch]
+name = "faults"
+scene = "{scene}"
+run_dir = "{run}"
+stop_first = ["bridge"]
+stop_last = ["recorder"]
+
+[[process]]
+name = "recorder"
+binary = "{recorder}"
+args = ["--out", "{{run_dir}}/run.mcap", "--quiet"]
+
+[[process]]
+name = "estimator"
+binary = "{estimator}"
+args = ["--scene", "{{scene}}"]
+after = ["recorder"]
+ready_services = ["estimate/deformable"]
+
+[[process]]
+name = "plans"
+binary = "{knead}"
+args = ["script-plans", "--scene", "{{scene}}"]
+after = ["recorder"]
+ready_services = ["plan"]
+
+[[process]]
+name = "bridge"
+binary = "{bridge}"
+args = ["--scene", "{{scene}}"]
+required = {bridge_required}
+after = ["recorder"]
+ready_services = ["robot/command"]
+
+[[process]]
+name = "sim"
+binary = "{sim}"
+args = ["--scene", "{{scene}}", "--lockstep", "--lockstep-timeout-ms", "50"]
+after = ["estimator", "plans", "bridge"]
+ready_services = ["robot/state"]
+"#,
+        scene = workspace_root()
+            .join("shared/scenes/flatten.toml")
+            .display(),
+        run = dir.join("run").display(),
+        recorder = bin("knead-recorder"),
+        estimator = bin("knead-estimator"),
+        knead = bin("knead"),
+        bridge = bin("knead-bridge"),
+        sim = bin("knead-sim"),
+        bridge_required = bridge_required,
+    );
+    let path = dir.join("faults.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// The launcher, with its stderr lines on a channel.
+fn start(bus: &TestBus, file: &Path) -> (Guarded, mpsc::Receiver<String>) {
+    let mut g = Guarded::spawn(
+        Command::new(workspace_bin("knead"))
+            .arg("launch")
+            .arg(file)
+            .args(["--duration", "wall:90s"])
+            .env(PREFIX_ENV, &bus.prefix)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped()),
+    );
+    let (tx, rx) = mpsc::channel();
+    let err = g.0.stderr.take().unwrap();
+    std::thread::spawn(move || {
+        for line in BufReader::new(err).lines().map_while(Result::ok) {
+            let _ = tx.send(line);
+        }
+    });
+    (g, rx)
+}
+
+fn pid_of(lines: &[String], name: &str) -> Option<i32> {
+    let tag = format!("knead launch: started {name} (pid ");
+    lines
+        .iter()
+        .rev()
+        .find_map(|l| l.strip_prefix(&tag)?.trim_end_matches(')').parse().ok())
+}
+
+#[test]
+fn bridge_kill_9_trips_the_sims_reflex_and_the_set_goes_down_cleanly() {
+    let bus = TestBus::new("fbridge");
+    let dir = tempfile::tempdir().unwrap();
+    let node = BusNode::create_on("knead-test", &bus.prefix).unwrap();
+    let states = node
+        .subscriber::<RobotState>()
+        .every_sample()
+        .create()
+        .unwrap();
+    let (mut launcher, lines) = start(&bus, &launch_file(dir.path(), false));
+    let mut log: Vec<String> = Vec::new();
+    let mut last_t = 0i64;
+    assert!(
+        wait_until(Duration::from_secs(60), || {
+            log.extend(lines.try_iter());
+            while let Some(s) = states.receive().unwrap() {
+                last_t = s.header.scene_time_ns;
+            }
+            last_t > 1_000_000_000
+        }),
+        "the set did not run 1 s: {log:?}"
+    );
+    let bridge = pid_of(&log, "bridge").expect("bridge pid");
+    // SAFETY: a signal to a process of our own launch.
+    unsafe { libc::kill(bridge, libc::SIGKILL) };
+    let mut reflex = None;
+    assert!(
+        wait_until(Duration::from_secs(30), || {
+            while let Some(s) = states.receive().unwrap() {
+                if reflex.is_none() && s.mode == robot_mode::REFLEX {
+                    reflex = Some(s.error_flags);
+                }
+            }
+            reflex.is_some()
+        }),
+        "the sim's communication reflex fired"
+    );
+    assert_eq!(reflex, Some(robot_error::COMMUNICATION));
+    log.extend(lines.try_iter());
+    assert!(
+        log.iter()
+            .any(|l| l.contains("bridge ended (signal 9); not restarted")),
+        "{log:#?}"
+    );
+    launcher.signal(libc::SIGINT);
+    let status = launcher
+        .wait_timeout(Duration::from_secs(30))
+        .expect("the launcher stops");
+    assert!(status.success(), "the rest of the set stopped cleanly");
+    let report = knead_log::check(&dir.path().join("run/run.mcap")).unwrap();
+    assert!(report.end.is_complete(), "the recorder finished the MCAP");
+}
+
+#[test]
+fn a_stalled_estimator_makes_the_bridge_hold_and_it_recovers() {
+    let bus = TestBus::new("fstall");
+    let dir = tempfile::tempdir().unwrap();
+    let node = BusNode::create_on("knead-test", &bus.prefix).unwrap();
+    let statuses = node
+        .subscriber::<BridgeStatus>()
+        .every_sample()
+        .create()
+        .unwrap();
+    let (mut launcher, lines) = start(&bus, &launch_file(dir.path(), true));
+    let mut log: Vec<String> = Vec::new();
+    let mut seen: Vec<(i64, u64, u64)> = Vec::new();
+    let drain = |seen: &mut Vec<(i64, u64, u64)>| {
+        while let Some(s) = statuses.receive().unwrap() {
+            seen.push((s.header.scene_time_ns, s.mode, s.hold_reason));
+        }
+    };
+    assert!(
+        wait_until(Duration::from_secs(60), || {
+            log.extend(lines.try_iter());
+            drain(&mut seen);
+            seen.last()
+                .is_some_and(|s| s.0 > 500_000_000 && s.1 == bridge_mode::ARMED)
+        }),
+        "the bridge never armed: {log:?}"
+    );
+    let estimator = pid_of(&log, "estimator").expect("estimator pid");
+    // SAFETY: signals to a process of our own launch.
+    unsafe { libc::kill(estimator, libc::SIGSTOP) };
+    let stalled_from = seen.len();
+    let t_stop = std::time::Instant::now();
+    while t_stop.elapsed() < Duration::from_millis(500) {
+        drain(&mut seen);
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    unsafe { libc::kill(estimator, libc::SIGCONT) };
+    let held = |seen: &[(i64, u64, u64)]| {
+        seen[stalled_from..]
+            .iter()
+            .position(|s| s.1 == bridge_mode::HOLD && s.2 == hold_reason::STALE_PLAN)
+    };
+    assert!(
+        wait_until(Duration::from_secs(30), || {
+            drain(&mut seen);
+            held(&seen).is_some_and(|h| {
+                seen[stalled_from + h..]
+                    .iter()
+                    .any(|s| s.1 == bridge_mode::ARMED)
+            })
+        }),
+        "HOLD for a stale plan, then re-armed: {:?}",
+        {
+            let mut m = std::collections::BTreeMap::new();
+            for s in &seen[stalled_from..] {
+                *m.entry((s.1, s.2)).or_insert(0) += 1;
+            }
+            (
+                m,
+                seen.get(stalled_from).map(|s| s.0),
+                seen.last().map(|s| s.0),
+            )
+        }
+    );
+    launcher.signal(libc::SIGINT);
+    let status = launcher
+        .wait_timeout(Duration::from_secs(30))
+        .expect("the launcher stops");
+    assert!(status.success(), "SIGINT ends the run cleanly");
+}
