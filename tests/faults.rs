@@ -22,6 +22,15 @@ use knead_tests::{Guarded, TestBus, wait_until, workspace_bin, workspace_root};
 
 /// The simulated set, every binary by absolute path, the run folder in `dir`.
 fn launch_file(dir: &Path, bridge_required: bool) -> std::path::PathBuf {
+    launch_file_with(dir, bridge_required, "never")
+}
+
+/// The set, with the recorder's restart policy.
+fn launch_file_with(
+    dir: &Path,
+    bridge_required: bool,
+    recorder_restart: &str,
+) -> std::path::PathBuf {
     let bin = |n: &str| workspace_bin(n).display().to_string();
     let text = format!(
         r#"[launch]
@@ -34,7 +43,9 @@ stop_last = ["recorder"]
 [[process]]
 name = "recorder"
 binary = "{recorder}"
-args = ["--out", "{{run_dir}}/run.mcap", "--quiet"]
+args = ["--out", "{{run_dir}}/run-{{restart}}.mcap", "--quiet", "--flush-ms", "100"]
+restart = "{recorder_restart}"
+restart_backoff = 0.1
 
 [[process]]
 name = "estimator"
@@ -75,6 +86,7 @@ ready_services = ["robot/state"]
         bridge = bin("knead-bridge"),
         sim = bin("knead-sim"),
         bridge_required = bridge_required,
+        recorder_restart = recorder_restart,
     );
     let path = dir.join("faults.toml");
     std::fs::write(&path, text).unwrap();
@@ -160,7 +172,7 @@ fn bridge_kill_9_trips_the_sims_reflex_and_the_set_goes_down_cleanly() {
         .wait_timeout(Duration::from_secs(30))
         .expect("the launcher stops");
     assert!(status.success(), "the rest of the set stopped cleanly");
-    let report = knead_log::check(&dir.path().join("run/run.mcap")).unwrap();
+    let report = knead_log::check(&dir.path().join("run/run-0.mcap")).unwrap();
     assert!(report.end.is_complete(), "the recorder finished the MCAP");
 }
 
@@ -233,4 +245,82 @@ fn a_stalled_estimator_makes_the_bridge_hold_and_it_recovers() {
         .wait_timeout(Duration::from_secs(30))
         .expect("the launcher stops");
     assert!(status.success(), "SIGINT ends the run cleanly");
+}
+
+#[test]
+fn a_killed_recorder_is_restarted_and_its_file_recovers() {
+    let bus = TestBus::new("frec");
+    let dir = tempfile::tempdir().unwrap();
+    let node = BusNode::create_on("knead-test", &bus.prefix).unwrap();
+    let states = node
+        .subscriber::<RobotState>()
+        .every_sample()
+        .create()
+        .unwrap();
+    let (mut launcher, lines) = start(&bus, &launch_file_with(dir.path(), true, "on-failure"));
+    let mut log: Vec<String> = Vec::new();
+    let last_t = std::cell::Cell::new(0i64);
+    let run_until = |log: &mut Vec<String>, t: i64| {
+        assert!(
+            wait_until(Duration::from_secs(60), || {
+                log.extend(lines.try_iter());
+                while let Some(s) = states.receive().unwrap() {
+                    last_t.set(s.header.scene_time_ns);
+                }
+                last_t.get() > t
+            }),
+            "the set stalled: {log:?}"
+        );
+    };
+    run_until(&mut log, 1_000_000_000);
+    let recorder = pid_of(&log, "recorder").expect("recorder pid");
+    // SAFETY: a signal to a process of our own launch.
+    unsafe { libc::kill(recorder, libc::SIGKILL) };
+    assert!(
+        wait_until(Duration::from_secs(20), || {
+            log.extend(lines.try_iter());
+            pid_of(&log, "recorder").is_some_and(|p| p != recorder)
+        }),
+        "restarted: {log:?}"
+    );
+    let now = last_t.get();
+    run_until(&mut log, now + 500_000_000);
+    launcher.signal(libc::SIGINT);
+    let status = launcher
+        .wait_timeout(Duration::from_secs(30))
+        .expect("the launcher stops");
+    assert!(status.success());
+    let first = dir.path().join("run/run-0.mcap");
+    let second = dir.path().join("run/run-1.mcap");
+    assert!(
+        !knead_log::check(&first).unwrap().end.is_complete(),
+        "the killed recorder's file is cut"
+    );
+    let recovered = dir.path().join("recovered.mcap");
+    let out = Command::new(workspace_bin("knead"))
+        .args(["log", "recover"])
+        .arg(&first)
+        .arg(&recovered)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let a = knead_log::check(&recovered).unwrap();
+    let b = knead_log::check(&second).unwrap();
+    assert!(a.end.is_complete() && b.end.is_complete());
+    let topic = "/knead/robot/state";
+    let (ra, rb) = (&a.topics[topic], &b.topics[topic]);
+    assert!(
+        ra.count > 500,
+        "the recovered file keeps what was flushed: {}",
+        ra.count
+    );
+    assert!(rb.count > 200, "the new file goes on: {}", rb.count);
+    eprintln!(
+        "recorder kill -9: {} robot states recovered from the first file, {} in the second",
+        ra.count, rb.count
+    );
 }

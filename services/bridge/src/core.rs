@@ -8,7 +8,7 @@
 //! validation, the target leaves the workspace, the measured external force exceeds its
 //! threshold, or the robot reports an error. With `rearm = auto` a plan with a new sequence
 //! number that is within budget re-arms once no fault remains; with `never` HOLD lasts until
-//! the bridge restarts.
+//! the bridge restarts. A scene-time reset (the sim restarted) returns it to WAITING.
 
 use knead_blocks::{
     Block, BridgeStatus, Plan, RobotCommand, RobotState, boxed_zeroed,
@@ -120,6 +120,7 @@ pub struct BridgeCore {
     orientation: [f64; 4],
     last: TickOutput,
     initialised: bool,
+    last_scene_time: Option<i64>,
     ticks: u64,
     stale_plans: u64,
     rejected: u64,
@@ -172,6 +173,7 @@ impl BridgeCore {
                 holding: true,
             },
             initialised: false,
+            last_scene_time: None,
             ticks: 0,
             stale_plans: 0,
             rejected: 0,
@@ -222,6 +224,18 @@ impl BridgeCore {
     ) -> TickOutput {
         self.ticks += 1;
         let t = state.header.scene_time_ns;
+        // Scene time went back: the sim restarted. Start over (WAITING on the new pose) rather
+        // than interpolating a plan of the old run.
+        if self.last_scene_time.is_some_and(|last| t < last) {
+            self.mode = bridge_mode::WAITING;
+            self.reason = hold_reason::NONE;
+            self.hold = None;
+            self.plan_seq = 0;
+            self.hold_plan_seq = 0;
+            self.initialised = false;
+            self.transitions += 1;
+        }
+        self.last_scene_time = Some(t);
         // The plan first: a hold entered below then counts it as already seen, so only a
         // later plan re-arms.
         let mut fresh = false;

@@ -285,3 +285,28 @@ fn a_tick_allocates_nothing() {
     COUNTING.with(|c| c.set(false));
     assert_eq!(ALLOCATIONS.load(Ordering::Relaxed), 0);
 }
+
+#[test]
+fn a_scene_time_reset_starts_over_on_the_new_pose() {
+    let mut core = armed(BridgeSettings::default());
+    core.tick(
+        &state(20, [0.0, 0.0, 0.1]),
+        Some(&plan(2, 20, 10, hold_at(0.05))),
+        true,
+    );
+    assert_eq!(core.mode(), bridge_mode::ARMED);
+    // The sim restarted: scene time 0 again, the EE somewhere else.
+    let out = core.tick(&state(0, [0.02, 0.0, 0.2]), None, true);
+    assert_eq!(core.mode(), bridge_mode::WAITING);
+    assert_eq!(
+        out.position,
+        [0.02, 0.0, 0.2],
+        "holds the new pose, not the old plan"
+    );
+    core.tick(
+        &state(5, [0.02, 0.0, 0.2]),
+        Some(&plan(3, 5, 10, hold_at(0.02))),
+        true,
+    );
+    assert_eq!(core.mode(), bridge_mode::ARMED);
+}

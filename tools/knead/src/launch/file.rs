@@ -15,7 +15,7 @@
 //! [[process]]
 //! name = "bridge"
 //! binary = "knead-bridge"                 # beside `knead`, or a path
-//! args = ["--scene", "{scene}"]
+//! args = ["--scene", "{scene}"]          # also {run_dir}, {stamp}, {restart} (restart count)
 //! env = { RUST_BACKTRACE = "1" }
 //! required = true                         # its exit tears the set down
 //! restart = "never"                       # or "on-failure"

@@ -158,7 +158,10 @@ fn rt_env(rt: &RtSpec, cmd: &mut Command) {
 
 fn spawn(p: &mut Proc) -> Result<(), String> {
     let mut cmd = Command::new(&p.program);
-    cmd.args(&p.args)
+    // `{restart}`: how often this process was restarted (so a restarted recorder writes a new
+    // file instead of overwriting the one a recovery needs).
+    let restart = p.restarts.len().to_string();
+    cmd.args(p.args.iter().map(|a| a.replace("{restart}", &restart)))
         .envs(&p.spec.env)
         .stdin(Stdio::null())
         .stderr(Stdio::piped())
