@@ -4,6 +4,7 @@ mod bridge;
 mod bus;
 mod c3;
 mod estimator;
+mod fuzz;
 mod latency;
 mod lcp;
 mod load;
@@ -114,6 +115,18 @@ pub enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Mutation fuzzing of the scene, launch, LCS JSON, .dat and MCAP readers (not in CI).
+    Fuzz {
+        /// Seconds in all, shared by the targets.
+        #[arg(long, default_value_t = 60.0)]
+        seconds: f64,
+        /// Only this target: scene, launch, lcs, dat or mcap.
+        #[arg(long)]
+        target: Option<String>,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
     /// Estimator vertex error against the sim's truth and time per frame.
     Estimator {
         /// Scene file (default: shared/scenes/flatten.toml).
@@ -220,6 +233,24 @@ pub fn run(command: BenchCommand) -> Result<ExitCode, CliError> {
                 println!("{report}");
             } else {
                 bridge::print(&report);
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        BenchCommand::Fuzz {
+            seconds,
+            target,
+            json,
+        } => {
+            if !(seconds.is_finite() && seconds > 0.0 && seconds <= 86_400.0) {
+                return Err(CliError::input(format!(
+                    "--seconds must be in (0, 86400], got {seconds}"
+                )));
+            }
+            let report = fuzz::run(seconds, target.as_deref()).map_err(CliError::input)?;
+            if json {
+                println!("{report}");
+            } else {
+                fuzz::print(&report);
             }
             Ok(ExitCode::SUCCESS)
         }

@@ -193,6 +193,16 @@ pub fn load(
         path: path.to_path_buf(),
         source,
     })?;
+    parse(&text, path, resolve)
+}
+
+/// Parses and validates launch-file text (`path` names it in errors).
+pub fn parse(
+    text: &str,
+    path: &Path,
+    resolve: impl Fn(&str) -> Option<PathBuf>,
+) -> Result<LaunchFile, LaunchError> {
+    let text = text.to_string();
     let file: LaunchFile = toml::from_str(&text).map_err(|e| {
         let line = e
             .span()

@@ -1,7 +1,7 @@
 //! `knead launch FILE.toml [--scene S] [--duration 20s|wall:20s] [--require-rt]
 //! [--print-systemd]`: the process set of a launch file, supervised.
 
-mod file;
+pub mod file;
 mod run;
 mod systemd;
 
