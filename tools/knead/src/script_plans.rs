@@ -44,6 +44,7 @@ pub fn run(args: ScriptPlansArgs) -> Result<(), CliError> {
     eprintln!("knead script-plans: ready (a scripted stand-in for the planner)");
     let mut last_state: Option<(knead_blocks::Header, u64)> = None;
     let mut failure = None;
+    let mut rejected = 0u64;
     let mut wait = WaitLoop::new();
     let id = wait.attach(&estimates);
     wait.run(|wake| {
@@ -56,6 +57,13 @@ pub fn run(args: ScriptPlansArgs) -> Result<(), CliError> {
         let Ok(Some(est)) = estimates.latest() else {
             return Flow::Continue;
         };
+        // A bad or flagged estimate gets no plan (the bridge then holds on a stale plan).
+        if knead_blocks::Block::validate(&*est).is_err()
+            || est.flags & knead_blocks::perception::deformable_flags::TOO_FEW_POINTS != 0
+        {
+            rejected += 1;
+            return Flow::Continue;
+        }
         let t = est.header.scene_time_ns;
         let result = plans.publish(|p| {
             p.header.scene_time_ns = t;
@@ -83,6 +91,7 @@ pub fn run(args: ScriptPlansArgs) -> Result<(), CliError> {
         Flow::Continue
     })
     .map_err(|e| CliError::input(e.to_string()))?;
+    eprintln!("knead script-plans: {rejected} estimates rejected (invalid or too few points)");
     match failure {
         Some(f) => Err(CliError::input(f)),
         None => Ok(()),
