@@ -31,6 +31,16 @@ fn launch_file_with(
     bridge_required: bool,
     recorder_restart: &str,
 ) -> std::path::PathBuf {
+    launch_file_full(dir, bridge_required, recorder_restart, "never")
+}
+
+/// The set, with the recorder's and the other stages' (plans, sim) restart policy.
+fn launch_file_full(
+    dir: &Path,
+    bridge_required: bool,
+    recorder_restart: &str,
+    stage_restart: &str,
+) -> std::path::PathBuf {
     let bin = |n: &str| workspace_bin(n).display().to_string();
     let text = format!(
         r#"[launch]
@@ -60,6 +70,8 @@ binary = "{knead}"
 args = ["script-plans", "--scene", "{{scene}}"]
 after = ["recorder"]
 ready_services = ["plan"]
+restart = "{stage_restart}"
+restart_backoff = 0.2
 
 [[process]]
 name = "bridge"
@@ -75,6 +87,8 @@ binary = "{sim}"
 args = ["--scene", "{{scene}}", "--lockstep", "--lockstep-timeout-ms", "50"]
 after = ["estimator", "plans", "bridge"]
 ready_services = ["robot/state"]
+restart = "{stage_restart}"
+restart_backoff = 0.2
 "#,
         scene = workspace_root()
             .join("shared/scenes/flatten.toml")
@@ -87,6 +101,7 @@ ready_services = ["robot/state"]
         sim = bin("knead-sim"),
         bridge_required = bridge_required,
         recorder_restart = recorder_restart,
+        stage_restart = stage_restart,
     );
     let path = dir.join("faults.toml");
     std::fs::write(&path, text).unwrap();
@@ -322,5 +337,144 @@ fn a_killed_recorder_is_restarted_and_its_file_recovers() {
     eprintln!(
         "recorder kill -9: {} robot states recovered from the first file, {} in the second",
         ra.count, rb.count
+    );
+}
+
+/// Runs until the bridge's status shows `cond`, collecting statuses.
+fn statuses_until(
+    statuses: &knead_bus::Subscriber<BridgeStatus>,
+    seen: &mut Vec<(i64, u64, u64)>,
+    what: &str,
+    cond: impl Fn(&[(i64, u64, u64)]) -> bool,
+) {
+    assert!(
+        wait_until(Duration::from_secs(60), || {
+            while let Some(s) = statuses.receive().unwrap() {
+                seen.push((s.header.scene_time_ns, s.mode, s.hold_reason));
+            }
+            cond(seen)
+        }),
+        "{what}: {:?}",
+        seen.iter().rev().take(5).collect::<Vec<_>>()
+    );
+}
+
+#[test]
+fn a_killed_planner_is_restarted_and_the_bridge_holds_then_rearms() {
+    let bus = TestBus::new("fplan");
+    let dir = tempfile::tempdir().unwrap();
+    let node = BusNode::create_on("knead-test", &bus.prefix).unwrap();
+    let statuses = node
+        .subscriber::<BridgeStatus>()
+        .every_sample()
+        .create()
+        .unwrap();
+    let (mut launcher, lines) = start(
+        &bus,
+        &launch_file_full(dir.path(), true, "never", "on-failure"),
+    );
+    let mut seen = Vec::new();
+    statuses_until(&statuses, &mut seen, "armed", |s| {
+        s.last()
+            .is_some_and(|l| l.0 > 300_000_000 && l.1 == bridge_mode::ARMED)
+    });
+    let log: Vec<String> = lines.try_iter().collect();
+    let plans = pid_of(&log, "plans").expect("plans pid");
+    // SAFETY: a signal to a process of our own launch.
+    unsafe { libc::kill(plans, libc::SIGKILL) };
+    let from = seen.len();
+    statuses_until(&statuses, &mut seen, "HOLD, then re-armed", |s| {
+        let tail = &s[from..];
+        tail.iter()
+            .position(|x| x.1 == bridge_mode::HOLD)
+            .is_some_and(|h| tail[h..].iter().any(|x| x.1 == bridge_mode::ARMED))
+    });
+    let hold = seen[from..]
+        .iter()
+        .find(|x| x.1 == bridge_mode::HOLD)
+        .unwrap();
+    assert!(
+        hold.2 == hold_reason::STALE_PLAN || hold.2 == hold_reason::PLANNER_DEAD,
+        "held for {}",
+        hold.2
+    );
+    launcher.signal(libc::SIGINT);
+    let status = launcher
+        .wait_timeout(Duration::from_secs(30))
+        .expect("stops");
+    assert!(status.success());
+    let log: Vec<String> = log.into_iter().chain(lines.try_iter()).collect();
+    assert!(
+        log.iter()
+            .any(|l| l.contains("plans ended (signal 9); restarting")),
+        "{log:#?}"
+    );
+    // The MCAP shows the gap in `plan` and none elsewhere.
+    let report = knead_log::check(&dir.path().join("run/run-0.mcap")).unwrap();
+    assert!(report.end.is_complete());
+    assert!(
+        report.topics["/knead/plan"].restarts >= 1,
+        "the new planner's sequence restarts"
+    );
+    for topic in [
+        "/knead/robot/state",
+        "/knead/robot/command",
+        "/knead/camera/points",
+    ] {
+        assert_eq!(report.topics[topic].gaps, 0, "{topic} lost nothing");
+    }
+}
+
+#[test]
+fn a_restarted_sim_is_noticed_and_the_bridge_starts_over() {
+    let bus = TestBus::new("fsim");
+    let dir = tempfile::tempdir().unwrap();
+    let node = BusNode::create_on("knead-test", &bus.prefix).unwrap();
+    let statuses = node
+        .subscriber::<BridgeStatus>()
+        .every_sample()
+        .create()
+        .unwrap();
+    let (mut launcher, lines) = start(
+        &bus,
+        &launch_file_full(dir.path(), true, "never", "on-failure"),
+    );
+    let mut seen = Vec::new();
+    statuses_until(&statuses, &mut seen, "armed", |s| {
+        s.last()
+            .is_some_and(|l| l.0 > 500_000_000 && l.1 == bridge_mode::ARMED)
+    });
+    let log: Vec<String> = lines.try_iter().collect();
+    let sim = pid_of(&log, "sim").expect("sim pid");
+    // SAFETY: a signal to a process of our own launch.
+    unsafe { libc::kill(sim, libc::SIGKILL) };
+    let from = seen.len();
+    // Scene time starts again near 0; the bridge goes back to WAITING, then arms again.
+    statuses_until(&statuses, &mut seen, "reset, then armed", |s| {
+        let tail = &s[from..];
+        tail.iter()
+            .position(|x| x.0 < 100_000_000)
+            .is_some_and(|r| {
+                tail[r..]
+                    .iter()
+                    .any(|x| x.1 == bridge_mode::ARMED && x.0 > 100_000_000)
+            })
+    });
+    let reset = seen[from..].iter().find(|x| x.0 < 100_000_000).unwrap();
+    assert_ne!(
+        reset.1,
+        bridge_mode::HOLD,
+        "no plan of the old run is followed or held: {reset:?}"
+    );
+    launcher.signal(libc::SIGINT);
+    let status = launcher
+        .wait_timeout(Duration::from_secs(30))
+        .expect("stops");
+    assert!(status.success());
+    let log: Vec<String> = log.into_iter().chain(lines.try_iter()).collect();
+    assert!(
+        log.iter()
+            .any(|l| l.contains("sim ended (signal 9); restarting")),
+        "{log:#?}"
     );
 }

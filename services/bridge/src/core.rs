@@ -114,7 +114,11 @@ pub struct BridgeCore {
     reason: u64,
     plan: Box<Plan>,
     plan_seq: u64,
-    hold_plan_seq: u64,
+    /// Publish stamp of the plan in use (with `plan_seq`, tells a restarted planner's plans
+    /// from old ones: its sequence numbers start again at 1).
+    plan_stamp: u64,
+    /// A new plan arrived since HOLD was entered.
+    fresh_since_hold: bool,
     hold: Option<HoldEntry>,
     measured: [f64; 3],
     orientation: [f64; 4],
@@ -158,7 +162,8 @@ impl BridgeCore {
             reason: hold_reason::NONE,
             plan: boxed_zeroed::<Plan>(),
             plan_seq: 0,
-            hold_plan_seq: 0,
+            plan_stamp: 0,
+            fresh_since_hold: false,
             hold: None,
             measured: [0.0; 3],
             orientation: [0.0, 0.0, 0.0, 1.0],
@@ -205,7 +210,7 @@ impl BridgeCore {
         self.mode = bridge_mode::HOLD;
         self.reason = reason;
         self.transitions += 1;
-        self.hold_plan_seq = self.plan_seq;
+        self.fresh_since_hold = false;
         self.hold = Some(HoldEntry {
             from: self.last.position,
             to: self.measured,
@@ -231,7 +236,8 @@ impl BridgeCore {
             self.reason = hold_reason::NONE;
             self.hold = None;
             self.plan_seq = 0;
-            self.hold_plan_seq = 0;
+            self.plan_stamp = 0;
+            self.fresh_since_hold = false;
             self.initialised = false;
             self.transitions += 1;
         }
@@ -240,11 +246,15 @@ impl BridgeCore {
         // later plan re-arms.
         let mut fresh = false;
         if let Some(p) = plan
-            && p.header.seq != self.plan_seq
+            && (p.header.seq != self.plan_seq || p.header.stamp_ns != self.plan_stamp)
         {
             if p.validate().is_ok() {
                 *self.plan = *p;
                 self.plan_seq = p.header.seq;
+                self.plan_stamp = p.header.stamp_ns;
+                if self.mode == bridge_mode::HOLD {
+                    self.fresh_since_hold = true;
+                }
                 fresh = true;
             } else {
                 self.rejected += 1;
@@ -292,10 +302,7 @@ impl BridgeCore {
                 self.enter_hold(hold_reason::STALE_PLAN, t);
             }
             bridge_mode::HOLD
-                if self.settings.rearm_auto
-                    && self.plan_seq > self.hold_plan_seq
-                    && !stale
-                    && !faults =>
+                if self.settings.rearm_auto && self.fresh_since_hold && !stale && !faults =>
             {
                 self.mode = bridge_mode::ARMED;
                 self.reason = hold_reason::NONE;
