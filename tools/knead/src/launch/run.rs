@@ -599,11 +599,11 @@ pub fn expand(arg: &str, vars: &BTreeMap<&str, String>) -> String {
     out
 }
 
-/// A workspace binary beside `knead`, or a path.
+/// A workspace binary beside `knead`, or a path, always as an absolute path: the launcher
+/// runs exactly the binaries a launch file names, never through a shell or `$PATH`.
 pub fn resolve_binary(name: &str) -> Option<PathBuf> {
     if name.contains('/') {
-        let p = PathBuf::from(name);
-        return p.exists().then_some(p);
+        return std::fs::canonicalize(name).ok().filter(|p| p.is_file());
     }
     let exe = std::env::current_exe().ok()?;
     let p = exe.with_file_name(name);
