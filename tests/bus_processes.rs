@@ -95,3 +95,23 @@ fn a_binary_with_another_block_layout_is_refused_naming_both_hashes() {
     assert!(text.contains("knead/robot/state"), "{text}");
     drop(peer);
 }
+
+#[test]
+fn another_user_can_neither_read_nor_publish_robot_commands() {
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } != 0 {
+        eprintln!("skipped: needs root to run a peer as another uid (nobody)");
+        return;
+    }
+    let bus = TestBus::new("uid");
+    let node = BusNode::create_on("knead-test", &bus.prefix).unwrap();
+    let _commands = node.publisher::<knead_blocks::RobotCommand>().create().unwrap();
+    let out = Command::new("setpriv")
+        .args(["--reuid=65534", "--regid=65534", "--clear-groups", PEER, "open-command"])
+        .env(PREFIX_ENV, &bus.prefix)
+        .output()
+        .expect("setpriv (util-linux)");
+    let text = String::from_utf8_lossy(&out.stdout);
+    eprintln!("uid 65534: {}", text.trim());
+    assert!(text.starts_with("refused"), "uid 65534 got in: {text} {}", String::from_utf8_lossy(&out.stderr));
+}

@@ -55,7 +55,14 @@ fn publishers(node: &BusNode) -> Vec<Box<dyn PatternPublisher>> {
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let node = BusNode::create("knead-test-peer").expect("node");
+    let node = match BusNode::create("knead-test-peer") {
+        Ok(n) => n,
+        Err(e) => {
+            // Another user may not even create a node on this bus.
+            println!("refused: {e}");
+            return;
+        }
+    };
     match args.first().map(String::as_str) {
         Some("publish-pattern") => {
             let count: u64 = args[1].parse().expect("COUNT");
@@ -103,6 +110,15 @@ fn main() {
             println!("ready");
             let _ = std::io::stdout().flush();
             std::thread::sleep(Duration::from_secs(30));
+        }
+        Some("open-command") => {
+            // Another user's view of the bus: try to subscribe to and publish robot/command.
+            let sub = node.subscriber::<knead_blocks::RobotCommand>().create();
+            let publ = node.publisher::<knead_blocks::RobotCommand>().create();
+            match (sub, publ) {
+                (Err(a), Err(b)) => println!("refused: {a}; {b}"),
+                (s, p) => println!("opened: subscriber {}, publisher {}", s.is_ok(), p.is_ok()),
+            }
         }
         Some("exit-after") => {
             // A process for the launcher's tests: runs MS milliseconds, exits with CODE.
