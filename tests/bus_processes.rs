@@ -105,13 +105,26 @@ fn another_user_can_neither_read_nor_publish_robot_commands() {
     }
     let bus = TestBus::new("uid");
     let node = BusNode::create_on("knead-test", &bus.prefix).unwrap();
-    let _commands = node.publisher::<knead_blocks::RobotCommand>().create().unwrap();
+    let _commands = node
+        .publisher::<knead_blocks::RobotCommand>()
+        .create()
+        .unwrap();
     let out = Command::new("setpriv")
-        .args(["--reuid=65534", "--regid=65534", "--clear-groups", PEER, "open-command"])
+        .args([
+            "--reuid=65534",
+            "--regid=65534",
+            "--clear-groups",
+            PEER,
+            "open-command",
+        ])
         .env(PREFIX_ENV, &bus.prefix)
         .output()
         .expect("setpriv (util-linux)");
     let text = String::from_utf8_lossy(&out.stdout);
     eprintln!("uid 65534: {}", text.trim());
-    assert!(text.starts_with("refused"), "uid 65534 got in: {text} {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        text.starts_with("refused"),
+        "uid 65534 got in: {text} {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }

@@ -11,6 +11,7 @@ mod load;
 mod mpm;
 mod peer;
 mod ports;
+mod soak;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -123,6 +124,15 @@ pub enum BenchCommand {
         /// Only this target: scene, launch, lcs, dat or mcap.
         #[arg(long)]
         target: Option<String>,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The simulated set for M minutes: memory, file descriptors, bridge timing, lost samples.
+    Soak {
+        /// Wall-clock minutes.
+        #[arg(long, default_value_t = 10.0)]
+        minutes: f64,
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
@@ -251,6 +261,20 @@ pub fn run(command: BenchCommand) -> Result<ExitCode, CliError> {
                 println!("{report}");
             } else {
                 fuzz::print(&report);
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        BenchCommand::Soak { minutes, json } => {
+            if !(minutes.is_finite() && minutes > 0.0 && minutes <= 1440.0) {
+                return Err(CliError::input(format!(
+                    "--minutes must be in (0, 1440], got {minutes}"
+                )));
+            }
+            let report = soak::run(minutes).map_err(CliError::input)?;
+            if json {
+                println!("{report}");
+            } else {
+                soak::print(&report);
             }
             Ok(ExitCode::SUCCESS)
         }
