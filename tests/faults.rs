@@ -359,9 +359,16 @@ fn statuses_until(
     );
 }
 
-#[test]
-fn a_killed_planner_is_restarted_and_the_bridge_holds_then_rearms() {
-    let bus = TestBus::new("fplan");
+/// Kills `process` (restarted `on-failure`) once the bridge has been armed past `armed_after`
+/// ns of scene time, waits until the statuses after the kill satisfy `recovered`, stops the set
+/// and checks the launcher restarted it. Returns the statuses after the kill and the run folder.
+fn kill_and_recover(
+    name: &str,
+    process: &str,
+    armed_after: i64,
+    recovered: impl Fn(&[(i64, u64, u64)]) -> bool,
+) -> (Vec<(i64, u64, u64)>, tempfile::TempDir) {
+    let bus = TestBus::new(name);
     let dir = tempfile::tempdir().unwrap();
     let node = BusNode::create_on("knead-test", &bus.prefix).unwrap();
     let statuses = node
@@ -376,38 +383,37 @@ fn a_killed_planner_is_restarted_and_the_bridge_holds_then_rearms() {
     let mut seen = Vec::new();
     statuses_until(&statuses, &mut seen, "armed", |s| {
         s.last()
-            .is_some_and(|l| l.0 > 300_000_000 && l.1 == bridge_mode::ARMED)
+            .is_some_and(|l| l.0 > armed_after && l.1 == bridge_mode::ARMED)
     });
     let log: Vec<String> = lines.try_iter().collect();
-    let plans = pid_of(&log, "plans").expect("plans pid");
+    let pid = pid_of(&log, process).expect("pid");
     // SAFETY: a signal to a process of our own launch.
-    unsafe { libc::kill(plans, libc::SIGKILL) };
+    unsafe { libc::kill(pid, libc::SIGKILL) };
     let from = seen.len();
-    statuses_until(&statuses, &mut seen, "HOLD, then re-armed", |s| {
-        let tail = &s[from..];
-        tail.iter()
-            .position(|x| x.1 == bridge_mode::HOLD)
-            .is_some_and(|h| tail[h..].iter().any(|x| x.1 == bridge_mode::ARMED))
-    });
-    let hold = seen[from..]
-        .iter()
-        .find(|x| x.1 == bridge_mode::HOLD)
-        .unwrap();
-    assert!(
-        hold.2 == hold_reason::STALE_PLAN || hold.2 == hold_reason::PLANNER_DEAD,
-        "held for {}",
-        hold.2
-    );
+    statuses_until(&statuses, &mut seen, "recovered", |s| recovered(&s[from..]));
     launcher.signal(libc::SIGINT);
     let status = launcher
         .wait_timeout(Duration::from_secs(30))
         .expect("stops");
     assert!(status.success());
     let log: Vec<String> = log.into_iter().chain(lines.try_iter()).collect();
+    let restarted = format!("{process} ended (signal 9); restarting");
+    assert!(log.iter().any(|l| l.contains(&restarted)), "{log:#?}");
+    (seen.split_off(from), dir)
+}
+
+#[test]
+fn a_killed_planner_is_restarted_and_the_bridge_holds_then_rearms() {
+    let (after, dir) = kill_and_recover("fplan", "plans", 300_000_000, |tail| {
+        tail.iter()
+            .position(|x| x.1 == bridge_mode::HOLD)
+            .is_some_and(|h| tail[h..].iter().any(|x| x.1 == bridge_mode::ARMED))
+    });
+    let hold = after.iter().find(|x| x.1 == bridge_mode::HOLD).unwrap();
     assert!(
-        log.iter()
-            .any(|l| l.contains("plans ended (signal 9); restarting")),
-        "{log:#?}"
+        hold.2 == hold_reason::STALE_PLAN || hold.2 == hold_reason::PLANNER_DEAD,
+        "held for {}",
+        hold.2
     );
     // The MCAP shows the gap in `plan` and none elsewhere.
     let report = knead_log::check(&dir.path().join("run/run-0.mcap")).unwrap();
@@ -427,31 +433,8 @@ fn a_killed_planner_is_restarted_and_the_bridge_holds_then_rearms() {
 
 #[test]
 fn a_restarted_sim_is_noticed_and_the_bridge_starts_over() {
-    let bus = TestBus::new("fsim");
-    let dir = tempfile::tempdir().unwrap();
-    let node = BusNode::create_on("knead-test", &bus.prefix).unwrap();
-    let statuses = node
-        .subscriber::<BridgeStatus>()
-        .every_sample()
-        .create()
-        .unwrap();
-    let (mut launcher, lines) = start(
-        &bus,
-        &launch_file_full(dir.path(), true, "never", "on-failure"),
-    );
-    let mut seen = Vec::new();
-    statuses_until(&statuses, &mut seen, "armed", |s| {
-        s.last()
-            .is_some_and(|l| l.0 > 500_000_000 && l.1 == bridge_mode::ARMED)
-    });
-    let log: Vec<String> = lines.try_iter().collect();
-    let sim = pid_of(&log, "sim").expect("sim pid");
-    // SAFETY: a signal to a process of our own launch.
-    unsafe { libc::kill(sim, libc::SIGKILL) };
-    let from = seen.len();
     // Scene time starts again near 0; the bridge goes back to WAITING, then arms again.
-    statuses_until(&statuses, &mut seen, "reset, then armed", |s| {
-        let tail = &s[from..];
+    let (after, _dir) = kill_and_recover("fsim", "sim", 500_000_000, |tail| {
         tail.iter()
             .position(|x| x.0 < 100_000_000)
             .is_some_and(|r| {
@@ -460,21 +443,10 @@ fn a_restarted_sim_is_noticed_and_the_bridge_starts_over() {
                     .any(|x| x.1 == bridge_mode::ARMED && x.0 > 100_000_000)
             })
     });
-    let reset = seen[from..].iter().find(|x| x.0 < 100_000_000).unwrap();
+    let reset = after.iter().find(|x| x.0 < 100_000_000).unwrap();
     assert_ne!(
         reset.1,
         bridge_mode::HOLD,
         "no plan of the old run is followed or held: {reset:?}"
-    );
-    launcher.signal(libc::SIGINT);
-    let status = launcher
-        .wait_timeout(Duration::from_secs(30))
-        .expect("stops");
-    assert!(status.success());
-    let log: Vec<String> = log.into_iter().chain(lines.try_iter()).collect();
-    assert!(
-        log.iter()
-            .any(|l| l.contains("sim ended (signal 9); restarting")),
-        "{log:#?}"
     );
 }
