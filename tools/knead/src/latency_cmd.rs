@@ -302,11 +302,58 @@ pub fn run(args: LatencyArgs) -> Result<(), CliError> {
         } else {
             println!("{}", reports[0]);
         }
+    } else if args.compare {
+        print_compare(&args.files[0], &reports[0], &args.files[1], &reports[1]);
     } else {
-        for (r, f) in reports.iter().zip(&args.files) {
-            print_table(&f.display().to_string(), r);
-            println!();
-        }
+        print_table(&args.files[0].display().to_string(), &reports[0]);
     }
     Ok(())
+}
+
+/// Two runs side by side: p50 and p99 of each metric, and B's p99 over A's.
+fn print_compare(fa: &Path, a: &Value, fb: &Path, b: &Value) {
+    println!("A: {}\nB: {}", fa.display(), fb.display());
+    println!(
+        "{:<14} {:<10} {:>9} {:>9} {:>9} {:>9} {:>8}",
+        "stage", "µs", "A p50", "B p50", "A p99", "B p99", "B/A p99"
+    );
+    let f = |v: &Value| v.as_f64().map_or("—".to_string(), |x| format!("{x:.1}"));
+    let mut rows: Vec<(String, String, Value, Value)> = Vec::new();
+    let names: std::collections::BTreeSet<String> = [a, b]
+        .iter()
+        .filter_map(|r| r["stages"].as_object())
+        .flat_map(|m| m.keys().cloned())
+        .collect();
+    for name in &names {
+        for metric in ["transport_us", "compute_us", "end_to_end_us"] {
+            let (x, y) = (&a["stages"][name][metric], &b["stages"][name][metric]);
+            if x["count"].as_u64().unwrap_or(0) + y["count"].as_u64().unwrap_or(0) > 0 {
+                rows.push((name.clone(), metric.trim_end_matches("_us").to_string(), x.clone(), y.clone()));
+            }
+        }
+    }
+    let loops: std::collections::BTreeSet<String> = [a, b]
+        .iter()
+        .filter_map(|r| r["loops"].as_object())
+        .flat_map(|m| m.keys().cloned())
+        .collect();
+    for name in &loops {
+        rows.push((name.clone(), "period".into(), a["loops"][name]["period_us"].clone(), b["loops"][name]["period_us"].clone()));
+    }
+    for (name, metric, x, y) in rows {
+        let ratio = match (x["p99"].as_f64(), y["p99"].as_f64()) {
+            (Some(p), Some(q)) if p > 0.0 => format!("{:.2}", q / p),
+            _ => "—".into(),
+        };
+        println!(
+            "{:<14} {:<10} {:>9} {:>9} {:>9} {:>9} {:>8}",
+            name,
+            metric,
+            f(&x["p50"]),
+            f(&y["p50"]),
+            f(&x["p99"]),
+            f(&y["p99"]),
+            ratio
+        );
+    }
 }
