@@ -305,6 +305,13 @@ fn a_killed_recorder_is_restarted_and_its_file_recovers() {
         .wait_timeout(Duration::from_secs(30))
         .expect("the launcher stops");
     assert!(status.success());
+    let mut summary = String::new();
+    std::io::Read::read_to_string(&mut launcher.0.stdout.take().unwrap(), &mut summary).unwrap();
+    let line = summary
+        .lines()
+        .find(|l| l.starts_with("recorder restarted: 2 files;"))
+        .unwrap_or_else(|| panic!("the summary counts the gap: {summary}"));
+    eprintln!("{line}");
     let first = dir.path().join("run/run-0.mcap");
     let second = dir.path().join("run/run-1.mcap");
     assert!(

@@ -328,7 +328,12 @@ fn print_compare(fa: &Path, a: &Value, fb: &Path, b: &Value) {
         for metric in ["transport_us", "compute_us", "end_to_end_us"] {
             let (x, y) = (&a["stages"][name][metric], &b["stages"][name][metric]);
             if x["count"].as_u64().unwrap_or(0) + y["count"].as_u64().unwrap_or(0) > 0 {
-                rows.push((name.clone(), metric.trim_end_matches("_us").to_string(), x.clone(), y.clone()));
+                rows.push((
+                    name.clone(),
+                    metric.trim_end_matches("_us").to_string(),
+                    x.clone(),
+                    y.clone(),
+                ));
             }
         }
     }
@@ -338,7 +343,12 @@ fn print_compare(fa: &Path, a: &Value, fb: &Path, b: &Value) {
         .flat_map(|m| m.keys().cloned())
         .collect();
     for name in &loops {
-        rows.push((name.clone(), "period".into(), a["loops"][name]["period_us"].clone(), b["loops"][name]["period_us"].clone()));
+        rows.push((
+            name.clone(),
+            "period".into(),
+            a["loops"][name]["period_us"].clone(),
+            b["loops"][name]["period_us"].clone(),
+        ));
     }
     for (name, metric, x, y) in rows {
         let ratio = match (x["p99"].as_f64(), y["p99"].as_f64()) {

@@ -88,6 +88,18 @@ pub fn run(args: LaunchArgs) -> Result<bool, CliError> {
         let _ = std::os::unix::fs::symlink(&stamp, &latest);
     }
     print_summary(&summary);
+    let gap = recording_gaps(&run_dir);
+    if let Some((files, total, per_topic)) = &gap {
+        let list: Vec<String> = per_topic.iter().map(|(t, n)| format!("{t} {n}")).collect();
+        println!(
+            "recorder restarted: {files} files; {total} samples fell in the gaps between them ({})",
+            if list.is_empty() {
+                "none".to_string()
+            } else {
+                list.join(", ")
+            }
+        );
+    }
     let mcap = run_dir.join("run.mcap");
     let mut log_ok = true;
     let mut log_json = serde_json::Value::Null;
@@ -103,7 +115,11 @@ pub fn run(args: LaunchArgs) -> Result<bool, CliError> {
         log_json = serde_json::json!({ "path": mcap.display().to_string(), "complete": log_ok });
     }
     if args.json {
-        let json = serde_json::json!({ "launch": summary, "log": log_json });
+        let json = serde_json::json!({
+            "launch": summary,
+            "log": log_json,
+            "recorder_gap_samples": gap.as_ref().map(|g| g.1),
+        });
         let path = run_dir.join("summary.json");
         std::fs::write(&path, serde_json::to_string_pretty(&json).expect("JSON"))
             .map_err(|e| CliError::input(format!("{}: {e}", path.display())))?;
@@ -131,4 +147,52 @@ fn print_summary(s: &RunSummary) {
     for r in &s.rt {
         println!("real-time: {r}");
     }
+}
+
+/// When the recorder was restarted (files `run-0.mcap`, `run-1.mcap`, … in the run folder):
+/// how many samples of each topic were published while none ran — the sequence numbers missing
+/// between the last readable sample of one file and the first of the next.
+fn recording_gaps(dir: &std::path::Path) -> Option<(usize, u64, BTreeMap<String, u64>)> {
+    let mut files: Vec<(usize, PathBuf)> = std::fs::read_dir(dir)
+        .ok()?
+        .flatten()
+        .filter_map(|e| {
+            let name = e.file_name().to_str()?.to_string();
+            let k = name
+                .strip_prefix("run-")?
+                .strip_suffix(".mcap")?
+                .parse()
+                .ok()?;
+            Some((k, e.path()))
+        })
+        .collect();
+    if files.len() < 2 {
+        return None;
+    }
+    files.sort();
+    // Per file and topic: (first seq, last seq) of the readable samples.
+    let spans: Vec<BTreeMap<String, (u64, u64)>> = files
+        .iter()
+        .map(|(_, p)| {
+            let mut m: BTreeMap<String, (u64, u64)> = BTreeMap::new();
+            let _ = knead_log::read_blocks(p, |s| {
+                let seq = u64::from_le_bytes(s.body[0..8].try_into().expect("8 bytes"));
+                let e = m.entry(s.kind.topic()).or_insert((seq, seq));
+                e.1 = seq;
+            });
+            m
+        })
+        .collect();
+    let mut per_topic: BTreeMap<String, u64> = BTreeMap::new();
+    for w in spans.windows(2) {
+        for (topic, (_, last)) in &w[0] {
+            if let Some((first, _)) = w[1].get(topic)
+                && *first > last + 1
+            {
+                *per_topic.entry(topic.clone()).or_default() += first - last - 1;
+            }
+        }
+    }
+    let total = per_topic.values().sum();
+    Some((files.len(), total, per_topic))
 }
