@@ -34,7 +34,8 @@ struct Args {
     /// EE sphere radius drawn in /scene (m).
     #[arg(long, default_value_t = 0.02)]
     ee_radius: f64,
-    /// Network joints drawn in /scene as vertex index pairs, e.g. `0-1,1-3,2-3`.
+    /// Network joints drawn in /scene as vertex index pairs, e.g. `0-1,1-3,2-3` (default: the
+    /// joints of --scene's network).
     #[arg(long, value_parser = parse_joints)]
     joints: Option<Joints>,
     /// Print a line when ready (all services open).
@@ -63,7 +64,19 @@ fn run(args: Args) -> Result<ExitCode, String> {
     let mut config = RecorderConfig::new(out.clone());
     config.flush_every = Duration::from_millis(args.flush_ms.max(1));
     config.ee_radius = args.ee_radius;
-    config.joints = args.joints.map(|j| j.0).unwrap_or_default();
+    // The network's joints for /scene: given, or read from the scene file.
+    config.joints = match (args.joints, &args.scene) {
+        (Some(j), _) => j.0,
+        (None, Some(scene)) => knead_model::load_scene(scene)
+            .map_err(|e| e.to_string())?
+            .world
+            .network
+            .joints
+            .iter()
+            .map(|j| (j.a, j.b))
+            .collect(),
+        (None, None) => Vec::new(),
+    };
     if let Some(s) = args.duration_s {
         if !(s.is_finite() && s > 0.0) {
             return Err(format!(
