@@ -107,7 +107,8 @@ fn demo() -> Result<(), Fail> {
 }
 
 /// `cargo xtask bench`: the benchmarks, as JSON (LCP against Drake, MPM against taichi, each
-/// peer installed into a venv under target/ on first use).
+/// peer installed into a venv under target/ on first use; the bridge against franka-sim from
+/// the test venv).
 fn bench() -> Result<(), Fail> {
     prerequisites()?;
     let drake = prereq::ensure_drake_venv()?;
@@ -120,7 +121,8 @@ fn bench() -> Result<(), Fail> {
     run(Command::new(release_bin("knead"))
         .args(["bench", "mpm", "--json", "--vs"])
         .arg(taichi))?;
-    run(Command::new(release_bin("knead")).args(["bench", "estimator", "--json"]))
+    run(Command::new(release_bin("knead")).args(["bench", "estimator", "--json"]))?;
+    run(Command::new(release_bin("knead")).args(["bench", "bridge", "--json"]))
 }
 
 fn main() -> ExitCode {
