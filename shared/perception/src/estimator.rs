@@ -184,6 +184,9 @@ impl VertexEstimator {
             assign(&self.layout, points, &lo, &span, &mut self.cells);
         }
         let mut empty = 0;
+        // For box corners the hidden bottom vertices share their per-axis extremes (±x, ±y of
+        // the lower points): each is computed once per frame. Key: axis · 2 + (sign > 0).
+        let mut axis_extremes: [Option<Option<f64>>; 4] = [None; 4];
         for v in 0..self.layout.len() {
             let d = self.layout.directions[v];
             let cells = &self.cells;
@@ -221,12 +224,26 @@ impl VertexEstimator {
                         if dir.norm_squared() == 0.0 {
                             continue;
                         }
-                        match self
-                            .robust
-                            .extreme(points, low, &dir, &s.robust)
-                            .or_else(|| self.robust.extreme(points, in_cell, &dir, &s.robust))
-                        {
-                            Some(e) => p[axis] = e[axis] - dir[axis] * s.splat_radius,
+                        let key = axis * 2 + usize::from(dir[axis] > 0.0);
+                        let cached = if corners { axis_extremes[key] } else { None };
+                        let value = match cached {
+                            Some(v) => v,
+                            None => {
+                                let v = self
+                                    .robust
+                                    .extreme(points, low, &dir, &s.robust)
+                                    .or_else(|| {
+                                        self.robust.extreme(points, in_cell, &dir, &s.robust)
+                                    })
+                                    .map(|e| e[axis] - dir[axis] * s.splat_radius);
+                                if corners {
+                                    axis_extremes[key] = Some(v);
+                                }
+                                v
+                            }
+                        };
+                        match value {
+                            Some(x) => p[axis] = x,
                             None => ok = false,
                         }
                     }
