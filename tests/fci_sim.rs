@@ -42,3 +42,23 @@ fn fci_bridge_holds_and_follows_a_line_on_franka_sim() {
     assert!(r.lost_per_10k <= 10.0, "{} lost per 10⁴", r.lost_per_10k);
     assert!(r.ticks >= 4500);
 }
+
+#[test]
+fn no_robot_at_the_address_is_a_clear_connection_error() {
+    let bus = TestBus::new("fcinone");
+    // Nothing listens inside a fresh network namespace.
+    let out = std::process::Command::new("unshare")
+        .args(["-n", "bash", "-c"])
+        .arg(format!(
+            "ip link set lo up; exec {} --scene {} --robot fci://127.0.0.1 --fci-realtime ignore",
+            workspace_bin("knead-bridge").display(),
+            workspace_root().join("tests/data/fci_scene.toml").display()
+        ))
+        .env(knead_bus::PREFIX_ENV, &bus.prefix)
+        .output()
+        .expect("unshare -n");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("fci://127.0.0.1: cannot connect"), "{err}");
+    assert!(!err.contains("panicked"));
+}
