@@ -451,36 +451,11 @@ mod tests {
     //! The FCI tick's arithmetic — the robot model's terms, the torque law and the state record —
     //! allocates nothing (a thread-local counting allocator), on franka-rs's native FER model.
 
-    use std::alloc::{GlobalAlloc, Layout, System};
-    use std::cell::Cell;
-    use std::sync::atomic::{AtomicU64, Ordering};
-
     use super::*;
     use crate::core::BridgeSettings;
 
-    struct Counting;
-    static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
-    thread_local! {
-        static COUNTING: Cell<bool> = const { Cell::new(false) };
-    }
-
-    // SAFETY: forwards to the system allocator; only counts.
-    unsafe impl GlobalAlloc for Counting {
-        unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-            if COUNTING.with(Cell::get) {
-                ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-            }
-            // SAFETY: same contract as the caller's.
-            unsafe { System.alloc(layout) }
-        }
-        unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-            // SAFETY: same contract as the caller's.
-            unsafe { System.dealloc(ptr, layout) }
-        }
-    }
-
     #[global_allocator]
-    static GLOBAL: Counting = Counting;
+    static GLOBAL: knead_alloc_count::CountingAllocator = knead_alloc_count::CountingAllocator;
 
     #[test]
     fn the_torque_law_allocates_nothing_and_respects_the_rate_limit() {
@@ -508,35 +483,30 @@ mod tests {
             integral: Vector3::zeros(),
             tau_prev: [0.0; 7],
         };
-        ALLOCATIONS.store(0, Ordering::Relaxed);
-        COUNTING.with(|c| c.set(true));
         let mut max_step: f64 = 0.0;
-        for k in 0..500 {
-            let terms = ModelTerms {
-                j: SMatrix::<f64, 6, 7>::from_column_slice(
-                    &model.zero_jacobian(Frame::EndEffector, &fs),
-                ),
-                coriolis: model.coriolis(&fs),
-                mass: model.mass(&fs),
-            };
-            state.header.scene_time_ns = k * 1_000_000;
-            fill_state(&fs, &terms.j, &law.base, None, &mut state);
-            let mut out = core.tick(&state, None, true);
-            // A far target: the law wants large torques, the rate limit allows 1 N·m a tick.
-            out.position[0] += 0.2;
-            out.holding = false;
-            let before = st.tau_prev;
-            torques(&law, &out, &fs, &terms, &mut st);
-            max_step = (0..7)
-                .map(|i| (st.tau_prev[i] - before[i]).abs())
-                .fold(max_step, f64::max);
-        }
-        COUNTING.with(|c| c.set(false));
-        assert_eq!(
-            ALLOCATIONS.load(Ordering::Relaxed),
-            0,
-            "allocations in the FCI tick"
-        );
+        let ((), n) = knead_alloc_count::on_this_thread(|| {
+            for k in 0..500 {
+                let terms = ModelTerms {
+                    j: SMatrix::<f64, 6, 7>::from_column_slice(
+                        &model.zero_jacobian(Frame::EndEffector, &fs),
+                    ),
+                    coriolis: model.coriolis(&fs),
+                    mass: model.mass(&fs),
+                };
+                state.header.scene_time_ns = k * 1_000_000;
+                fill_state(&fs, &terms.j, &law.base, None, &mut state);
+                let mut out = core.tick(&state, None, true);
+                // A far target: the law wants large torques, the rate limit allows 1 N·m a tick.
+                out.position[0] += 0.2;
+                out.holding = false;
+                let before = st.tau_prev;
+                torques(&law, &out, &fs, &terms, &mut st);
+                max_step = (0..7)
+                    .map(|i| (st.tau_prev[i] - before[i]).abs())
+                    .fold(max_step, f64::max);
+            }
+        });
+        assert_eq!(n, 0, "allocations in the FCI tick");
         assert!(max_step <= 1.0 + 1e-12, "{max_step}");
         assert!(st.tau_prev.iter().all(|t| t.is_finite()));
     }

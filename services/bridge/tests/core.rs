@@ -1,10 +1,6 @@
 //! The bridge's tick on synthetic inputs: interpolation exact on cubic plans, HOLD for each
 //! cause and latched, no NaN out whatever comes in, and nothing allocated per tick.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicU64, Ordering};
-
 use knead_blocks::{
     Plan, RobotCommand, RobotState, boxed_zeroed,
     robot::robot_error,
@@ -12,30 +8,8 @@ use knead_blocks::{
 };
 use knead_bridge::{BridgeCore, BridgeSettings, sample};
 
-struct Counting;
-static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
-thread_local! {
-    // Only the measuring test's thread counts: the other tests allocate in parallel.
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-}
-
-// SAFETY: forwards to the system allocator; only counts.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if COUNTING.with(Cell::get) {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: knead_alloc_count::CountingAllocator = knead_alloc_count::CountingAllocator;
 
 const MS: i64 = 1_000_000;
 
@@ -275,15 +249,15 @@ fn a_tick_allocates_nothing() {
     let states: Vec<Box<RobotState>> = (20..2020).map(|t| state(t, [0.1, 0.0, 0.2])).collect();
     let mut cmd = boxed_zeroed::<RobotCommand>();
     let mut status = boxed_zeroed::<knead_blocks::BridgeStatus>();
-    ALLOCATIONS.store(0, Ordering::Relaxed);
-    COUNTING.with(|c| c.set(true));
-    for (i, s) in states.iter().enumerate() {
-        let out = core.tick(s, (i % 20 == 0).then_some(&*p), true);
-        core.fill_command(&out, s, &mut cmd);
-        core.fill_status(s, &mut status);
-    }
-    COUNTING.with(|c| c.set(false));
-    assert_eq!(ALLOCATIONS.load(Ordering::Relaxed), 0);
+    // Only this thread: the other tests of the binary allocate in parallel.
+    let ((), n) = knead_alloc_count::on_this_thread(|| {
+        for (i, s) in states.iter().enumerate() {
+            let out = core.tick(s, (i % 20 == 0).then_some(&*p), true);
+            core.fill_command(&out, s, &mut cmd);
+            core.fill_status(s, &mut status);
+        }
+    });
+    assert_eq!(n, 0);
 }
 
 #[test]

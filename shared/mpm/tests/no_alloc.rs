@@ -3,34 +3,11 @@
 
 mod common;
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-
 use common::*;
 use knead_mpm::{MpmSettings, MpmSolver, SphereDrive};
 
-struct Counting;
-
-static COUNTING: AtomicBool = AtomicBool::new(false);
-static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
-
-// SAFETY: forwards to the system allocator; only counts.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: knead_alloc_count::CountingAllocator = knead_alloc_count::CountingAllocator;
 
 #[test]
 fn advancing_allocates_nothing() {
@@ -49,11 +26,8 @@ fn advancing_allocates_nothing() {
         );
         let mut sim = MpmSolver::new(settings, dough(), particles, Some(sphere)).unwrap();
         run(&mut sim, 0.02); // warm up: thread pool started, grid sized
-        ALLOCATIONS.store(0, Ordering::Relaxed);
-        COUNTING.store(true, Ordering::Relaxed);
-        run(&mut sim, 0.1);
-        COUNTING.store(false, Ordering::Relaxed);
-        let n = ALLOCATIONS.load(Ordering::Relaxed);
+        // Worker threads included: this binary has no other test.
+        let ((), n) = knead_alloc_count::all_threads(|| run(&mut sim, 0.1));
         assert_eq!(n, 0, "{threads} thread(s): {n} allocations in 100 ticks");
     }
 }
