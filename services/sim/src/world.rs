@@ -97,6 +97,7 @@ pub struct SimWorld {
     extremes: Vec<Vector3<f64>>,
     flat: Vec<f64>,
     cells: Vec<u16>,
+    heights: Vec<f64>,
     realtime_factor: f64,
 }
 
@@ -227,6 +228,7 @@ impl SimWorld {
             commands: 0,
             flat: Vec::with_capacity(3 * n),
             cells: Vec::with_capacity(n),
+            heights: Vec::with_capacity(n),
             realtime_factor: 0.0,
         })
     }
@@ -422,7 +424,7 @@ impl SimWorld {
             top.iter().map(|&i| self.extremes[i].z).sum::<f64>() / top.len().max(1) as f64;
         let p = self.solver.particles();
         t.centroid = p.centroid().into();
-        t.top_surface_height = top_decile_height(&self.flat);
+        t.top_surface_height = top_decile_height(&self.flat, &mut self.heights);
         t.particle_count = self.solver.active_particles() as u64;
         let s = self.solver.sphere().expect("the sim has an EE");
         t.ee_position = s.position;
@@ -456,9 +458,10 @@ pub fn block_box(scene: &Scene) -> ([f64; 3], [f64; 3]) {
     (lo, std::array::from_fn(|i| hi[i] - lo[i]))
 }
 
-/// Mean height of the highest 10% of the points (interleaved x y z).
-fn top_decile_height(flat: &[f64]) -> f64 {
-    let mut z: Vec<f64> = flat.chunks_exact(3).map(|p| p[2]).collect();
+/// Mean height of the highest 10% of the points (interleaved x y z); `z` is scratch.
+fn top_decile_height(flat: &[f64], z: &mut Vec<f64>) -> f64 {
+    z.clear();
+    z.extend(flat.chunks_exact(3).map(|p| p[2]));
     if z.is_empty() {
         return 0.0;
     }
