@@ -227,8 +227,13 @@ fn take_commands(ports: &mut Ports, world: &mut SimWorld, want: Option<u64>, mat
             return;
         }
     };
+    // Every rejection is counted (stats); only the first and every 1000th is printed, so a
+    // flood of bad commands does not turn into a flood of I/O in the tick loop.
     if let Some(r) = rejection {
-        eprintln!("knead-sim: rejected robot/command: {r}");
+        let n = ports.command.rejected();
+        if n == 1 || n.is_multiple_of(1000) {
+            eprintln!("knead-sim: rejected robot/command ({n} so far): {r}");
+        }
     }
     if let Some(c) = newest {
         if want.is_some_and(|seq| c.header.inputs[0].seq >= seq) {
