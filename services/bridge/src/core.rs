@@ -113,6 +113,11 @@ pub struct BridgeCore {
     mode: u64,
     reason: u64,
     plan: Box<Plan>,
+    /// The plan before `plan`: followed until `plan`'s first knot, so a plan that arrives
+    /// before its first knot's time (as in lockstep, where the sim waits for it) does not
+    /// hold the robot at its start meanwhile.
+    previous: Box<Plan>,
+    has_previous: bool,
     plan_seq: u64,
     /// Publish stamp of the plan in use (with `plan_seq`, tells a restarted planner's plans
     /// from old ones: its sequence numbers start again at 1).
@@ -161,6 +166,8 @@ impl BridgeCore {
             mode: bridge_mode::WAITING,
             reason: hold_reason::NONE,
             plan: boxed_zeroed::<Plan>(),
+            previous: boxed_zeroed::<Plan>(),
+            has_previous: false,
             plan_seq: 0,
             plan_stamp: 0,
             fresh_since_hold: false,
@@ -237,6 +244,7 @@ impl BridgeCore {
             self.hold = None;
             self.plan_seq = 0;
             self.plan_stamp = 0;
+            self.has_previous = false;
             self.fresh_since_hold = false;
             self.initialised = false;
             self.transitions += 1;
@@ -249,6 +257,8 @@ impl BridgeCore {
             && (p.header.seq != self.plan_seq || p.header.stamp_ns != self.plan_stamp)
         {
             if p.validate().is_ok() {
+                self.has_previous = self.plan_seq != 0;
+                std::mem::swap(&mut self.previous, &mut self.plan);
                 *self.plan = *p;
                 self.plan_seq = p.header.seq;
                 self.plan_stamp = p.header.stamp_ns;
@@ -373,8 +383,13 @@ impl BridgeCore {
         };
         match self.mode {
             bridge_mode::ARMED => {
-                let s = sample(&self.plan, t_ns);
-                let (k, d) = gains(&self.plan.stiffness, &self.plan.damping);
+                let plan = if self.has_previous && t_ns < self.plan.first_knot_time_ns {
+                    &self.previous
+                } else {
+                    &self.plan
+                };
+                let s = sample(plan, t_ns);
+                let (k, d) = gains(&plan.stiffness, &plan.damping);
                 TickOutput {
                     position: s.position,
                     velocity: s.velocity,

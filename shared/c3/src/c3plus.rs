@@ -60,6 +60,10 @@ pub struct C3Stats {
     pub qp: Option<QpPath>,
     /// The returned input was clipped to its bounds.
     pub clipped: bool,
+    /// ADMM iterations run (fewer than `admm_iter` when a deadline stopped them).
+    pub iterations: usize,
+    /// A deadline stopped the ADMM loop early: the plan is the best iterate so far.
+    pub over_budget: bool,
 }
 
 /// A C3+ controller for one problem.
@@ -161,8 +165,35 @@ impl C3Plus {
         out
     }
 
+    /// Replaces the system (a new linearisation), keeping the warm start when `keep_warm`
+    /// and the sizes agree (the caller knows whether λ still means the same contacts).
+    pub fn replace_lcs(&mut self, lcs: Lcs, keep_warm: bool) {
+        let same = lcs.nx() == self.lcs.nx()
+            && lcs.nlambda() == self.lcs.nlambda()
+            && lcs.nu() == self.lcs.nu()
+            && lcs.horizon() == self.lcs.horizon();
+        self.lcs = lcs;
+        if !(same && keep_warm) {
+            let nz = self.lcs.nx() + 2 * self.lcs.nlambda() + self.lcs.nu();
+            let big_n = self.lcs.horizon();
+            self.delta = vec![DVector::zeros(nz); big_n];
+            self.w = vec![DVector::zeros(nz); big_n];
+        }
+    }
+
     /// One solve from `x0`.
     pub fn solve(&mut self, x0: &DVector<f64>) -> Result<C3Plan, QpError> {
+        self.solve_until(x0, None)
+    }
+
+    /// One solve from `x0` that stops iterating when the next ADMM iteration and the final QP
+    /// would end after `deadline` (at least one iteration always runs); the plan is then the
+    /// best iterate so far and `stats.over_budget` says so.
+    pub fn solve_until(
+        &mut self,
+        x0: &DVector<f64>,
+        deadline: Option<Instant>,
+    ) -> Result<C3Plan, QpError> {
         let start = Instant::now();
         let big_n = self.lcs.horizon();
         if !self.settings.warm_start {
@@ -181,6 +212,8 @@ impl C3Plus {
             clipped: false,
             regularised_qps: 0,
             qp: None,
+            iterations: 0,
+            over_budget: false,
         };
         let bounded = self.bounds != Bounds::default();
         let path = if bounded {
@@ -189,7 +222,16 @@ impl C3Plus {
             self.settings.qp
         };
         stats.qp = Some(path);
-        for _ in 0..self.settings.admm_iter {
+        let mut slowest = Duration::ZERO;
+        for i in 0..self.settings.admm_iter {
+            let iteration_start = Instant::now();
+            if i > 0
+                && let Some(deadline) = deadline
+                && iteration_start + slowest * 2 > deadline
+            {
+                stats.over_budget = true;
+                break;
+            }
             let target: Vec<DVector<f64>> =
                 (0..big_n).map(|k| &self.delta[k] - &self.w[k]).collect();
             let t = Instant::now();
@@ -215,6 +257,8 @@ impl C3Plus {
             stats.projection_time += t.elapsed();
             stats.primal.push(primal);
             stats.dual.push(dual);
+            stats.iterations += 1;
+            slowest = slowest.max(iteration_start.elapsed());
         }
         let target: Vec<DVector<f64>> = (0..big_n).map(|k| &self.delta[k] - &self.w[k]).collect();
         let t = Instant::now();

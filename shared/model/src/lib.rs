@@ -15,6 +15,7 @@ pub mod lcs;
 pub mod network;
 pub mod scene;
 pub mod scene_sim;
+pub mod scene_task;
 pub mod step;
 pub mod stiffness;
 pub mod world;

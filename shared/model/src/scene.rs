@@ -247,6 +247,12 @@ pub struct SceneSpec {
     /// A scripted end-effector path for `knead sim run`.
     #[serde(default)]
     pub script: Option<crate::scene_sim::ScriptSpec>,
+    /// What the planner is asked to do.
+    #[serde(default)]
+    pub task: Option<crate::scene_task::TaskSpec>,
+    /// How the planner plans.
+    #[serde(default)]
+    pub planner: crate::scene_task::PlannerSpec,
 }
 
 /// Largest network a scene may ask for (the blocks' MAX_VERTICES is 64).
@@ -261,6 +267,8 @@ pub struct Scene {
     pub world: World,
     /// Initial EE position.
     pub ee_start: [f64; 3],
+    /// The validated `[task]`, if any.
+    pub task: Option<crate::scene_task::Task>,
     /// Where it came from.
     pub path: PathBuf,
 }
@@ -439,6 +447,7 @@ fn finish_scene(
     }
     check.finite3("dynamics.gravity", spec.dynamics.gravity)?;
     crate::scene_sim::validate(&spec, &check)?;
+    let task = crate::scene_task::validate(&spec, &check)?;
     let world = World {
         network,
         ee_radius: ee.radius,
@@ -452,6 +461,7 @@ fn finish_scene(
     };
     Ok(Scene {
         ee_start: ee.position,
+        task,
         spec,
         world,
         path: path.to_path_buf(),

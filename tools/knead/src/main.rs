@@ -2,6 +2,7 @@
 
 mod bench;
 mod c3_cmd;
+mod closed_loop;
 mod fig2_cmd;
 mod latency_cmd;
 mod launch;

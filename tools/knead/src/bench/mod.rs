@@ -3,6 +3,7 @@
 mod bridge;
 mod bus;
 mod c3;
+mod closed_loop;
 mod estimator;
 mod fuzz;
 mod latency;
@@ -146,6 +147,26 @@ pub enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// The closed loop in one process (sim, estimator, planner, bridge in scene time): planner
+    /// solve time against task error and the model's prediction error, over network size,
+    /// pruning, admm_iter, horizon and identified parameters.
+    ClosedLoop {
+        /// Run only this scene once (with --progress to watch it) instead of the sweep.
+        #[arg(long)]
+        scene: Option<PathBuf>,
+        /// Scene seconds per case.
+        #[arg(long, default_value_t = 20.0)]
+        seconds: f64,
+        /// Print progress every this many scene seconds.
+        #[arg(long, default_value_t = 0.0)]
+        progress: f64,
+        /// Draw the Pareto front (solve time against task error) into this PNG.
+        #[arg(long)]
+        png: Option<PathBuf>,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
     /// (internal) the receiving process of `bench bus`.
     #[command(hide = true)]
     BusPeer {
@@ -264,6 +285,19 @@ pub fn run(command: BenchCommand) -> Result<ExitCode, CliError> {
             }
             Ok(ExitCode::SUCCESS)
         }
+        BenchCommand::ClosedLoop {
+            scene,
+            seconds,
+            progress,
+            png,
+            json,
+        } => closed_loop::run(&closed_loop::Options {
+            scene,
+            seconds,
+            progress,
+            png,
+            json,
+        }),
         BenchCommand::Soak { minutes, json } => {
             if !(minutes.is_finite() && minutes > 0.0 && minutes <= 1440.0) {
                 return Err(CliError::input(format!(
