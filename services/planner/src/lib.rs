@@ -5,7 +5,8 @@
 //! - [`phase`]: the task's phase logic (approach / act / retreat), which sets the EE goal;
 //! - [`plastic_state`]: the documented rule that re-initialises unobservable slips;
 //! - [`prune`]: which external contacts the LCS models;
-//! - [`service`]: the bus loop of `knead-planner`.
+//!
+//! The bus loop is the `knead-planner` binary (`src/main.rs`).
 
 pub mod phase;
 pub mod planner;

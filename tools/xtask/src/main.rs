@@ -84,17 +84,18 @@ fn demo() -> Result<(), Fail> {
     run(cargo().args(["build", "--release", "--workspace", "--bins", "--locked"]))?;
     println!(
         "knead demo: the process set of shared/launch/sim.toml on the default flatten scene —\n\
-         knead-sim (MPM dough, lockstep), knead-estimator, knead-bridge, knead-recorder and, until\n\
-         the C3+ planner exists, `knead script-plans` standing in for it (plans that follow the\n\
-         scene's [script]: press 2 cm, hold, lift) — for 3 s of scene time, recorded to MCAP,\n\
-         checked, and its per-stage latency.\n"
+         knead-sim (MPM dough, lockstep), knead-estimator, knead-planner (C3+ on the 8-vertex\n\
+         network), knead-bridge and knead-recorder — flattening the 4 cm block to 2.5 cm over\n\
+         20 s of scene time, recorded to MCAP, checked; then the task result and per-stage latency.\n"
     );
     run(Command::new(release_bin("knead"))
         .args([
             "launch",
             "shared/launch/sim.toml",
+            "--scene",
+            "shared/scenes/flatten.toml",
             "--duration",
-            "3s",
+            "20s",
             "--json",
         ])
         .current_dir(workspace_root()))?;

@@ -2,6 +2,7 @@
 //! [--print-systemd]`: the process set of a launch file, supervised.
 
 pub mod file;
+mod report;
 mod run;
 mod systemd;
 
@@ -114,12 +115,37 @@ pub fn run(args: LaunchArgs) -> Result<bool, CliError> {
         }
         log_json = serde_json::json!({ "path": mcap.display().to_string(), "complete": log_ok });
     }
+    let scene_model = match &scene {
+        Some(s) => Some(knead_model::load_scene(s).map_err(|e| CliError::input(e.to_string()))?),
+        None => None,
+    };
+    let mut run_report = serde_json::Value::Null;
+    if mcap.exists() {
+        match report::report(&mcap, scene_model.as_ref()) {
+            Ok(r) => {
+                report::print(&r);
+                run_report = r;
+            }
+            Err(e) => println!("run report: {e}"),
+        }
+    }
     if args.json {
-        let json = serde_json::json!({
+        let mut json = serde_json::json!({
             "launch": summary,
             "log": log_json,
             "recorder_gap_samples": gap.as_ref().map(|g| g.1),
         });
+        if let serde_json::Value::Object(r) = run_report {
+            for (k, v) in r {
+                if k == "log" {
+                    for (lk, lv) in v.as_object().into_iter().flatten() {
+                        json["log"][lk] = lv.clone();
+                    }
+                } else {
+                    json[k] = v;
+                }
+            }
+        }
         let path = run_dir.join("summary.json");
         std::fs::write(&path, serde_json::to_string_pretty(&json).expect("JSON"))
             .map_err(|e| CliError::input(format!("{}: {e}", path.display())))?;
