@@ -18,8 +18,8 @@
 //! 1. *approach*: up to `clearance` above the top face, over to behind the block (the
 //!    sphere `clearance` off its trailing face), down to the push height (mid-height, at
 //!    least 2 mm above the table);
-//! 2. *act*: the goal moves along d to where the EE is when the centroid is at the target;
-//!    done when the estimated centroid is within tolerance/2;
+//! 2. *act*: the goal leads the EE along d by what the estimated centroid still has to go
+//!    (+2 mm); done when the estimated centroid is within tolerance/2 of the target;
 //! 3. *retreat*: back off along −d by `clearance`, then up; *done*.
 //!
 //! Every goal moves toward its waypoint at `goal_speed` from the previous goal (a carrot),
@@ -428,10 +428,14 @@ impl Phases {
                         self.set(t, Step::Retreat { leg: 0 });
                         continue;
                     }
-                    // Where the EE is when the centroid is at the target: the trailing face
-                    // then lies half an extent behind the target.
-                    let back = Self::half_extent(view, c, [-d[0], -d[1]]) + self.radius - 0.002;
-                    return [target[0] - d[0] * back, target[1] - d[1] * back, push_z];
+                    // The EE advances by what the centroid still has to go along d (the
+                    // dough deforms under the sphere, so a fixed end point would fall short).
+                    let along = err[0] * d[0] + err[1] * d[1];
+                    return [
+                        view.ee[0] + d[0] * (along + 0.002),
+                        view.ee[1] + d[1] * (along + 0.002),
+                        push_z,
+                    ];
                 }
                 Step::Retreat { leg } => {
                     let d = self.direction;

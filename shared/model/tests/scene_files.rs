@@ -48,6 +48,16 @@ fn bad_scene_files_name_file_and_field() {
         ("scene_script_times.toml", "script.waypoints[2]"),
         ("scene_mpm_unknown_key.toml", "substep"),
         ("scene_mpm_wrong_type.toml", "mpm.threads"),
+        (
+            "scene_task_below_table.toml",
+            "task.target_height: unreachable",
+        ),
+        ("scene_task_unknown_kind.toml", "task.kind"),
+        ("scene_planner_horizon.toml", "planner.horizon"),
+        (
+            "scene_task_push_off_table.toml",
+            "task.target[0]: unreachable",
+        ),
     ];
     for (file, needle) in expect {
         let path = root().join("tests/data/bad").join(file);
