@@ -17,7 +17,12 @@ fn scene() -> knead_model::Scene {
     knead_model::load_scene(&root.join("shared/scenes/flatten.toml")).unwrap()
 }
 
-fn next_state(world: &knead_model::World, state: &knead_model::State, set: &ContactSet, u: [f64; 3]) -> DVector<f64> {
+fn next_state(
+    world: &knead_model::World,
+    state: &knead_model::State,
+    set: &ContactSet,
+    u: [f64; 3],
+) -> DVector<f64> {
     let stage = linearize(world, state, set).unwrap();
     let lcs = Lcs::new(vec![stage], world.dt).unwrap();
     let (x, _) = lcs
@@ -38,7 +43,12 @@ fn the_pruned_lcs_predicts_the_full_one_while_pruned_contacts_are_open() {
     };
     let n = world.vertices();
     let mut cases = 0;
-    for ee in [[0.0, 0.0, 0.08], [0.03, 0.03, 0.058], [-0.03, 0.03, 0.055], [0.1, 0.0, 0.02]] {
+    for ee in [
+        [0.0, 0.0, 0.08],
+        [0.03, 0.03, 0.058],
+        [-0.03, 0.03, 0.055],
+        [0.1, 0.0, 0.02],
+    ] {
         for u in [[0.0, 0.0, 0.0], [0.0, 0.0, -3.0], [1.0, -0.5, -1.0]] {
             let mut state = world.rest_state(ee);
             // The top face pressed 3 mm (so springs and sliders are loaded).
@@ -48,7 +58,10 @@ fn the_pruned_lcs_predicts_the_full_one_while_pruned_contacts_are_open() {
                 }
             }
             let kept = select_contacts(world, &state.q, &state.v, &prune);
-            assert!(kept.len() < ContactSet::all(world).len(), "something is pruned");
+            assert!(
+                kept.len() < ContactSet::all(world).len(),
+                "something is pruned"
+            );
             let full = next_state(world, &state, &ContactSet::all(world), u);
             let pruned = next_state(world, &state, &kept, u);
             let diff = (&full - &pruned).amax();

@@ -148,6 +148,11 @@ impl Lcs {
         self.stages[0].d.ncols()
     }
 
+    /// The same matrices at every stage (compared entry by entry: cheap beside a QP).
+    pub fn is_time_invariant(&self) -> bool {
+        self.stages.windows(2).all(|w| w[0] == w[1])
+    }
+
     /// Horizon.
     pub fn horizon(&self) -> usize {
         self.stages.len()
