@@ -145,6 +145,13 @@ pub struct NetworkSpec {
     /// k₂ / k of hardening elements.
     #[serde(default)]
     pub hardening_ratio: f64,
+    /// Factor on every joint stiffness from the formulas (`knead model identify` fits it to
+    /// MPM compression); default 1.
+    #[serde(default = "one")]
+    pub stiffness_scale: f64,
+    /// Factor on every joint yield force from eq. (8) (identified likewise); default 1.
+    #[serde(default = "one")]
+    pub yield_scale: f64,
     /// Explicit: vertex positions (m).
     pub vertices: Option<Vec<[f64; 3]>>,
     /// Explicit: tetrahedra as vertex indices (joints and constants from E by the fit).
@@ -413,12 +420,23 @@ pub fn parse_scene(text: &str, path: &Path) -> Result<Scene, SceneError> {
 }
 
 /// Validates the sections after `[network]` and builds the scene.
+fn one() -> f64 {
+    1.0
+}
+
 fn finish_scene(
     spec: SceneSpec,
-    network: crate::network::Network,
+    mut network: crate::network::Network,
     path: &Path,
 ) -> Result<Scene, SceneError> {
     let check = Check(path);
+    check.positive("network.stiffness_scale", spec.network.stiffness_scale)?;
+    check.positive("network.yield_scale", spec.network.yield_scale)?;
+    for j in &mut network.joints {
+        j.k *= spec.network.stiffness_scale;
+        j.k2 *= spec.network.stiffness_scale;
+        j.yield_force *= spec.network.yield_scale;
+    }
     let ee = &spec.end_effector;
     check.positive("end_effector.radius", ee.radius)?;
     check.positive("end_effector.mass", ee.mass)?;

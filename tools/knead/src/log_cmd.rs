@@ -165,3 +165,55 @@ pub fn recover(input: &Path, output: &Path, as_json: bool) -> Result<(), CliErro
     }
     Ok(())
 }
+
+/// `knead log plot FILE --png OUT`: the run's `sim/truth` over scene time.
+pub fn plot(path: &Path, png: &Path) -> Result<(), CliError> {
+    use knead_blocks::{BlockKind, SimTruth, from_bytes};
+    let mut top = Vec::new();
+    let mut surface = Vec::new();
+    let mut ee = Vec::new();
+    let mut ee_x = Vec::new();
+    knead_log::read_blocks(path, |s| {
+        if s.kind == BlockKind::SimTruth
+            && let Some(t) = from_bytes::<SimTruth>(s.body)
+        {
+            let time = t.header.scene_time_ns as f64 * 1e-9;
+            top.push((time, t.top_extreme_height * 1e3));
+            surface.push((time, t.top_surface_height * 1e3));
+            ee.push((time, t.ee_position[2] * 1e3));
+            ee_x.push((time, t.centroid[0] * 1e3));
+        }
+    })
+    .map_err(|e| CliError::input(format!("{}: {e}", path.display())))?;
+    if top.is_empty() {
+        return Err(CliError::input(format!(
+            "{}: no sim/truth samples to plot",
+            path.display()
+        )));
+    }
+    crate::plot::overlay(
+        png,
+        &format!("{} (MPM truth)", path.display()),
+        "scene time (s)",
+        "mm",
+        &[
+            crate::plot::Series {
+                label: "mean height of the top extreme points",
+                points: &top,
+            },
+            crate::plot::Series {
+                label: "top surface (highest 10% of particles)",
+                points: &surface,
+            },
+            crate::plot::Series {
+                label: "EE sphere centre z",
+                points: &ee,
+            },
+            crate::plot::Series {
+                label: "particle centroid x",
+                points: &ee_x,
+            },
+        ],
+    )
+    .map_err(CliError::input)
+}

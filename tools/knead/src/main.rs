@@ -4,6 +4,7 @@ mod bench;
 mod c3_cmd;
 mod closed_loop;
 mod fig2_cmd;
+mod identify_cmd;
 mod latency_cmd;
 mod launch;
 mod lcp_cmd;
@@ -83,11 +84,22 @@ enum Command {
         #[command(subcommand)]
         command: sim_cmd::SimCommand,
     },
+    /// The scene's network model: `knead model identify` fits its parameters to MPM.
+    Model {
+        #[command(subcommand)]
+        command: ModelCommand,
+    },
     /// Block schemas and generated bindings.
     Blocks {
         #[command(subcommand)]
         command: BlocksCommand,
     },
+}
+
+#[derive(Subcommand, Debug)]
+enum ModelCommand {
+    /// Fit network.stiffness_scale and network.yield_scale to an MPM compression curve.
+    Identify(identify_cmd::IdentifyArgs),
 }
 
 #[derive(Subcommand, Debug)]
@@ -109,6 +121,15 @@ enum LogCommand {
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
+    },
+    /// Plot a run: the truth's top-extreme and top-surface heights, its extreme points'
+    /// heights and the EE's path over scene time.
+    Plot {
+        /// The MCAP file.
+        file: PathBuf,
+        /// The PNG to write.
+        #[arg(long)]
+        png: PathBuf,
     },
     /// Metadata, topics and time range.
     Info {
@@ -177,6 +198,7 @@ fn main() -> ExitCode {
                 output,
                 json,
             } => log_cmd::recover(&input, &output, json).map(|_| ExitCode::SUCCESS),
+            LogCommand::Plot { file, png } => log_cmd::plot(&file, &png).map(|_| ExitCode::SUCCESS),
             LogCommand::Info { file, json } => {
                 log_cmd::info(&file, json).map(|_| ExitCode::SUCCESS)
             }
@@ -196,6 +218,9 @@ fn main() -> ExitCode {
         Command::Replay(args) => replay_cmd::run(args).map(|_| ExitCode::SUCCESS),
         Command::Latency(args) => latency_cmd::run(args).map(|_| ExitCode::SUCCESS),
         Command::Sim { command } => sim_cmd::run(command).map(|_| ExitCode::SUCCESS),
+        Command::Model {
+            command: ModelCommand::Identify(args),
+        } => identify_cmd::run(args).map(|_| ExitCode::SUCCESS),
         Command::Fig2(args) => fig2_cmd::run(args).map(|_| ExitCode::SUCCESS),
         Command::Lcp {
             command:

@@ -151,12 +151,19 @@ pub enum BenchCommand {
     /// solve time against task error and the model's prediction error, over network size,
     /// pruning, admm_iter, horizon and identified parameters.
     ClosedLoop {
-        /// Run only this scene once (with --progress to watch it) instead of the sweep.
+        /// Run only this scene once (with --progress to watch it; --png: its trace) instead
+        /// of the sweep.
         #[arg(long)]
         scene: Option<PathBuf>,
         /// Scene seconds per case.
         #[arg(long, default_value_t = 20.0)]
         seconds: f64,
+        /// Scene seconds of the 27-vertex cases (they plan at a few Hz).
+        #[arg(long, default_value_t = 2.0)]
+        large_seconds: f64,
+        /// Every combination instead of one factor at a time.
+        #[arg(long)]
+        full: bool,
         /// Print progress every this many scene seconds.
         #[arg(long, default_value_t = 0.0)]
         progress: f64,
@@ -288,12 +295,16 @@ pub fn run(command: BenchCommand) -> Result<ExitCode, CliError> {
         BenchCommand::ClosedLoop {
             scene,
             seconds,
+            large_seconds,
+            full,
             progress,
             png,
             json,
         } => closed_loop::run(&closed_loop::Options {
             scene,
             seconds,
+            large_seconds,
+            full,
             progress,
             png,
             json,

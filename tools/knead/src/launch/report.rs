@@ -29,7 +29,18 @@ pub fn report(mcap: &Path, scene: Option<&Scene>) -> Result<Value, String> {
     let mut solve_us: Vec<f64> = Vec::new();
     let mut over_budget = 0u64;
     let mut done_at: Option<f64> = None;
+    // Camera sample → first bridge command using its plan: plan seq → origin stamp, and the
+    // commands that carry a plan in their second input slot (the tick it arrived).
+    let mut plan_origin: std::collections::BTreeMap<u64, u64> = Default::default();
+    let mut first_use: Vec<(u64, u64)> = Vec::new();
     knead_log::read_blocks(mcap, |s| match s.kind {
+        BlockKind::RobotCommand => {
+            if let Some(h) = knead_blocks::Header::read_from(s.body)
+                && h.inputs[1].seq != 0
+            {
+                first_use.push((h.inputs[1].seq, h.stamp_ns));
+            }
+        }
         BlockKind::SimTruth => {
             if let Some(t) = from_bytes::<SimTruth>(s.body) {
                 if first_truth.is_none() {
@@ -40,6 +51,7 @@ pub fn report(mcap: &Path, scene: Option<&Scene>) -> Result<Value, String> {
         }
         BlockKind::Plan => {
             if let Some(p) = from_bytes::<Plan>(s.body) {
+                plan_origin.insert(p.header.seq, p.header.origin_stamp_ns);
                 solve_us.push(p.solve_ns as f64 * 1e-3);
                 over_budget += u64::from(p.status == plan_status::OVER_BUDGET);
                 if p.phase == knead_blocks::plan::plan_phase::DONE && done_at.is_none() {
@@ -51,6 +63,14 @@ pub fn report(mcap: &Path, scene: Option<&Scene>) -> Result<Value, String> {
     })
     .map_err(|e| format!("{}: {e}", mcap.display()))?;
     solve_us.sort_by(f64::total_cmp);
+    let mut e2e: Vec<f64> = first_use
+        .iter()
+        .filter_map(|(seq, stamp)| {
+            let origin = *plan_origin.get(seq)?;
+            (origin > 0 && *stamp >= origin).then(|| (stamp - origin) as f64 * 1e-3)
+        })
+        .collect();
+    e2e.sort_by(f64::total_cmp);
     let log = knead_log::check(mcap).map_err(|e| format!("{}: {e}", mcap.display()))?;
     let lost: u64 = log.topics.values().map(|t| t.gaps).sum();
     let mut latency = crate::latency_cmd::measure(mcap)?;
@@ -114,6 +134,11 @@ pub fn report(mcap: &Path, scene: Option<&Scene>) -> Result<Value, String> {
             "complete": log.ok(),
         },
         "latency": latency,
+        "camera_to_command_us": {
+            "p50": percentile(&e2e, 0.5),
+            "p99": percentile(&e2e, 0.99),
+            "count": e2e.len(),
+        },
         "realtime_factor": last_truth.as_ref().map(|t| t.realtime_factor),
     }))
 }
@@ -149,6 +174,12 @@ pub fn print(v: &Value) {
         p["median_us"].as_f64().unwrap_or(0.0),
         p["p99_us"].as_f64().unwrap_or(0.0),
         p["over_budget"]
+    );
+    println!(
+        "camera sample -> first bridge command on its plan: p50 {:.0} µs, p99 {:.0} µs ({} plans)",
+        v["camera_to_command_us"]["p50"].as_f64().unwrap_or(0.0),
+        v["camera_to_command_us"]["p99"].as_f64().unwrap_or(0.0),
+        v["camera_to_command_us"]["count"]
     );
     println!(
         "lost samples: {}; real-time factor {}",
