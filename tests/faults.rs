@@ -34,7 +34,8 @@ fn launch_file_with(
     launch_file_full(dir, bridge_required, recorder_restart, "never")
 }
 
-/// The set, with the recorder's and the other stages' (plans, sim) restart policy.
+/// The set (on the push scene, with the C3+ planner), with the recorder's and the other
+/// stages' (planner, sim) restart policy.
 fn launch_file_full(
     dir: &Path,
     bridge_required: bool,
@@ -65,9 +66,9 @@ after = ["recorder"]
 ready_services = ["estimate/deformable"]
 
 [[process]]
-name = "plans"
-binary = "{knead}"
-args = ["script-plans", "--scene", "{{scene}}"]
+name = "planner"
+binary = "{planner}"
+args = ["--scene", "{{scene}}", "--lockstep"]
 after = ["recorder"]
 ready_services = ["plan"]
 restart = "{stage_restart}"
@@ -85,18 +86,16 @@ ready_services = ["robot/command"]
 name = "sim"
 binary = "{sim}"
 args = ["--scene", "{{scene}}", "--lockstep", "--lockstep-timeout-ms", "50"]
-after = ["estimator", "plans", "bridge"]
+after = ["estimator", "planner", "bridge"]
 ready_services = ["robot/state"]
 restart = "{stage_restart}"
 restart_backoff = 0.2
 "#,
-        scene = workspace_root()
-            .join("shared/scenes/flatten.toml")
-            .display(),
+        scene = workspace_root().join("shared/scenes/push.toml").display(),
         run = dir.join("run").display(),
         recorder = bin("knead-recorder"),
         estimator = bin("knead-estimator"),
-        knead = bin("knead"),
+        planner = bin("knead-planner"),
         bridge = bin("knead-bridge"),
         sim = bin("knead-sim"),
         bridge_required = bridge_required,
@@ -410,11 +409,19 @@ fn kill_and_recover(
 }
 
 #[test]
-fn a_killed_planner_is_restarted_and_the_bridge_holds_then_rearms() {
-    let (after, dir) = kill_and_recover("fplan", "plans", 300_000_000, |tail| {
+fn a_planner_killed_mid_push_is_restarted_the_bridge_holds_rearms_and_the_push_completes() {
+    // Killed at 1.9 s of scene time, in the middle of the push (its act phase runs from ≈ 1.5
+    // to ≈ 2.8 s); the run goes on to 7 s of scene time so the restarted planner finishes.
+    let (after, dir) = kill_and_recover("fplan", "planner", 1_900_000_000, |tail| {
         tail.iter()
             .position(|x| x.1 == bridge_mode::HOLD)
-            .is_some_and(|h| tail[h..].iter().any(|x| x.1 == bridge_mode::ARMED))
+            .and_then(|h| {
+                tail[h..]
+                    .iter()
+                    .position(|x| x.1 == bridge_mode::ARMED)
+                    .map(|a| h + a)
+            })
+            .is_some_and(|a| tail[a..].iter().any(|x| x.0 > 7_000_000_000))
     });
     let hold = after.iter().find(|x| x.1 == bridge_mode::HOLD).unwrap();
     assert!(
@@ -422,8 +429,22 @@ fn a_killed_planner_is_restarted_and_the_bridge_holds_then_rearms() {
         "held for {}",
         hold.2
     );
+    let killed = after[0].0;
+    let rearmed = after
+        .iter()
+        .skip_while(|x| x.1 != bridge_mode::HOLD)
+        .find(|x| x.1 == bridge_mode::ARMED)
+        .unwrap();
+    eprintln!(
+        "planner kill -9 at {:.3} s of scene time: HOLD (reason {}) after {:.1} ms, re-armed after {:.1} ms",
+        killed as f64 * 1e-9,
+        hold.2,
+        (hold.0 - killed) as f64 * 1e-6,
+        (rearmed.0 - killed) as f64 * 1e-6
+    );
     // The MCAP shows the gap in `plan` and none elsewhere.
-    let report = knead_log::check(&dir.path().join("run/run-0.mcap")).unwrap();
+    let mcap = dir.path().join("run/run-0.mcap");
+    let report = knead_log::check(&mcap).unwrap();
     assert!(report.end.is_complete());
     assert!(
         report.topics["/knead/plan"].restarts >= 1,
@@ -433,9 +454,27 @@ fn a_killed_planner_is_restarted_and_the_bridge_holds_then_rearms() {
         "/knead/robot/state",
         "/knead/robot/command",
         "/knead/camera/points",
+        "/knead/estimate/deformable",
+        "/knead/sim/truth",
     ] {
         assert_eq!(report.topics[topic].gaps, 0, "{topic} lost nothing");
     }
+    // The push still completes: the truth's centroid ends within 5 mm of the target.
+    let mut last = None;
+    knead_log::read_blocks(&mcap, |s| {
+        if s.kind == knead_blocks::BlockKind::SimTruth {
+            last = knead_blocks::from_bytes::<knead_blocks::SimTruth>(s.body);
+        }
+    })
+    .unwrap();
+    let last = last.expect("truth recorded");
+    let (dx, dy) = (last.centroid[0] - 0.04, last.centroid[1]);
+    let err = (dx * dx + dy * dy).sqrt();
+    eprintln!(
+        "planner kill -9 mid-push: centroid error {:.2} mm at the end",
+        err * 1e3
+    );
+    assert!(err <= 0.005, "centroid {:.2} mm from the target", err * 1e3);
 }
 
 #[test]
