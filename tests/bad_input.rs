@@ -1,6 +1,7 @@
 //! Bad input reaches no one: corrupt, truncated and empty MCAP files give one clear error and
 //! a non-zero exit from `knead log check`; a NaN command is rejected and counted by the sim,
-//! and nothing non-finite comes out of it.
+//! and nothing non-finite comes out of it; the planner refuses and counts NaN and stale
+//! estimates.
 
 use std::process::{Command, Stdio};
 use std::time::Duration;
@@ -124,4 +125,123 @@ fn the_sim_rejects_and_counts_nan_commands() {
         "{report}"
     );
     assert_eq!(report["commands"], 0, "none applied");
+}
+
+/// The planner plans only on good input: NaN estimates and estimates stale against the robot
+/// state get no plan, each counted by reason; the good ones get finite plans.
+#[test]
+fn the_planner_refuses_and_counts_nan_and_stale_estimates() {
+    use knead_blocks::{DeformableState, Plan};
+    let bus = TestBus::new("nanest");
+    let dir = tempfile::tempdir().unwrap();
+    let stats = dir.path().join("planner.json");
+    let scene_path = workspace_root().join("shared/scenes/flatten.toml");
+    let scene = knead_model::load_scene(&scene_path).unwrap();
+    let node = BusNode::create_on("knead-test", &bus.prefix).unwrap();
+    let mut estimates = node.publisher::<DeformableState>().create().unwrap();
+    let mut states = node.publisher::<RobotState>().create().unwrap();
+    let plans = node.subscriber::<Plan>().every_sample().create().unwrap();
+    let mut planner = Guarded::spawn(
+        Command::new(workspace_bin("knead-planner"))
+            .arg("--scene")
+            .arg(&scene_path)
+            .arg("--lockstep")
+            .arg("--stats-json")
+            .arg(&stats)
+            .env(PREFIX_ENV, &bus.prefix)
+            .stderr(Stdio::piped()),
+    );
+    let err = planner.0.stderr.take().unwrap();
+    let mut lines = std::io::BufRead::lines(std::io::BufReader::new(err));
+    assert!(
+        lines
+            .by_ref()
+            .map_while(Result::ok)
+            .any(|l| l.contains("ready"))
+    );
+    std::thread::spawn(move || lines.for_each(drop));
+    std::thread::sleep(Duration::from_millis(300));
+    let net = &scene.world.network;
+    let send = |estimates: &mut knead_bus::Publisher<DeformableState>,
+                states: &mut knead_bus::Publisher<RobotState>,
+                t_est: i64,
+                t_robot: i64,
+                nan: bool| {
+        states
+            .publish(|s| {
+                s.header.scene_time_ns = t_robot;
+                s.ee_position = [0.0, 0.0, 0.08];
+                s.ee_orientation = [1.0, 0.0, 0.0, 0.0];
+            })
+            .unwrap();
+        estimates
+            .publish(|e| {
+                e.header.scene_time_ns = t_est;
+                e.vertex_count = net.len() as u64;
+                for (i, v) in net.vertices.iter().enumerate() {
+                    e.positions[3 * i..3 * i + 3].copy_from_slice(v);
+                }
+                if nan {
+                    e.positions[5] = f64::NAN;
+                }
+                e.quality = 1.0;
+            })
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    for k in 0..4 {
+        send(
+            &mut estimates,
+            &mut states,
+            20_000_000 * k,
+            20_000_000 * k,
+            true,
+        );
+    }
+    for k in 0..3 {
+        // 1 s older than the robot state: stale.
+        send(
+            &mut estimates,
+            &mut states,
+            20_000_000 * k,
+            1_000_000_000 + 20_000_000 * k,
+            false,
+        );
+    }
+    for k in 0..3 {
+        let t = 2_000_000_000 + 20_000_000 * k;
+        send(&mut estimates, &mut states, t, t, false);
+    }
+    let mut got = Vec::new();
+    assert!(wait_until(Duration::from_secs(20), || {
+        while let Some(p) = plans.receive().unwrap() {
+            got.push(*p);
+        }
+        got.len() >= 3
+    }));
+    planner.signal(libc::SIGINT);
+    assert!(
+        planner
+            .wait_timeout(Duration::from_secs(10))
+            .unwrap()
+            .success()
+    );
+    for p in &got {
+        assert!(
+            p.header.scene_time_ns >= 2_000_000_000,
+            "only the good estimates are planned"
+        );
+        let n = 3 * p.knot_count as usize;
+        assert!(
+            p.ee_position[..n]
+                .iter()
+                .chain(&p.ee_force[..n])
+                .all(|v| v.is_finite())
+        );
+    }
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+    assert_eq!(report["no_plan"]["invalid"], 4, "{report}");
+    assert_eq!(report["no_plan"]["stale"], 3, "{report}");
+    assert_eq!(report["solves"], 3, "{report}");
 }
