@@ -163,11 +163,14 @@ fn bridge_kill_9_trips_the_sims_reflex_and_the_set_goes_down_cleanly() {
     // SAFETY: a signal to a process of our own launch.
     unsafe { libc::kill(bridge, libc::SIGKILL) };
     let mut reflex = None;
+    let mut reflex_t = 0i64;
+    let killed_t = last_t;
     assert!(
         wait_until(Duration::from_secs(30), || {
             while let Some(s) = states.receive().unwrap() {
                 if reflex.is_none() && s.mode == robot_mode::REFLEX {
                     reflex = Some(s.error_flags);
+                    reflex_t = s.header.scene_time_ns;
                 }
             }
             reflex.is_some()
@@ -175,6 +178,11 @@ fn bridge_kill_9_trips_the_sims_reflex_and_the_set_goes_down_cleanly() {
         "the sim's communication reflex fired"
     );
     assert_eq!(reflex, Some(robot_error::COMMUNICATION));
+    eprintln!(
+        "bridge kill -9 at ≈ {:.3} s of scene time: the sim's reflex {:.1} ms later",
+        killed_t as f64 * 1e-9,
+        (reflex_t - killed_t) as f64 * 1e-6
+    );
     log.extend(lines.try_iter());
     assert!(
         log.iter()
@@ -253,6 +261,18 @@ fn a_stalled_estimator_makes_the_bridge_hold_and_it_recovers() {
                 seen.last().map(|s| s.0),
             )
         }
+    );
+    let stalled_t = seen[stalled_from].0;
+    let h = stalled_from + held(&seen).unwrap();
+    let rearm = seen[h..]
+        .iter()
+        .find(|s| s.1 == bridge_mode::ARMED)
+        .unwrap();
+    eprintln!(
+        "estimator SIGSTOP 500 ms at {:.3} s of scene time: HOLD (stale plan) after {:.1} ms, re-armed after {:.1} ms",
+        stalled_t as f64 * 1e-9,
+        (seen[h].0 - stalled_t) as f64 * 1e-6,
+        (rearm.0 - stalled_t) as f64 * 1e-6
     );
     launcher.signal(libc::SIGINT);
     let status = launcher
@@ -490,6 +510,17 @@ fn a_restarted_sim_is_noticed_and_the_bridge_starts_over() {
             })
     });
     let reset = after.iter().find(|x| x.0 < 100_000_000).unwrap();
+    let rearmed = after
+        .iter()
+        .skip_while(|x| x.0 >= 100_000_000)
+        .find(|x| x.1 == bridge_mode::ARMED)
+        .unwrap();
+    eprintln!(
+        "sim kill -9 and restart: the bridge saw scene time go back (mode {} at {:.3} s), re-armed at {:.3} s of the new run",
+        reset.1,
+        reset.0 as f64 * 1e-9,
+        rearmed.0 as f64 * 1e-9
+    );
     assert_ne!(
         reset.1,
         bridge_mode::HOLD,
