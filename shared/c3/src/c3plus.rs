@@ -11,7 +11,7 @@ use crate::lcs::Lcs;
 use crate::miqp::{MiqpError, project_miqp};
 use crate::problem::{Projection, QpPath};
 use crate::qp::{Bounds, Cost, QpError, QpSolution, solve_qp};
-use crate::riccati::solve_qp_riccati;
+use crate::riccati::RiccatiWorkspace;
 
 /// Settings.
 #[derive(Debug, Clone, PartialEq)]
@@ -27,6 +27,9 @@ pub struct C3Settings {
     pub qp: QpPath,
     /// Projection: C3+'s closed form (default) or original C3's exact MIQP (m ≤ 16).
     pub projection: Projection,
+    /// Riccati QPs with the allocation-free GEMM (default off: see
+    /// [`RiccatiWorkspace::set_allocation_free`]).
+    pub allocation_free: bool,
 }
 
 impl Default for C3Settings {
@@ -37,6 +40,7 @@ impl Default for C3Settings {
             warm_start: true,
             qp: QpPath::Riccati,
             projection: Projection::C3Plus,
+            allocation_free: false,
         }
     }
 }
@@ -82,6 +86,12 @@ pub struct C3Plus {
     pub settings: C3Settings,
     delta: Vec<DVector<f64>>,
     w: Vec<DVector<f64>>,
+    /// The Riccati path's buffers, kept between QPs and solves.
+    riccati: Option<RiccatiWorkspace>,
+    /// The last QP's solution (either path writes it).
+    last_qp: QpSolution,
+    /// δ − w per stage, the QP's consensus target.
+    target: Vec<DVector<f64>>,
 }
 
 /// The plan of one solve.
@@ -118,6 +128,12 @@ impl C3Plus {
             settings,
             delta: vec![DVector::zeros(nz); big_n],
             w: vec![DVector::zeros(nz); big_n],
+            riccati: None,
+            last_qp: QpSolution {
+                stages: Vec::new(),
+                x_terminal: DVector::zeros(0),
+            },
+            target: vec![DVector::zeros(nz); big_n],
         }
     }
 
@@ -178,6 +194,7 @@ impl C3Plus {
             let big_n = self.lcs.horizon();
             self.delta = vec![DVector::zeros(nz); big_n];
             self.w = vec![DVector::zeros(nz); big_n];
+            self.target = vec![DVector::zeros(nz); big_n];
         }
     }
 
@@ -222,6 +239,7 @@ impl C3Plus {
             self.settings.qp
         };
         stats.qp = Some(path);
+        let invariant = path == QpPath::Riccati && self.lcs.is_time_invariant();
         let mut slowest = Duration::ZERO;
         for i in 0..self.settings.admm_iter {
             let iteration_start = Instant::now();
@@ -232,14 +250,14 @@ impl C3Plus {
                 stats.over_budget = true;
                 break;
             }
-            let target: Vec<DVector<f64>> =
-                (0..big_n).map(|k| &self.delta[k] - &self.w[k]).collect();
+            self.fill_target();
             let t = Instant::now();
-            let z = self.qp(path, x0, &g, &target, &mut stats)?.stages;
+            self.qp(path, invariant, x0, &g, &mut stats)?;
             stats.qp_time += t.elapsed();
             let t = Instant::now();
             let (mut primal, mut dual): (f64, f64) = (0.0, 0.0);
-            for (k, zk) in z.iter().enumerate() {
+            for k in 0..big_n {
+                let zk = &self.last_qp.stages[k];
                 let new_delta = self
                     .project_stage(k, &(zk + &self.w[k]))
                     .map_err(|e| QpError {
@@ -260,13 +278,12 @@ impl C3Plus {
             stats.iterations += 1;
             slowest = slowest.max(iteration_start.elapsed());
         }
-        let target: Vec<DVector<f64>> = (0..big_n).map(|k| &self.delta[k] - &self.w[k]).collect();
+        self.fill_target();
         let t = Instant::now();
-        let QpSolution {
-            stages: z,
-            x_terminal,
-        } = self.qp(path, x0, &g, &target, &mut stats)?;
+        self.qp(path, invariant, x0, &g, &mut stats)?;
         stats.qp_time += t.elapsed();
+        let z = self.last_qp.stages.clone();
+        let x_terminal = self.last_qp.x_terminal.clone();
         let (n, m, p) = self.layout();
         let mut u0 = z[0].rows(n + m, p).clone_owned();
         let before = u0.clone();
@@ -290,22 +307,64 @@ impl C3Plus {
         })
     }
 
+    /// target_k = δ_k − w_k, in place.
+    fn fill_target(&mut self) {
+        for ((t, d), w) in self.target.iter_mut().zip(&self.delta).zip(&self.w) {
+            t.copy_from(d);
+            *t -= w;
+        }
+    }
+
+    /// One QP into `last_qp` (target: `self.target`).
     fn qp(
-        &self,
+        &mut self,
         path: QpPath,
+        invariant: bool,
         x0: &DVector<f64>,
         g: &[DVector<f64>],
-        target: &[DVector<f64>],
         stats: &mut C3Stats,
-    ) -> Result<QpSolution, QpError> {
+    ) -> Result<(), QpError> {
         match path {
-            QpPath::Clarabel => solve_qp(&self.lcs, &self.cost, &self.bounds, x0, g, target),
+            QpPath::Clarabel => {
+                self.last_qp = solve_qp(&self.lcs, &self.cost, &self.bounds, x0, g, &self.target)?;
+            }
             QpPath::Riccati => {
-                let (solution, report) = solve_qp_riccati(&self.lcs, &self.cost, x0, g, target)?;
+                let (n, m, p, big_n) = (
+                    self.lcs.nx(),
+                    self.lcs.nlambda(),
+                    self.lcs.nu(),
+                    self.lcs.horizon(),
+                );
+                if !self
+                    .riccati
+                    .as_ref()
+                    .is_some_and(|ws| ws.fits(n, m, p, big_n))
+                {
+                    let mut ws = RiccatiWorkspace::new(n, m, p, big_n);
+                    ws.set_allocation_free(self.settings.allocation_free);
+                    self.last_qp = ws.solution();
+                    self.riccati = Some(ws);
+                }
+                if self.last_qp.stages.len() != big_n
+                    || self.last_qp.x_terminal.len() != n
+                    || self.last_qp.stages[0].len() != n + 2 * m + p
+                {
+                    self.last_qp = self.riccati.as_ref().expect("set above").solution();
+                }
+                let ws = self.riccati.as_mut().expect("set above");
+                let report = ws.solve_known(
+                    &self.lcs,
+                    invariant,
+                    &self.cost,
+                    x0,
+                    g,
+                    &self.target,
+                    &mut self.last_qp,
+                )?;
                 stats.regularised_qps += usize::from(report.regularised_stages > 0);
-                Ok(solution)
             }
         }
+        Ok(())
     }
 
     /// max_j |min(λ_j, (E x + F λ + H u + c)_j)| of a stage vector (stage `k`).

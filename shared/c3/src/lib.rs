@@ -12,6 +12,7 @@
 
 pub mod c3plus;
 pub mod dare;
+pub mod gemm;
 pub mod lcs;
 pub mod miqp;
 pub mod problem;

@@ -4,11 +4,29 @@
 //! terms in (x, λ, u); the backward pass solves one (m + k)-square system per stage with a
 //! Cholesky factorisation, regularised (and reported) when G leaves it singular.
 //!
+//! [`RiccatiWorkspace`] holds every buffer of the recursion, sized once per problem size. Its
+//! matrix products go to nalgebra's GEMM (matrixmultiply), whose only allocations are its own
+//! packing buffers; with [`RiccatiWorkspace::set_allocation_free`] they go to an
+//! allocation-free kernel ([`crate::gemm`], about half as fast on AVX-512) and a solve into a
+//! preallocated [`QpSolution`] allocates nothing (`tests/riccati_no_alloc.rs` proves it with a
+//! counting allocator). For a time-invariant LCS with the same G at every
+//! stage (the planner's case) the stage's quadratic terms are formed once per QP; products
+//! with transposes use transposed copies kept in the workspace, so every matrix product is a
+//! GEMM; the Cholesky solve runs on the transpose, blocked, so its bulk is GEMM too.
+//!
 //! Box bounds are not taken here: with bounds the controller uses the clarabel path.
+//!
+//! ```
+//! use knead_c3::riccati::RiccatiWorkspace;
+//! // n_x 4, m 2, n_u 1, N 5: every buffer of the recursion, once.
+//! let ws = RiccatiWorkspace::new(4, 2, 1, 5);
+//! assert!(ws.fits(4, 2, 1, 5));
+//! ```
 
 use nalgebra::{DMatrix, DVector};
 
-use crate::lcs::Lcs;
+use crate::gemm::mul;
+use crate::lcs::{Lcs, Stage};
 use crate::qp::{Cost, QpError, QpSolution};
 
 /// What the recursion had to do beyond the plain factorisation.
@@ -18,78 +36,497 @@ pub struct RiccatiReport {
     pub regularised_stages: usize,
 }
 
-/// The quadratic terms of one stage's cost, ½ [x; v]ᵀ W [x; v] with v = [λ; u], and
-/// B̄ = [D B].
-struct StageQuad {
+/// Every buffer of one problem size (n_x, m, n_u, N).
+#[derive(Debug, Clone)]
+pub struct RiccatiWorkspace {
+    n: usize,
+    m: usize,
+    p: usize,
+    big_n: usize,
+    // Stage terms (formed once per QP when the LCS and G are stage-invariant).
+    at: DMatrix<f64>,
+    bbar: DMatrix<f64>,
+    bbart: DMatrix<f64>,
+    ge_e: DMatrix<f64>,
+    ge_f: DMatrix<f64>,
+    ge_h: DMatrix<f64>,
+    et: DMatrix<f64>,
+    ft: DMatrix<f64>,
+    ht: DMatrix<f64>,
     qxx: DMatrix<f64>,
     qvv: DMatrix<f64>,
     qvx: DMatrix<f64>,
-    bbar: DMatrix<f64>,
+    /// B̄ = [D B] = U B̃ with B̃ (r × nv) B̄'s distinct rows up to scale: row i of B̄ is
+    /// `basis[i] = Some((a, α))` × B̃'s row a, or zero. In the model λ and u act only through
+    /// the velocity rows (the position rows are Δt times them) and the slips, so r < n_x.
+    basis: Vec<Option<(usize, f64)>>,
+    r: usize,
+    bc: DMatrix<f64>,
+    bct: DMatrix<f64>,
+    // Per stage.
+    prr: DMatrix<f64>,
+    pa_rows: DMatrix<f64>,
+    m1: DMatrix<f64>,
+    lin_rows: DVector<f64>,
+    pm: DMatrix<f64>,
+    pv: DVector<f64>,
+    pa: DMatrix<f64>,
+    pb: DMatrix<f64>,
+    lin: DVector<f64>,
+    txx: DMatrix<f64>,
+    tvx: DMatrix<f64>,
+    tvv: DMatrix<f64>,
+    tvv_copy: DMatrix<f64>,
+    ut: DMatrix<f64>,
+    qx: DVector<f64>,
+    qv: DVector<f64>,
+    gce: DVector<f64>,
+    qdes: DVector<f64>,
+    /// Per stage: [T_vx t_v]ᵀ T_vv⁻¹, (n + 1) × nv — minus the gain and offset, transposed.
+    zt: Vec<DMatrix<f64>>,
+    // Forward pass.
+    x: DVector<f64>,
+    allocation_free: bool,
+    xn: DVector<f64>,
+    v: DVector<f64>,
 }
 
-/// Rows of `a` scaled by `w` (diag(w)·a without forming diag(w)).
-fn scale_rows(a: &DMatrix<f64>, w: &nalgebra::DVectorView<'_, f64>) -> DMatrix<f64> {
-    let mut out = a.clone();
-    for (j, mut row) in out.row_iter_mut().enumerate() {
-        row *= w[j];
-    }
-    out
-}
-
-impl StageQuad {
-    fn new(
-        st: &crate::lcs::Stage,
-        gk: &DVector<f64>,
-        cost: &Cost,
-        n: usize,
-        m: usize,
-        p: usize,
-    ) -> Self {
+impl RiccatiWorkspace {
+    /// Buffers for n_x = `n`, m = `m` complementarity pairs, n_u = `p`, horizon `big_n`.
+    pub fn new(n: usize, m: usize, p: usize, big_n: usize) -> Self {
         let nv = m + p;
-        let ge = gk.rows(n + m + p, m);
-        let ge_e = scale_rows(&st.e, &ge);
-        let ge_f = scale_rows(&st.f, &ge);
-        let ge_h = scale_rows(&st.h, &ge);
-        let mut qxx = (&cost.q + st.e.transpose() * &ge_e) * 2.0;
+        let z = |r: usize, c: usize| DMatrix::zeros(r, c);
+        RiccatiWorkspace {
+            n,
+            m,
+            p,
+            big_n,
+            at: z(n, n),
+            bbar: z(n, nv),
+            bbart: z(nv, n),
+            ge_e: z(m, n),
+            ge_f: z(m, m),
+            ge_h: z(m, p),
+            et: z(n, m),
+            ft: z(m, m),
+            ht: z(p, m),
+            qxx: z(n, n),
+            qvv: z(nv, nv),
+            qvx: z(nv, n),
+            basis: vec![None; n],
+            r: 0,
+            bc: z(n, nv),
+            bct: z(nv, n),
+            prr: z(n, n),
+            pa_rows: z(n, n),
+            m1: z(n, nv),
+            lin_rows: DVector::zeros(n),
+            pm: z(n, n),
+            pv: DVector::zeros(n),
+            pa: z(n, n),
+            pb: z(n, nv),
+            lin: DVector::zeros(n),
+            txx: z(n, n),
+            tvx: z(nv, n),
+            tvv: z(nv, nv),
+            tvv_copy: z(nv, nv),
+            ut: z(nv, nv),
+            qx: DVector::zeros(n),
+            qv: DVector::zeros(nv),
+            gce: DVector::zeros(m),
+            qdes: DVector::zeros(n),
+            zt: vec![z(n + 1, nv); big_n],
+            x: DVector::zeros(n),
+            allocation_free: false,
+            xn: DVector::zeros(n),
+            v: DVector::zeros(nv),
+        }
+    }
+
+    /// Products by the allocation-free GEMM ([`crate::gemm::gemm`]) instead of nalgebra's
+    /// (default off: nalgebra's matrixmultiply is about twice as fast on AVX-512 but allocates
+    /// its packing buffers; with this on a solve allocates nothing at all).
+    pub fn set_allocation_free(&mut self, on: bool) {
+        self.allocation_free = on;
+    }
+
+    /// Whether this workspace is sized for the problem.
+    pub fn fits(&self, n: usize, m: usize, p: usize, big_n: usize) -> bool {
+        (self.n, self.m, self.p, self.big_n) == (n, m, p, big_n)
+    }
+
+    /// A solution buffer of this size.
+    pub fn solution(&self) -> QpSolution {
+        QpSolution {
+            stages: vec![DVector::zeros(self.n + 2 * self.m + self.p); self.big_n],
+            x_terminal: DVector::zeros(self.n),
+        }
+    }
+
+    /// The stage terms of `st` with penalty `gk`.
+    fn form_stage(&mut self, st: &Stage, gk: &DVector<f64>, cost: &Cost) {
+        let (n, m, p) = (self.n, self.m, self.p);
+        let af = self.allocation_free;
+        st.a.transpose_to(&mut self.at);
+        self.bbar.view_mut((0, 0), (n, m)).copy_from(&st.d);
+        self.bbar.view_mut((0, m), (n, p)).copy_from(&st.b);
+        self.bbar.transpose_to(&mut self.bbart);
+        // B̄'s rows up to scale (exact proportionality, to 1e-13 of the row's size).
+        self.r = 0;
+        let nv = m + p;
         for i in 0..n {
-            qxx[(i, i)] += 2.0 * gk[i];
+            let row = self.bbar.row(i);
+            let size = row.amax();
+            self.basis[i] = None;
+            if size == 0.0 {
+                continue;
+            }
+            for a in 0..self.r {
+                let b = self.bc.row(a);
+                let jmax = (0..nv)
+                    .max_by(|&x, &y| b[x].abs().total_cmp(&b[y].abs()))
+                    .expect("nv > 0");
+                let alpha = row[jmax] / b[jmax];
+                if (0..nv).all(|j| (row[j] - alpha * b[j]).abs() <= 1e-13 * size) {
+                    self.basis[i] = Some((a, alpha));
+                    break;
+                }
+            }
+            if self.basis[i].is_none() {
+                let a = self.r;
+                for j in 0..nv {
+                    self.bc[(a, j)] = row[j];
+                    self.bct[(j, a)] = row[j];
+                }
+                self.basis[i] = Some((a, 1.0));
+                self.r += 1;
+            }
         }
-        let mut qvv = DMatrix::<f64>::zeros(nv, nv);
-        let mut ll = st.f.transpose() * &ge_f;
+        st.e.transpose_to(&mut self.et);
+        st.f.transpose_to(&mut self.ft);
+        st.h.transpose_to(&mut self.ht);
+        // diag(g_η)·E, ·F, ·H.
+        self.ge_e.copy_from(&st.e);
+        self.ge_f.copy_from(&st.f);
+        self.ge_h.copy_from(&st.h);
         for j in 0..m {
-            ll[(j, j)] += gk[n + j];
+            let w = gk[n + m + p + j];
+            self.ge_e.row_mut(j).scale_mut(w);
+            self.ge_f.row_mut(j).scale_mut(w);
+            self.ge_h.row_mut(j).scale_mut(w);
         }
-        qvv.view_mut((0, 0), (m, m)).copy_from(&(ll * 2.0));
-        let mut uu = &cost.r + st.h.transpose() * &ge_h;
-        for j in 0..p {
-            uu[(j, j)] += gk[n + m + j];
+        // q_xx = 2 (Q + diag(g_x) + Eᵀ G_η E).
+        self.qxx.copy_from(&cost.q);
+        mul(af, &mut self.qxx, 1.0, &self.et, &self.ge_e, 1.0);
+        for i in 0..n {
+            self.qxx[(i, i)] += gk[i];
         }
-        qvv.view_mut((m, m), (p, p)).copy_from(&(uu * 2.0));
-        let lu = st.f.transpose() * &ge_h * 2.0;
-        qvv.view_mut((0, m), (m, p)).copy_from(&lu);
-        qvv.view_mut((m, 0), (p, m)).copy_from(&lu.transpose());
-        let mut qvx = DMatrix::<f64>::zeros(nv, n);
-        qvx.view_mut((0, 0), (m, n))
-            .copy_from(&(st.f.transpose() * &ge_e * 2.0));
-        qvx.view_mut((m, 0), (p, n))
-            .copy_from(&(st.h.transpose() * &ge_e * 2.0));
-        let mut bbar = DMatrix::<f64>::zeros(n, nv);
-        bbar.view_mut((0, 0), (n, m)).copy_from(&st.d);
-        bbar.view_mut((0, m), (n, p)).copy_from(&st.b);
-        StageQuad {
-            qxx,
-            qvv,
-            qvx,
-            bbar,
+        self.qxx.scale_mut(2.0);
+        // q_vv = 2 [[diag(g_λ) + Fᵀ G_η F, Fᵀ G_η H], [Hᵀ G_η F, R + diag(g_u) + Hᵀ G_η H]].
+        {
+            let mut ll = self.qvv.view_mut((0, 0), (m, m));
+            mul(af, &mut ll, 1.0, &self.ft, &self.ge_f, 0.0);
+        }
+        {
+            let mut lu = self.qvv.view_mut((0, m), (m, p));
+            mul(af, &mut lu, 1.0, &self.ft, &self.ge_h, 0.0);
+        }
+        {
+            let mut ul = self.qvv.view_mut((m, 0), (p, m));
+            mul(af, &mut ul, 1.0, &self.ht, &self.ge_f, 0.0);
+        }
+        {
+            let mut uu = self.qvv.view_mut((m, m), (p, p));
+            uu.copy_from(&cost.r);
+            mul(af, &mut uu, 1.0, &self.ht, &self.ge_h, 1.0);
+        }
+        for j in 0..m + p {
+            self.qvv[(j, j)] += gk[n + j];
+        }
+        self.qvv.scale_mut(2.0);
+        // q_vx = 2 [Fᵀ G_η E; Hᵀ G_η E].
+        {
+            let mut lx = self.qvx.view_mut((0, 0), (m, n));
+            mul(af, &mut lx, 2.0, &self.ft, &self.ge_e, 0.0);
+        }
+        {
+            let mut ux = self.qvx.view_mut((m, 0), (p, n));
+            mul(af, &mut ux, 2.0, &self.ht, &self.ge_e, 0.0);
+        }
+    }
+
+    /// Solves the QP of [`crate::qp::solve_qp`] (without bounds) into `out` (sized by
+    /// [`RiccatiWorkspace::solution`]); allocates nothing in allocation-free mode.
+    pub fn solve(
+        &mut self,
+        lcs: &Lcs,
+        cost: &Cost,
+        x_init: &DVector<f64>,
+        g: &[DVector<f64>],
+        target: &[DVector<f64>],
+        out: &mut QpSolution,
+    ) -> Result<RiccatiReport, QpError> {
+        let invariant = lcs.is_time_invariant();
+        self.solve_known(lcs, invariant, cost, x_init, g, target, out)
+    }
+
+    /// [`RiccatiWorkspace::solve`] for a caller that knows whether `lcs` is time-invariant
+    /// (C3+ checks once per solve, not once per ADMM iteration).
+    #[allow(clippy::too_many_arguments)]
+    pub fn solve_known(
+        &mut self,
+        lcs: &Lcs,
+        lcs_invariant: bool,
+        cost: &Cost,
+        x_init: &DVector<f64>,
+        g: &[DVector<f64>],
+        target: &[DVector<f64>],
+        out: &mut QpSolution,
+    ) -> Result<RiccatiReport, QpError> {
+        let (n, m, p) = (lcs.nx(), lcs.nlambda(), lcs.nu());
+        let big_n = lcs.horizon();
+        if !self.fits(n, m, p, big_n)
+            || out.stages.len() != big_n
+            || out.stages.iter().any(|z| z.len() != n + 2 * m + p)
+            || out.x_terminal.len() != n
+        {
+            return Err(QpError {
+                status: format!(
+                    "the Riccati workspace is sized for n_x {}, m {}, n_u {}, N {}; the problem is {n}, {m}, {p}, {big_n}",
+                    self.n, self.m, self.p, self.big_n
+                ),
+            });
+        }
+        let nv = m + p;
+        let af = self.allocation_free;
+        let mut report = RiccatiReport::default();
+        // Backward pass from P_N = 2 Q_N, p_N = −2 Q_N x_des.
+        self.pm.copy_from(&cost.qn);
+        self.pm.scale_mut(2.0);
+        self.pv.gemv(-2.0, &cost.qn, &cost.x_des, 0.0);
+        self.qdes.gemv(1.0, &cost.q, &cost.x_des, 0.0);
+        let invariant = lcs_invariant && g.iter().all(|gk| gk == &g[0]);
+        for k in (0..big_n).rev() {
+            let st = lcs.stage(k);
+            let gk = &g[k];
+            let tk = &target[k];
+            if k == big_n - 1 || !invariant {
+                self.form_stage(st, gk, cost);
+            }
+            // Linear terms: g_η ∘ (c − t_η) through Eᵀ, Fᵀ, Hᵀ.
+            for j in 0..m {
+                self.gce[j] = (st.c[j] - tk[n + m + p + j]) * gk[n + m + p + j];
+            }
+            for i in 0..n {
+                self.qx[i] = -2.0 * self.qdes[i] - 2.0 * gk[i] * tk[i];
+            }
+            self.qx.gemv(2.0, &self.et, &self.gce, 1.0);
+            for j in 0..nv {
+                self.qv[j] = -2.0 * gk[n + j] * tk[n + j];
+            }
+            {
+                let mut ql = self.qv.rows_mut(0, m);
+                ql.gemv(2.0, &self.ft, &self.gce, 1.0);
+            }
+            {
+                let mut qu = self.qv.rows_mut(m, p);
+                qu.gemv(2.0, &self.ht, &self.gce, 1.0);
+            }
+            // The cost-to-go through the dynamics x' = A x + B̄ v + d.
+            mul(af, &mut self.pa, 1.0, &self.pm, &st.a, 0.0);
+            self.lin.copy_from(&self.pv);
+            self.lin.gemv(1.0, &self.pm, &st.d0, 1.0);
+            self.txx.copy_from(&self.qxx);
+            mul(af, &mut self.txx, 1.0, &self.at, &self.pa, 1.0);
+            // B̄ᵀ P B̄ and B̄ᵀ P A through B̄'s nonzero rows only: B̃ᵀ (P_rr B̃), B̃ᵀ (P A)_r.
+            let r = self.r;
+            let compressed = 4 * r < 3 * n;
+            self.tvv.copy_from(&self.qvv);
+            self.tvx.copy_from(&self.qvx);
+            if compressed {
+                // Uᵀ P U, Uᵀ (P A), Uᵀ lin.
+                self.prr.view_mut((0, 0), (r, r)).fill(0.0);
+                self.pa_rows.view_mut((0, 0), (r, n)).fill(0.0);
+                self.lin_rows.fill(0.0);
+                for i in 0..n {
+                    let Some((a, ai)) = self.basis[i] else {
+                        continue;
+                    };
+                    for j in 0..n {
+                        if let Some((b, aj)) = self.basis[j] {
+                            self.prr[(a, b)] += ai * aj * self.pm[(i, j)];
+                        }
+                    }
+                    for c in 0..n {
+                        self.pa_rows[(a, c)] += ai * self.pa[(i, c)];
+                    }
+                    self.lin_rows[a] += ai * self.lin[i];
+                }
+                let bc = self.bc.view((0, 0), (r, nv));
+                let bct = self.bct.view((0, 0), (nv, r));
+                {
+                    let mut m1 = self.m1.view_mut((0, 0), (r, nv));
+                    mul(af, &mut m1, 1.0, &self.prr.view((0, 0), (r, r)), &bc, 0.0);
+                }
+                mul(
+                    af,
+                    &mut self.tvv,
+                    1.0,
+                    &bct,
+                    &self.m1.view((0, 0), (r, nv)),
+                    1.0,
+                );
+                mul(
+                    af,
+                    &mut self.tvx,
+                    1.0,
+                    &bct,
+                    &self.pa_rows.view((0, 0), (r, n)),
+                    1.0,
+                );
+            } else {
+                mul(af, &mut self.pb, 1.0, &self.pm, &self.bbar, 0.0);
+                mul(af, &mut self.tvv, 1.0, &self.bbart, &self.pb, 1.0);
+                mul(af, &mut self.tvx, 1.0, &self.bbart, &self.pa, 1.0);
+            }
+            let zt = &mut self.zt[k];
+            {
+                let mut tvxt = zt.view_mut((0, 0), (n, nv));
+                self.tvx.transpose_to(&mut tvxt);
+            }
+            // t_x = q_x + Aᵀ lin, t_v = q_v + B̄ᵀ lin.
+            self.qx.gemv(1.0, &self.at, &self.lin, 1.0);
+            if compressed {
+                self.qv.gemv(
+                    1.0,
+                    &self.bct.view((0, 0), (nv, r)),
+                    &self.lin_rows.rows(0, r),
+                    1.0,
+                );
+            } else {
+                self.qv.gemv(1.0, &self.bbart, &self.lin, 1.0);
+            }
+            for j in 0..nv {
+                zt[(n, j)] = self.qv[j];
+            }
+            // Symmetrise T_vv and factor it (a shift, reported, when G leaves it singular).
+            symmetrise(&mut self.tvv);
+            self.tvv_copy.copy_from(&self.tvv);
+            if !cholesky_in_place(&mut self.tvv) {
+                report.regularised_stages += 1;
+                let shift = 1e-12 * self.tvv_copy.diagonal().amax().max(1e-300);
+                let mut ok = false;
+                for scale in [1.0, 1e2, 1e4, 1e6] {
+                    self.tvv.copy_from(&self.tvv_copy);
+                    for i in 0..nv {
+                        self.tvv[(i, i)] += shift * scale;
+                    }
+                    if cholesky_in_place(&mut self.tvv) {
+                        ok = true;
+                        break;
+                    }
+                }
+                if !ok {
+                    return Err(QpError {
+                        status: format!("stage {k}: the input block is not positive definite"),
+                    });
+                }
+            }
+            self.tvv.transpose_to(&mut self.ut);
+            cholesky_solve_right(af, &self.tvv, &self.ut, zt);
+            // With Z = [T_vx t_v]ᵀ T_vv⁻¹: P = T_xx − Z_x T_vx, p = t_x − Z_x t_v.
+            let zx = zt.view((0, 0), (n, nv));
+            mul(af, &mut self.txx, -1.0, &zx, &self.tvx, 1.0);
+            self.pm.copy_from(&self.txx);
+            symmetrise(&mut self.pm);
+            self.pv.copy_from(&self.qx);
+            self.pv.gemv(-1.0, &zx, &self.qv, 1.0);
+        }
+        // Forward pass: v_k = −Z_xᵀ x_k − z_n, x_{k+1} = A x + B u + D λ + d.
+        self.x.copy_from(x_init);
+        for k in 0..big_n {
+            let st = lcs.stage(k);
+            let zt = &self.zt[k];
+            self.v
+                .gemv_tr(-1.0, &zt.view((0, 0), (n, nv)), &self.x, 0.0);
+            for j in 0..nv {
+                self.v[j] -= zt[(n, j)];
+            }
+            let z = &mut out.stages[k];
+            z.rows_mut(0, n).copy_from(&self.x);
+            z.rows_mut(n, nv).copy_from(&self.v);
+            {
+                let lam = self.v.rows(0, m);
+                let u = self.v.rows(m, p);
+                let mut eta = z.rows_mut(n + nv, m);
+                eta.copy_from(&st.c);
+                eta.gemv(1.0, &st.e, &self.x, 1.0);
+                eta.gemv(1.0, &st.f, &lam, 1.0);
+                eta.gemv(1.0, &st.h, &u, 1.0);
+                self.xn.copy_from(&st.d0);
+                self.xn.gemv(1.0, &st.a, &self.x, 1.0);
+                self.xn.gemv(1.0, &st.b, &u, 1.0);
+                self.xn.gemv(1.0, &st.d, &lam, 1.0);
+            }
+            std::mem::swap(&mut self.x, &mut self.xn);
+            if !self.x.iter().all(|v| v.is_finite()) {
+                return Err(QpError {
+                    status: format!("stage {k}: non-finite state in the forward pass"),
+                });
+            }
+        }
+        out.x_terminal.copy_from(&self.x);
+        Ok(report)
+    }
+}
+
+fn symmetrise(a: &mut DMatrix<f64>) {
+    let n = a.nrows();
+    for i in 0..n {
+        for j in i + 1..n {
+            let s = 0.5 * (a[(i, j)] + a[(j, i)]);
+            a[(i, j)] = s;
+            a[(j, i)] = s;
         }
     }
 }
 
-/// Overwrites Z (r × nv, column-major) with Z (L Lᵀ)⁻¹, L the lower Cholesky factor (only
-/// its lower triangle is read): forward then backward substitution over the columns of Z.
-fn cholesky_solve_right(l: &DMatrix<f64>, z: &mut DMatrix<f64>) {
-    // Blocked: the update of a block of columns by all finished columns is one GEMM; only the
-    // small triangle inside a block is substituted column by column.
+/// Lower Cholesky factor of the symmetric `a` in place (left-looking, column updates on
+/// contiguous columns; the strict upper triangle is left as it was). False when `a` is not
+/// positive definite (numerically).
+fn cholesky_in_place(a: &mut DMatrix<f64>) -> bool {
+    let n = a.nrows();
+    let data = a.as_mut_slice();
+    for j in 0..n {
+        let (done, rest) = data.split_at_mut(j * n);
+        let col = &mut rest[..n];
+        for k in 0..j {
+            let ljk = done[k * n + j];
+            if ljk != 0.0 {
+                for (c, x) in col[j..].iter_mut().zip(&done[k * n + j..(k + 1) * n]) {
+                    *c -= ljk * x;
+                }
+            }
+        }
+        let d = col[j];
+        if !(d > 0.0 && d.is_finite()) {
+            return false;
+        }
+        let s = d.sqrt();
+        col[j] = s;
+        let inv = 1.0 / s;
+        for c in &mut col[j + 1..] {
+            *c *= inv;
+        }
+    }
+    true
+}
+
+/// Overwrites Z (r × nv, column-major) with Z (L Lᵀ)⁻¹: L the lower Cholesky factor in the
+/// lower triangle of `l`, `ut` its transpose (for the GEMM of the forward block update).
+/// Blocked: a block of columns is updated by all finished columns in one GEMM; only the
+/// triangle inside a block is substituted column by column.
+fn cholesky_solve_right(af: bool, l: &DMatrix<f64>, ut: &DMatrix<f64>, z: &mut DMatrix<f64>) {
     const BLOCK: usize = 16;
     let nv = l.nrows();
     let r = z.nrows();
@@ -98,9 +535,15 @@ fn cholesky_solve_right(l: &DMatrix<f64>, z: &mut DMatrix<f64>) {
     while i0 < nv {
         let i1 = (i0 + BLOCK).min(nv);
         if i0 > 0 {
-            let lt = l.view((i0, 0), (i1 - i0, i0)).transpose();
             let (done, mut blk) = z.columns_range_pair_mut(0..i0, i0..i1);
-            blk.gemm(-1.0, &done, &lt, 1.0);
+            mul(
+                af,
+                &mut blk,
+                -1.0,
+                &done,
+                &ut.view((0, i0), (i0, i1 - i0)),
+                1.0,
+            );
         }
         let data = z.as_mut_slice();
         for i in i0..i1 {
@@ -122,9 +565,15 @@ fn cholesky_solve_right(l: &DMatrix<f64>, z: &mut DMatrix<f64>) {
     while i1 > 0 {
         let i0 = i1.saturating_sub(BLOCK);
         if i1 < nv {
-            let lb = l.view((i1, i0), (nv - i1, i1 - i0)).clone_owned();
             let (mut blk, later) = z.columns_range_pair_mut(i0..i1, i1..nv);
-            blk.gemm(-1.0, &later, &lb, 1.0);
+            mul(
+                af,
+                &mut blk,
+                -1.0,
+                &later,
+                &l.view((i1, i0), (nv - i1, i1 - i0)),
+                1.0,
+            );
         }
         let data = z.as_mut_slice();
         for i in (i0..i1).rev() {
@@ -144,7 +593,8 @@ fn cholesky_solve_right(l: &DMatrix<f64>, z: &mut DMatrix<f64>) {
     }
 }
 
-/// Solves the QP of [`crate::qp::solve_qp`] (without bounds) by the Riccati recursion.
+/// Solves the QP of [`crate::qp::solve_qp`] (without bounds) by the Riccati recursion, with a
+/// workspace of its own (callers that solve repeatedly keep a [`RiccatiWorkspace`]).
 pub fn solve_qp_riccati(
     lcs: &Lcs,
     cost: &Cost,
@@ -152,119 +602,8 @@ pub fn solve_qp_riccati(
     g: &[DVector<f64>],
     target: &[DVector<f64>],
 ) -> Result<(QpSolution, RiccatiReport), QpError> {
-    let (n, m, p) = (lcs.nx(), lcs.nlambda(), lcs.nu());
-    let big_n = lcs.horizon();
-    let nv = m + p;
-    let mut report = RiccatiReport::default();
-    // Backward pass. The quadratic terms of a stage depend on its matrices and G only: for a
-    // time-invariant LCS with the same G at every stage (the planner's case) they are formed
-    // once per QP.
-    let mut pm = &cost.qn * 2.0;
-    let mut pv = -(&cost.qn * &cost.x_des) * 2.0;
-    let mut gains: Vec<(DMatrix<f64>, DVector<f64>)> = Vec::with_capacity(big_n);
-    let invariant = lcs.is_time_invariant() && g.iter().all(|gk| gk == &g[0]);
-    let mut quad: Option<StageQuad> = None;
-    for k in (0..big_n).rev() {
-        let st = lcs.stage(k);
-        let gk = &g[k];
-        let tk = &target[k];
-        if quad.is_none() || !invariant {
-            quad = Some(StageQuad::new(st, gk, cost, n, m, p));
-        }
-        let StageQuad {
-            qxx,
-            qvv,
-            qvx,
-            bbar,
-        } = quad.as_ref().expect("set above");
-        let (tx, tl, tu, te) = (
-            tk.rows(0, n),
-            tk.rows(n, m),
-            tk.rows(n + m, p),
-            tk.rows(n + m + p, m),
-        );
-        // Linear terms: ge ∘ (c − t_η) through Eᵀ, Fᵀ, Hᵀ.
-        let ge = gk.rows(n + m + p, m);
-        let gce = (&st.c - te).component_mul(&ge);
-        let qx = -(&cost.q * &cost.x_des) * 2.0 - gk.rows(0, n).component_mul(&tx) * 2.0
-            + st.e.tr_mul(&gce) * 2.0;
-        let mut qv = DVector::<f64>::zeros(nv);
-        qv.rows_mut(0, m)
-            .copy_from(&(-gk.rows(n, m).component_mul(&tl) * 2.0 + st.f.tr_mul(&gce) * 2.0));
-        qv.rows_mut(m, p)
-            .copy_from(&(-gk.rows(n + m, p).component_mul(&tu) * 2.0 + st.h.tr_mul(&gce) * 2.0));
-        // Add the cost-to-go through the dynamics x' = A x + B̄ v + d.
-        let pa = &pm * &st.a;
-        let pb = &pm * bbar;
-        let lin = &pm * &st.d0 + &pv;
-        let txx = qxx + st.a.transpose() * &pa;
-        let tvv = qvv + bbar.transpose() * &pb;
-        let tvx = qvx + bbar.transpose() * &pa;
-        let tx_lin = qx + st.a.tr_mul(&lin);
-        let tv_lin = qv + bbar.tr_mul(&lin);
-        let tvv = (&tvv + tvv.transpose()) * 0.5;
-        let chol = match tvv.clone().cholesky() {
-            Some(c) => c,
-            None => {
-                report.regularised_stages += 1;
-                let shift = 1e-12 * tvv.diagonal().amax().max(1e-300);
-                let mut shifted = tvv.clone();
-                let mut found = None;
-                for scale in [1.0, 1e2, 1e4, 1e6] {
-                    for i in 0..nv {
-                        shifted[(i, i)] = tvv[(i, i)] + shift * scale;
-                    }
-                    if let Some(c) = shifted.clone().cholesky() {
-                        found = Some(c);
-                        break;
-                    }
-                }
-                found.ok_or_else(|| QpError {
-                    status: format!("stage {k}: the input block is not positive definite"),
-                })?
-            }
-        };
-        // [gain offset] = −T_vv⁻¹ [T_vx t_v], solved on the transpose so that every
-        // substitution step is a contiguous column update.
-        let mut zt = DMatrix::<f64>::zeros(n + 1, nv);
-        zt.view_mut((0, 0), (n, nv)).copy_from(&tvx.transpose());
-        zt.row_mut(n).copy_from(&tv_lin.transpose());
-        cholesky_solve_right(chol.l_dirty(), &mut zt);
-        let gain = -zt.view((0, 0), (n, nv)).transpose();
-        let offset = -zt.row(n).transpose();
-        pm = &txx + tvx.transpose() * &gain;
-        pm = (&pm + pm.transpose()) * 0.5;
-        pv = &tx_lin + tvx.transpose() * &offset;
-        gains.push((gain, offset));
-    }
-    gains.reverse();
-    // Forward pass.
-    let mut x = x_init.clone();
-    let mut stages = Vec::with_capacity(big_n);
-    for (k, (gain, offset)) in gains.iter().enumerate() {
-        let st = lcs.stage(k);
-        let v = gain * &x + offset;
-        let lam = v.rows(0, m).clone_owned();
-        let u = v.rows(m, p).clone_owned();
-        let eta = &st.e * &x + &st.f * &lam + &st.h * &u + &st.c;
-        let mut z = DVector::<f64>::zeros(n + 2 * m + p);
-        z.rows_mut(0, n).copy_from(&x);
-        z.rows_mut(n, m).copy_from(&lam);
-        z.rows_mut(n + m, p).copy_from(&u);
-        z.rows_mut(n + m + p, m).copy_from(&eta);
-        x = &st.a * &x + &st.b * &u + &st.d * &lam + &st.d0;
-        if !x.iter().all(|v| v.is_finite()) {
-            return Err(QpError {
-                status: format!("stage {k}: non-finite state in the forward pass"),
-            });
-        }
-        stages.push(z);
-    }
-    Ok((
-        QpSolution {
-            stages,
-            x_terminal: x,
-        },
-        report,
-    ))
+    let mut ws = RiccatiWorkspace::new(lcs.nx(), lcs.nlambda(), lcs.nu(), lcs.horizon());
+    let mut out = ws.solution();
+    let report = ws.solve(lcs, cost, x_init, g, target, &mut out)?;
+    Ok((out, report))
 }

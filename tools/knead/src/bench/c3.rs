@@ -109,12 +109,17 @@ pub fn run(solves: usize) -> Result<Value, String> {
     };
     let mut cases = Map::new();
     for admm_iter in [3, 10] {
-        for (qp, name) in [(QpPath::Riccati, "riccati"), (QpPath::Clarabel, "clarabel")] {
+        for (qp, name, allocation_free) in [
+            (QpPath::Riccati, "riccati", false),
+            (QpPath::Riccati, "riccati_noalloc", true),
+            (QpPath::Clarabel, "clarabel", false),
+        ] {
             let settings = C3Settings {
                 admm_iter,
                 rho_scale: 2.0,
                 warm_start: true,
                 qp,
+                allocation_free,
                 ..C3Settings::default()
             };
             let mut c3 = dough.controller(settings);
@@ -143,7 +148,101 @@ pub fn run(solves: usize) -> Result<Value, String> {
             );
         }
     }
+    flatten_scene_cases(solves, &mut cases)?;
     Ok(json!({ "cases": cases }))
+}
+
+/// The real LCS of the default flatten scene: the 8-vertex network at rest, the EE just above
+/// a top corner, contacts pruned as the planner prunes them, the same stage at every knot.
+fn flatten_scene_cases(solves: usize, cases: &mut Map<String, Value>) -> Result<(), String> {
+    let scene = knead_model::load_scene(&super::mpm::default_scene()).map_err(|e| e.to_string())?;
+    let world = &scene.world;
+    let n = world.vertices();
+    let top = (0..n)
+        .max_by(|&a, &b| {
+            let s = |i: usize| world.network.vertices[i].iter().sum::<f64>();
+            s(a).total_cmp(&s(b))
+        })
+        .expect("vertices");
+    let v = world.network.vertices[top];
+    let state = world.rest_state([v[0], v[1], v[2] + world.ee_radius + 0.002]);
+    let p = &scene.spec.planner;
+    let prune = knead_planner::PruneSettings {
+        enabled: p.prune,
+        ee_margin: p.ee_contact_margin,
+        table_margin: p.table_contact_margin,
+        horizon_s: p.horizon as f64 * world.dt,
+    };
+    let contacts = knead_planner::select_contacts(world, &state.q, &state.v, &prune);
+    let stage = knead_model::lcs::linearize(world, &state, &contacts).map_err(|e| e.to_string())?;
+    let lcs = Lcs::new(vec![stage; p.horizon], world.dt).map_err(|e| e.to_string())?;
+    let (nx, m, nu) = (lcs.nx(), lcs.nlambda(), lcs.nu());
+    let mut q = DVector::zeros(nx);
+    for i in 0..3 * n + 3 {
+        q[i] = 400.0;
+    }
+    for i in world.dofs()..2 * world.dofs() {
+        q[i] = 1.0;
+    }
+    let qm = DMatrix::from_diagonal(&q);
+    let x0 = knead_model::lcs::pack(&state);
+    let cost = Cost {
+        q: qm.clone(),
+        r: DMatrix::identity(nu, nu) * 0.01,
+        qn: qm,
+        x_des: x0.clone(),
+    };
+    let nz = nx + 2 * m + nu;
+    let g = DVector::from_fn(nz, |i, _| {
+        if (nx..nx + m).contains(&i) || i >= nx + m + nu {
+            1.0
+        } else {
+            0.0
+        }
+    });
+    let u = DVector::from_element(nz, 1.0);
+    for admm_iter in [3, 10] {
+        for (qp, name) in [(QpPath::Riccati, "riccati"), (QpPath::Clarabel, "clarabel")] {
+            let settings = C3Settings {
+                admm_iter,
+                rho_scale: p.rho_scale,
+                qp,
+                ..C3Settings::default()
+            };
+            let mut c3 = C3Plus::new(
+                lcs.clone(),
+                cost.clone(),
+                Bounds::default(),
+                g.clone(),
+                u.clone(),
+                settings,
+            );
+            let reps = if qp == QpPath::Clarabel {
+                solves.min(10)
+            } else {
+                solves
+            };
+            let mut times = Vec::with_capacity(reps);
+            for _ in 0..reps {
+                let t = Instant::now();
+                c3.solve(&x0).map_err(|e| e.to_string())?;
+                times.push(t.elapsed().as_secs_f64() * 1e6);
+            }
+            times.sort_by(f64::total_cmp);
+            cases.insert(
+                format!("flatten_scene_admm{admm_iter}_{name}"),
+                json!({
+                    "median_us": percentile(&times, 0.5),
+                    "p99_us": percentile(&times, 0.99),
+                    "qp": name,
+                    "admm_iter": admm_iter,
+                    "nx": nx, "m": m, "nu": nu, "N": lcs.horizon(),
+                    "solves": reps,
+                }),
+            );
+        }
+    }
+    Ok(())
 }
 
 /// One point of the speed-against-error sweep.
