@@ -92,11 +92,11 @@ fn run_set(bus: &TestBus, dir: &Path, scene: &Path, seconds: f64) -> serde_json:
     serde_json::from_str(&text).unwrap()
 }
 
-fn truths(mcap: &Path) -> Vec<Box<SimTruth>> {
+fn truths(mcap: &Path) -> Vec<SimTruth> {
     let mut v = Vec::new();
     knead_log::read_blocks(mcap, |s| {
         if s.kind == BlockKind::SimTruth {
-            v.push(from_bytes::<SimTruth>(s.body).unwrap());
+            v.push(*from_bytes::<SimTruth>(s.body).unwrap());
         }
     })
     .unwrap();

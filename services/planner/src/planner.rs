@@ -347,14 +347,7 @@ impl Planner {
                 c3.cost = cost;
             }
             None => {
-                let nz = nx + 2 * m + nu;
-                let mut g = DVector::zeros(nz);
-                let mut u = DVector::from_element(nz, 1.0);
-                for j in 0..m {
-                    g[nx + j] = p.admm_weight;
-                    g[nx + m + nu + j] = p.admm_weight;
-                    u[nx + m + nu + j] = p.projection_weight;
-                }
+                let (g, u) = admm_weights(nx, m, nu, p.admm_weight, p.projection_weight);
                 self.c3 = Some(C3Plus::new(
                     lcs,
                     cost,
@@ -376,15 +369,7 @@ impl Planner {
         // G and U are sized by m: rebuild them when the contact count changes.
         let nz = nx + 2 * m + nu;
         if c3.g.len() != nz {
-            let mut g = DVector::zeros(nz);
-            let mut u = DVector::from_element(nz, 1.0);
-            for j in 0..m {
-                g[nx + j] = p.admm_weight;
-                g[nx + m + nu + j] = p.admm_weight;
-                u[nx + m + nu + j] = p.projection_weight;
-            }
-            c3.g = g;
-            c3.u_weight = u;
+            (c3.g, c3.u_weight) = admm_weights(nx, m, nu, p.admm_weight, p.projection_weight);
         }
         self.last_contacts = Some(contacts.clone());
         let x0 = pack(&state);
@@ -493,6 +478,26 @@ impl Planner {
             m,
         })
     }
+}
+
+/// The ADMM penalty G (on λ and η only) and projection weights U over one stage's
+/// z = [x; λ; u; η].
+fn admm_weights(
+    nx: usize,
+    m: usize,
+    nu: usize,
+    admm_weight: f64,
+    projection_weight: f64,
+) -> (DVector<f64>, DVector<f64>) {
+    let nz = nx + 2 * m + nu;
+    let mut g = DVector::zeros(nz);
+    let mut u = DVector::from_element(nz, 1.0);
+    for j in 0..m {
+        g[nx + j] = admm_weight;
+        g[nx + m + nu + j] = admm_weight;
+        u[nx + m + nu + j] = projection_weight;
+    }
+    (g, u)
 }
 
 /// Writes a plan's knots, modes and statistics into a block (the header, the first knot's

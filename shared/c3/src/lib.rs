@@ -3,12 +3,10 @@
 //! - [`lcs`]: time-varying LCS with validation, simulation with Lemke, λ scaling;
 //! - [`problem`]: JSON problem files for `knead c3 solve`;
 //! - [`c3plus`]: the C3+ ADMM loop with the closed-form projection and warm start;
-//! - [`riccati`] (default) and [`qp`] (clarabel, also for box bounds): the QP of each
-//!   iteration;
+//! - [`riccati`] (default; a workspace sized once, optionally allocation-free through
+//!   [`gemm`]) and [`qp`] (clarabel, also for box bounds): the QP of each iteration;
+//! - [`miqp`]: original C3's exact projection by branch and bound (m ≤ 16);
 //! - [`dare`]: Q_N from the discrete algebraic Riccati equation.
-//!
-//! Not built yet: the exact MIQP projection of original C3, an allocation-free Riccati path
-//! that exploits D's low rank.
 
 pub mod c3plus;
 pub mod dare;

@@ -18,15 +18,16 @@ fn lcg(seed: &mut u64) -> f64 {
     ((*seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
 }
 
-fn problem(
-    time_varying: bool,
-) -> (
+/// An LCS, its cost, G and the consensus target per stage, x₀.
+type Qp = (
     Lcs,
     Cost,
     Vec<DVector<f64>>,
     Vec<DVector<f64>>,
     DVector<f64>,
-) {
+);
+
+fn problem(time_varying: bool) -> Qp {
     let (q_dim, nu, m, big_n, dt) = (27, 3, 72, 10, 0.01);
     let nx = 2 * q_dim;
     let mut seed = 7;
