@@ -215,34 +215,3 @@ mod tests {
         }
     }
 }
-
-#[cfg(test)]
-mod speed {
-    #[test]
-    #[ignore]
-    fn speed() {
-        use nalgebra::DMatrix;
-        for (m, n, k) in [(54usize, 75usize, 54usize), (75, 75, 27), (64, 64, 64)] {
-            let a = DMatrix::from_fn(m, k, |i, j| (i + j) as f64 * 1e-3);
-            let b = DMatrix::from_fn(k, n, |i, j| (i * j) as f64 * 1e-3);
-            let mut c = DMatrix::zeros(m, n);
-            let reps = 20000;
-            let t = std::time::Instant::now();
-            for _ in 0..reps {
-                super::gemm(&mut c, 1.0, &a, &b, 1.0);
-            }
-            let mine = t.elapsed().as_secs_f64() / reps as f64;
-            let t = std::time::Instant::now();
-            for _ in 0..reps {
-                c.gemm(1.0, &a, &b, 1.0);
-            }
-            let theirs = t.elapsed().as_secs_f64() / reps as f64;
-            let flops = 2.0 * (m * n * k) as f64;
-            eprintln!(
-                "{m}x{n}x{k}: mine {:.1} GF/s, matrixmultiply {:.1} GF/s",
-                flops / mine * 1e-9,
-                flops / theirs * 1e-9
-            );
-        }
-    }
-}

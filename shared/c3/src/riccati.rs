@@ -56,6 +56,18 @@ pub struct RiccatiWorkspace {
     qxx: DMatrix<f64>,
     qvv: DMatrix<f64>,
     qvx: DMatrix<f64>,
+    /// The G-weighted products EᵀGE, FᵀGF, FᵀGH, HᵀGF, HᵀGH, FᵀGE, HᵀGE of `products_stage`
+    /// with `products_g`: ADMM scales G by rho_scale between QPs, and these scale with it, so
+    /// for an unchanged time-invariant LCS they are formed once per solve, not once per QP.
+    p_ee: DMatrix<f64>,
+    p_ff: DMatrix<f64>,
+    p_fh: DMatrix<f64>,
+    p_hf: DMatrix<f64>,
+    p_hh: DMatrix<f64>,
+    p_fe: DMatrix<f64>,
+    p_he: DMatrix<f64>,
+    products_g: DVector<f64>,
+    products_stage: Option<Stage>,
     /// B̄ = [D B] = U B̃ with B̃ (r × nv) B̄'s distinct rows up to scale: row i of B̄ is
     /// `basis[i] = Some((a, α))` × B̃'s row a, or zero. In the model λ and u act only through
     /// the velocity rows (the position rows are Δt times them) and the slips, so r < n_x.
@@ -113,6 +125,15 @@ impl RiccatiWorkspace {
             qxx: z(n, n),
             qvv: z(nv, nv),
             qvx: z(nv, n),
+            p_ee: z(n, n),
+            p_ff: z(m, m),
+            p_fh: z(m, p),
+            p_hf: z(p, m),
+            p_hh: z(p, p),
+            p_fe: z(m, n),
+            p_he: z(p, n),
+            products_g: DVector::zeros(n + 2 * m + p),
+            products_stage: None,
             basis: vec![None; n],
             r: 0,
             bc: z(n, nv),
@@ -163,8 +184,9 @@ impl RiccatiWorkspace {
         }
     }
 
-    /// The stage terms of `st` with penalty `gk`.
-    fn form_stage(&mut self, st: &Stage, gk: &DVector<f64>, cost: &Cost) {
+    /// The LCS-dependent pieces of stage `st` (transposes, B̄'s row factorisation) and its
+    /// G-weighted products with penalty `gk`.
+    fn form_products(&mut self, st: &Stage, gk: &DVector<f64>) {
         let (n, m, p) = (self.n, self.m, self.p);
         let af = self.allocation_free;
         st.a.transpose_to(&mut self.at);
@@ -215,44 +237,83 @@ impl RiccatiWorkspace {
             self.ge_f.row_mut(j).scale_mut(w);
             self.ge_h.row_mut(j).scale_mut(w);
         }
-        // q_xx = 2 (Q + diag(g_x) + Eᵀ G_η E).
+        mul(af, &mut self.p_ee, 1.0, &self.et, &self.ge_e, 0.0);
+        mul(af, &mut self.p_ff, 1.0, &self.ft, &self.ge_f, 0.0);
+        mul(af, &mut self.p_fh, 1.0, &self.ft, &self.ge_h, 0.0);
+        mul(af, &mut self.p_hf, 1.0, &self.ht, &self.ge_f, 0.0);
+        mul(af, &mut self.p_hh, 1.0, &self.ht, &self.ge_h, 0.0);
+        mul(af, &mut self.p_fe, 1.0, &self.ft, &self.ge_e, 0.0);
+        mul(af, &mut self.p_he, 1.0, &self.ht, &self.ge_e, 0.0);
+        self.products_g.copy_from(gk);
+        match &mut self.products_stage {
+            Some(kept) if kept.a.shape() == st.a.shape() => {
+                kept.a.copy_from(&st.a);
+                kept.b.copy_from(&st.b);
+                kept.d.copy_from(&st.d);
+                kept.d0.copy_from(&st.d0);
+                kept.e.copy_from(&st.e);
+                kept.f.copy_from(&st.f);
+                kept.h.copy_from(&st.h);
+                kept.c.copy_from(&st.c);
+            }
+            _ => self.products_stage = Some(st.clone()),
+        }
+    }
+
+    /// s with g_η = s · products_g's η part, if the stage is the one the products were
+    /// formed of (G's other entries enter the assembly directly).
+    fn product_scale(&self, st: &Stage, gk: &DVector<f64>) -> Option<f64> {
+        if self.products_stage.as_ref() != Some(st) {
+            return None;
+        }
+        let (n, m, p) = (self.n, self.m, self.p);
+        let eta = n + m + p;
+        let mut scale = None;
+        for j in eta..eta + m {
+            let (now, then) = (gk[j], self.products_g[j]);
+            if then == 0.0 {
+                if now != 0.0 {
+                    return None;
+                }
+                continue;
+            }
+            let s = now / then;
+            match scale {
+                None => scale = Some(s),
+                Some(s0) if ((s - s0) / s0).abs() > 1e-12 => return None,
+                Some(_) => {}
+            }
+        }
+        Some(scale.unwrap_or(1.0))
+    }
+
+    /// q_xx, q_vv, q_vx from the products (scaled by `s`) and the diagonal penalty `gk`:
+    /// q_xx = 2 (Q + diag(g_x) + Eᵀ G_η E), q_vv = 2 [[diag(g_λ) + Fᵀ G_η F, Fᵀ G_η H],
+    /// [Hᵀ G_η F, R + diag(g_u) + Hᵀ G_η H]], q_vx = 2 [Fᵀ G_η E; Hᵀ G_η E].
+    fn assemble(&mut self, cost: &Cost, gk: &DVector<f64>, s: f64) {
+        let (n, m, p) = (self.n, self.m, self.p);
         self.qxx.copy_from(&cost.q);
-        mul(af, &mut self.qxx, 1.0, &self.et, &self.ge_e, 1.0);
+        self.qxx.zip_apply(&self.p_ee, |q, pe| *q += s * pe);
         for i in 0..n {
             self.qxx[(i, i)] += gk[i];
         }
         self.qxx.scale_mut(2.0);
-        // q_vv = 2 [[diag(g_λ) + Fᵀ G_η F, Fᵀ G_η H], [Hᵀ G_η F, R + diag(g_u) + Hᵀ G_η H]].
-        {
-            let mut ll = self.qvv.view_mut((0, 0), (m, m));
-            mul(af, &mut ll, 1.0, &self.ft, &self.ge_f, 0.0);
-        }
-        {
-            let mut lu = self.qvv.view_mut((0, m), (m, p));
-            mul(af, &mut lu, 1.0, &self.ft, &self.ge_h, 0.0);
-        }
-        {
-            let mut ul = self.qvv.view_mut((m, 0), (p, m));
-            mul(af, &mut ul, 1.0, &self.ht, &self.ge_f, 0.0);
-        }
+        self.qvv.view_mut((0, 0), (m, m)).copy_from(&self.p_ff);
+        self.qvv.view_mut((0, m), (m, p)).copy_from(&self.p_fh);
+        self.qvv.view_mut((m, 0), (p, m)).copy_from(&self.p_hf);
+        self.qvv.view_mut((m, m), (p, p)).copy_from(&self.p_hh);
+        self.qvv.scale_mut(s);
         {
             let mut uu = self.qvv.view_mut((m, m), (p, p));
-            uu.copy_from(&cost.r);
-            mul(af, &mut uu, 1.0, &self.ht, &self.ge_h, 1.0);
+            uu += &cost.r;
         }
         for j in 0..m + p {
             self.qvv[(j, j)] += gk[n + j];
         }
         self.qvv.scale_mut(2.0);
-        // q_vx = 2 [Fᵀ G_η E; Hᵀ G_η E].
-        {
-            let mut lx = self.qvx.view_mut((0, 0), (m, n));
-            mul(af, &mut lx, 2.0, &self.ft, &self.ge_e, 0.0);
-        }
-        {
-            let mut ux = self.qvx.view_mut((m, 0), (p, n));
-            mul(af, &mut ux, 2.0, &self.ht, &self.ge_e, 0.0);
-        }
+        self.qvx.view_mut((0, 0), (m, n)).copy_from(&self.p_fe);
+        self.qvx.view_mut((m, 0), (p, n)).copy_from(&self.p_he);
+        self.qvx.scale_mut(2.0 * s);
     }
 
     /// Solves the QP of [`crate::qp::solve_qp`] (without bounds) into `out` (sized by
@@ -311,7 +372,18 @@ impl RiccatiWorkspace {
             let gk = &g[k];
             let tk = &target[k];
             if k == big_n - 1 || !invariant {
-                self.form_stage(st, gk, cost);
+                let scale = if invariant {
+                    self.product_scale(st, gk)
+                } else {
+                    None
+                };
+                match scale {
+                    Some(sc) => self.assemble(cost, gk, sc),
+                    None => {
+                        self.form_products(st, gk);
+                        self.assemble(cost, gk, 1.0);
+                    }
+                }
             }
             // Linear terms: g_η ∘ (c − t_η) through Eᵀ, Fᵀ, Hᵀ.
             for j in 0..m {
