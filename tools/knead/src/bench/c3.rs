@@ -149,7 +149,119 @@ pub fn run(solves: usize) -> Result<Value, String> {
         }
     }
     flatten_scene_cases(solves, &mut cases)?;
-    Ok(json!({ "cases": cases }))
+    let versus = miqp_cases(&mut cases)?;
+    Ok(json!({ "cases": cases, "c3plus_vs_miqp": versus }))
+}
+
+/// The plan's cost Σ (x_k − x_d)ᵀ Q (x_k − x_d) + u_kᵀ R u_k + terminal.
+fn plan_cost(c3: &C3Plus, plan: &knead_c3::C3Plan) -> f64 {
+    let (n, m) = (c3.lcs.nx(), c3.lcs.nlambda());
+    let p = c3.lcs.nu();
+    let mut total = 0.0;
+    for z in &plan.z {
+        let e = z.rows(0, n) - &c3.cost.x_des;
+        let u = z.rows(n + m, p);
+        total +=
+            (e.transpose() * &c3.cost.q * &e)[(0, 0)] + (u.transpose() * &c3.cost.r * u)[(0, 0)];
+    }
+    let e = &plan.x_terminal - &c3.cost.x_des;
+    total + (e.transpose() * &c3.cost.qn * &e)[(0, 0)]
+}
+
+/// C3+'s closed-form projection against original C3's exact one (branch and bound, m ≤ 16)
+/// on 20 small random LCSs (n_x 4, m 4, n_u 1, N 5, admm_iter 10, rho 2) from random starts:
+/// the ratio of the plans' costs (C3+ / MIQP) and of the solve times, median over problems.
+fn miqp_cases(cases: &mut Map<String, Value>) -> Result<Value, String> {
+    let mut rng = Rng::new(11);
+    let (n, m, k, big_n) = (4, 4, 1, 5);
+    let mut cost_ratio = Vec::new();
+    let mut time_ratio = Vec::new();
+    let mut times: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
+    let mut both_finite = 0;
+    for _ in 0..20 {
+        let rm =
+            |r: usize, c: usize, rng: &mut Rng| DMatrix::from_fn(r, c, |_, _| rng.range(-1.0, 1.0));
+        let stage = Stage {
+            a: DMatrix::identity(n, n) + rm(n, n, &mut rng) * 0.05,
+            b: rm(n, k, &mut rng),
+            d: rm(n, m, &mut rng) * 0.5,
+            d0: DVector::zeros(n),
+            e: rm(m, n, &mut rng),
+            f: DMatrix::identity(m, m) * 2.0 + rm(m, m, &mut rng) * 0.3,
+            h: rm(m, k, &mut rng),
+            c: DVector::from_fn(m, |_, _| rng.range(-1.0, 1.0)),
+        };
+        let lcs = Lcs::new(vec![stage; big_n], 0.01).map_err(|e| e.to_string())?;
+        let cost = Cost {
+            q: DMatrix::identity(n, n),
+            r: DMatrix::identity(k, k),
+            qn: DMatrix::identity(n, n),
+            x_des: DVector::zeros(n),
+        };
+        let nz = n + 2 * m + k;
+        let g = DVector::from_fn(nz, |i, _| {
+            if (n..n + m).contains(&i) || i >= n + m + k {
+                1.0
+            } else {
+                0.0
+            }
+        });
+        let u = DVector::from_element(nz, 1.0);
+        let x0 = DVector::from_fn(n, |_, _| rng.range(-1.0, 1.0));
+        let mut result = [(0.0, 0.0); 2];
+        for (slot, projection) in [knead_c3::Projection::C3Plus, knead_c3::Projection::Miqp]
+            .into_iter()
+            .enumerate()
+        {
+            let settings = C3Settings {
+                admm_iter: 10,
+                rho_scale: 2.0,
+                warm_start: false,
+                projection,
+                ..C3Settings::default()
+            };
+            let mut c3 = C3Plus::new(
+                lcs.clone(),
+                cost.clone(),
+                Bounds::default(),
+                g.clone(),
+                u.clone(),
+                settings,
+            );
+            let t = Instant::now();
+            let plan = c3.solve(&x0).map_err(|e| e.to_string())?;
+            let us = t.elapsed().as_secs_f64() * 1e6;
+            times[slot].push(us);
+            result[slot] = (plan_cost(&c3, &plan), us);
+        }
+        if result[0].0.is_finite() && result[1].0.is_finite() && result[1].0 > 0.0 {
+            both_finite += 1;
+            cost_ratio.push(result[0].0 / result[1].0);
+            time_ratio.push(result[0].1 / result[1].1);
+        }
+    }
+    for (slot, name) in [(0, "small_random_c3plus"), (1, "small_random_miqp")] {
+        times[slot].sort_by(f64::total_cmp);
+        cases.insert(
+            name.to_string(),
+            json!({
+                "median_us": percentile(&times[slot], 0.5),
+                "p99_us": percentile(&times[slot], 0.99),
+                "qp": "riccati",
+                "admm_iter": 10,
+                "nx": n, "m": m, "nu": k, "N": big_n,
+                "solves": times[slot].len(),
+            }),
+        );
+    }
+    cost_ratio.sort_by(f64::total_cmp);
+    time_ratio.sort_by(f64::total_cmp);
+    Ok(json!({
+        "problems": both_finite,
+        "cost_ratio_median": percentile(&cost_ratio, 0.5),
+        "cost_ratio_max": cost_ratio.last().copied(),
+        "time_ratio_median": percentile(&time_ratio, 0.5),
+    }))
 }
 
 /// The real LCS of the default flatten scene: the 8-vertex network at rest, the EE just above

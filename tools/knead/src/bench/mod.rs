@@ -403,6 +403,14 @@ pub fn run(command: BenchCommand) -> Result<ExitCode, CliError> {
                         c["p99_us"].as_f64().unwrap_or(f64::NAN)
                     );
                 }
+                let v = &report["c3plus_vs_miqp"];
+                println!(
+                    "C3+ / MIQP projection on {} small problems: cost ratio median {:.3} (max {:.3}), time ratio median {:.4}",
+                    v["problems"],
+                    v["cost_ratio_median"].as_f64().unwrap_or(f64::NAN),
+                    v["cost_ratio_max"].as_f64().unwrap_or(f64::NAN),
+                    v["time_ratio_median"].as_f64().unwrap_or(f64::NAN)
+                );
             }
             Ok(ExitCode::SUCCESS)
         }
