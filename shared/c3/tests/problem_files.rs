@@ -1,4 +1,5 @@
-//! LCS problem files: the shipped cart-pole loads and balances; malformed files each give one
+//! LCS problem files: the shipped cart-pole loads and balances, the hover lands, the pusher
+//! pushes; malformed files each give one
 //! clear error naming the file and the key.
 
 use std::path::PathBuf;
@@ -19,6 +20,48 @@ fn the_shipped_cartpole_file_balances() {
         x = p.lcs.simulate(0, &x, &plan.u0).unwrap().0;
     }
     assert!(x.iter().all(|v| v.abs() <= 0.1), "{x:?}");
+}
+
+/// K closed-loop steps of a shipped problem; the final state and the largest |x_0|.
+fn run_shipped(name: &str, steps: usize) -> (nalgebra::DVector<f64>, Vec<nalgebra::DVector<f64>>) {
+    let p = load_problem(&root().join("shared/c3/problems").join(name)).unwrap();
+    let mut c3 = C3Plus::new(p.lcs.clone(), p.cost, p.bounds, p.g, p.u_weight, p.settings);
+    let mut x = p.x0;
+    let mut path = vec![x.clone()];
+    for k in 0..steps {
+        let plan = c3.solve(&x).unwrap();
+        x = p
+            .lcs
+            .simulate(k.min(p.lcs.horizon() - 1), &x, &plan.u0)
+            .unwrap()
+            .0;
+        path.push(x.clone());
+    }
+    (x, path)
+}
+
+#[test]
+fn the_shipped_hover_file_lands_on_the_floor() {
+    let (x, path) = run_shipped("hover_over_floor.json", 300);
+    assert!(
+        x[0].abs() < 0.005 && x[1].abs() < 1e-3,
+        "rests on the floor: {x:?}"
+    );
+    assert!(
+        path.iter().all(|x| x[0] > -0.005),
+        "never deep in the floor"
+    );
+}
+
+#[test]
+fn the_shipped_pusher_file_closes_the_gap_and_pushes() {
+    // Documented in shared/c3/problems/README.md: it pushes, then overshoots (push only).
+    let (x, path) = run_shipped("pusher_box.json", 600);
+    assert!(x[1] > 0.3, "the box was pushed past its target: {x:?}");
+    assert!(
+        path.iter().all(|x| x[1] - x[0] > 0.0),
+        "the pusher never passes through the box"
+    );
 }
 
 #[test]
