@@ -68,6 +68,32 @@ pub struct C3Stats {
     pub iterations: usize,
     /// A deadline stopped the ADMM loop early: the plan is the best iterate so far.
     pub over_budget: bool,
+    /// Per ADMM iteration: max over stages of |min(λ, E x + F λ + H u + c)| of the QP's z.
+    pub violation_z: Vec<f64>,
+    /// The same of the projection δ (its λ against the η its x, λ, u imply).
+    pub violation_delta: Vec<f64>,
+    /// How the solve ended.
+    pub status: C3Status,
+}
+
+/// How a solve ended (a failed QP is an error, never a status with a stale plan).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum C3Status {
+    /// Every ADMM iteration and the final QP ran.
+    #[default]
+    Solved,
+    /// A deadline stopped the iterations: the plan is the best iterate so far.
+    OverBudget,
+}
+
+impl C3Status {
+    /// The name used in JSON output.
+    pub fn name(self) -> &'static str {
+        match self {
+            C3Status::Solved => "solved",
+            C3Status::OverBudget => "over_budget",
+        }
+    }
 }
 
 /// A C3+ controller for one problem.
@@ -231,6 +257,9 @@ impl C3Plus {
             qp: None,
             iterations: 0,
             over_budget: false,
+            violation_z: Vec::new(),
+            violation_delta: Vec::new(),
+            status: C3Status::Solved,
         };
         let bounded = self.bounds != Bounds::default();
         let path = if bounded {
@@ -248,6 +277,7 @@ impl C3Plus {
                 && iteration_start + slowest * 2 > deadline
             {
                 stats.over_budget = true;
+                stats.status = C3Status::OverBudget;
                 break;
             }
             self.fill_target();
@@ -256,14 +286,17 @@ impl C3Plus {
             stats.qp_time += t.elapsed();
             let t = Instant::now();
             let (mut primal, mut dual): (f64, f64) = (0.0, 0.0);
+            let (mut vz, mut vd): (f64, f64) = (0.0, 0.0);
             for k in 0..big_n {
                 let zk = &self.last_qp.stages[k];
+                vz = vz.max(self.complementarity_violation(k, zk));
                 let new_delta = self
                     .project_stage(k, &(zk + &self.w[k]))
                     .map_err(|e| QpError {
                         status: e.to_string(),
                     })?;
                 dual = dual.max((&new_delta - &self.delta[k]).amax());
+                vd = vd.max(self.complementarity_violation(k, &new_delta));
                 self.delta[k] = new_delta;
                 let r = zk - &self.delta[k];
                 primal = primal.max(r.amax());
@@ -275,6 +308,8 @@ impl C3Plus {
             stats.projection_time += t.elapsed();
             stats.primal.push(primal);
             stats.dual.push(dual);
+            stats.violation_z.push(vz);
+            stats.violation_delta.push(vd);
             stats.iterations += 1;
             slowest = slowest.max(iteration_start.elapsed());
         }

@@ -17,7 +17,7 @@ pub mod problem;
 pub mod qp;
 pub mod riccati;
 
-pub use c3plus::{C3Plan, C3Plus, C3Settings, C3Stats};
+pub use c3plus::{C3Plan, C3Plus, C3Settings, C3Stats, C3Status};
 pub use dare::{DareError, dare};
 pub use lcs::{Lcs, LcsError, Stage};
 pub use problem::{Problem, ProblemFileError, Projection, QpPath, load_problem, parse_problem};

@@ -34,6 +34,10 @@ fn a_passed_deadline_gives_the_best_iterate_flagged() {
     let cut = c3.solve_until(&x0, Some(Instant::now())).unwrap();
     assert_eq!(cut.stats.iterations, 1, "one iteration always runs");
     assert!(cut.stats.over_budget);
+    assert_eq!(cut.stats.status, knead_c3::C3Status::OverBudget);
+    assert_eq!(full.stats.status, knead_c3::C3Status::Solved);
+    assert_eq!(full.stats.violation_z.len(), 10);
+    assert_eq!(full.stats.violation_delta.len(), 10);
     assert_eq!(cut.z.len(), full.z.len());
     assert!(cut.u0.iter().all(|u| u.is_finite()));
     assert!(cut.z.iter().all(|z| z.iter().all(|v| v.is_finite())));
