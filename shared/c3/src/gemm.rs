@@ -1,6 +1,6 @@
 //! An allocation-free GEMM for the Riccati recursion's sizes (tens to a few hundred):
 //! C ← α A B + β C on column-major views, a register-blocked micro-kernel (16 × 4 for
-//! AVX-512, 8 × 4 otherwise) over the whole depth — no packing, so no buffer — compiled for
+//! AVX-512, 8 × 4 otherwise) over panels of B packed into a fixed stack buffer (no heap), compiled for
 //! AVX-512, for AVX2 + FMA and for the baseline target, the first the CPU has chosen at run
 //! time. `matrixmultiply` (nalgebra's GEMM)
 //! is about twice as fast here but allocates its packing buffers on every call, which the
@@ -138,47 +138,70 @@ unsafe fn gemm_kernel<const FMA: bool, const MR: usize, const NR: usize>(
     // partial blocks read zeros in place of the rows and columns past the edge.
     unsafe {
         let mut j0 = 0;
+        // B's panel of NR columns, packed kk-major so the inner loop reads it in order.
+        let mut panel = [0.0f64; 8 * PANEL_K];
+        debug_assert!(NR <= 8);
         while j0 < n {
             let nr = NR.min(n - j0);
-            let mut i0 = 0;
-            while i0 < m {
-                let mr = MR.min(m - i0);
-                let mut acc = [[0.0f64; MR]; NR];
-                for kk in 0..k {
-                    let a = pa.add(i0 + kk * lda);
-                    let av: [f64; MR] = if mr == MR {
-                        std::array::from_fn(|i| *a.add(i))
-                    } else {
-                        std::array::from_fn(|i| if i < mr { *a.add(i) } else { 0.0 })
-                    };
-                    for (jj, col) in acc.iter_mut().enumerate() {
-                        let bv = if jj < nr {
-                            *pb.add(kk + (j0 + jj) * ldb)
+            let mut k0 = 0;
+            while k0 < k || (k == 0 && k0 == 0) {
+                let kc = PANEL_K.min(k - k0);
+                for kk in 0..kc {
+                    for jj in 0..NR {
+                        panel[kk * NR + jj] = if jj < nr {
+                            *pb.add(k0 + kk + (j0 + jj) * ldb)
                         } else {
                             0.0
                         };
-                        for i in 0..MR {
-                            col[i] = madd::<FMA>(av[i], bv, col[i]);
+                    }
+                }
+                let first = k0 == 0;
+                let mut i0 = 0;
+                while i0 < m {
+                    let mr = MR.min(m - i0);
+                    let mut acc = [[0.0f64; MR]; NR];
+                    for kk in 0..kc {
+                        let a = pa.add(i0 + (k0 + kk) * lda);
+                        let av: [f64; MR] = if mr == MR {
+                            std::array::from_fn(|i| *a.add(i))
+                        } else {
+                            std::array::from_fn(|i| if i < mr { *a.add(i) } else { 0.0 })
+                        };
+                        let bv = &panel[kk * NR..kk * NR + NR];
+                        for (jj, col) in acc.iter_mut().enumerate() {
+                            let b = bv[jj];
+                            for i in 0..MR {
+                                col[i] = madd::<FMA>(av[i], b, col[i]);
+                            }
                         }
                     }
-                }
-                for (jj, col) in acc.iter().enumerate().take(nr) {
-                    let cc = pc.add(i0 + (j0 + jj) * ldc);
-                    for (i, v) in col.iter().enumerate().take(mr) {
-                        let dst = cc.add(i);
-                        *dst = if beta == 0.0 {
-                            alpha * v
-                        } else {
-                            alpha * v + beta * *dst
-                        };
+                    for (jj, col) in acc.iter().enumerate().take(nr) {
+                        let cc = pc.add(i0 + (j0 + jj) * ldc);
+                        for (i, v) in col.iter().enumerate().take(mr) {
+                            let dst = cc.add(i);
+                            *dst = if first && beta == 0.0 {
+                                alpha * v
+                            } else if first {
+                                alpha * v + beta * *dst
+                            } else {
+                                alpha * v + *dst
+                            };
+                        }
                     }
+                    i0 += MR;
                 }
-                i0 += MR;
+                if k == 0 {
+                    break;
+                }
+                k0 += kc;
             }
             j0 += NR;
         }
     }
 }
+
+/// Depth of one packed panel of B (its NR columns fit a stack buffer).
+const PANEL_K: usize = 256;
 
 #[cfg(test)]
 mod tests {
