@@ -1,5 +1,5 @@
-//! `knead script-plans --scene FILE`: a stand-in for the planner until C3+ closes the loop —
-//! for each estimate it publishes a plan whose knots follow the scene's `[script]` (positions
+//! `knead script-plans --scene FILE`: a scripted stand-in for the planner (knead-planner is
+//! the real one), for exercising the chain without C3+ — for each estimate it publishes a plan whose knots follow the scene's `[script]` (positions
 //! and velocities of the scripted EE path, 12 knots 50 ms apart, from the estimate's scene
 //! time). It exercises the whole process set (estimate → plan → bridge → sim) with the
 //! planner's cadence and header chain, and says `plan_status::SOLVED` with zero cost and no
