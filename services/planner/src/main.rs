@@ -193,7 +193,7 @@ fn run(args: &Args) -> Result<(), String> {
             phase = r.phase;
             let name = ["approach", "act", "retreat", "done"][phase.min(plan_phase::DONE) as usize];
             eprintln!(
-                "knead-planner: t {:.3} s: phase {name} ({:?})",
+                "knead-planner: t {:.3} s: phase {name} ({})",
                 input.time,
                 planner.phases().step()
             );

@@ -61,6 +61,29 @@ pub enum Step {
     Done,
 }
 
+impl std::fmt::Display for Step {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let target = |v: usize| {
+            if v == CENTRE {
+                "the top face's centre".to_string()
+            } else {
+                format!("vertex {v}")
+            }
+        };
+        match *self {
+            Step::Approach { vertex, .. } if vertex == usize::MAX => f.write_str("approach"),
+            Step::Approach { vertex, leg } => {
+                write!(f, "approach {} (leg {leg})", target(vertex))
+            }
+            Step::Press { vertex, .. } => write!(f, "press {}", target(vertex)),
+            Step::Lift { vertex } => write!(f, "lift from {}", target(vertex)),
+            Step::Push => f.write_str("push"),
+            Step::Retreat { leg } => write!(f, "retreat (leg {leg})"),
+            Step::Done => f.write_str("done"),
+        }
+    }
+}
+
 impl Step {
     /// The plan block's phase code.
     pub fn code(self) -> u64 {

@@ -178,7 +178,7 @@ pub fn run(scene: &Scene, options: &LoopOptions) -> Result<LoopReport, String> {
             if options.progress > 0.0 && input.time >= next_progress {
                 next_progress += options.progress;
                 eprintln!(
-                    "t {:5.2} s  phase {:?}  goal {:?} ee {:?}  figure {:.2} mm  top surface {:.2} mm  ee z {:.1} mm  solve {:.1} ms",
+                    "t {:5.2} s  phase {}  goal {:?} ee {:?}  figure {:.2} mm  top surface {:.2} mm  ee z {:.1} mm  solve {:.1} ms",
                     input.time,
                     planner.phases().step(),
                     planner

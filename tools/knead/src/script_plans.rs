@@ -1,7 +1,7 @@
 //! `knead script-plans --scene FILE`: a scripted stand-in for the planner (knead-planner is
-//! the real one), for exercising the chain without C3+ — for each estimate it publishes a plan whose knots follow the scene's `[script]` (positions
-//! and velocities of the scripted EE path, 12 knots 50 ms apart, from the estimate's scene
-//! time). It exercises the whole process set (estimate → plan → bridge → sim) with the
+//! the real one), for exercising the chain without C3+ — for each estimate it publishes a
+//! plan whose knots follow the scene's `[script]` (positions and velocities of the scripted
+//! EE path, 12 knots 50 ms apart, from the estimate's scene time). It exercises the whole process set (estimate → plan → bridge → sim) with the
 //! planner's cadence and header chain, and says `plan_status::SOLVED` with zero cost and no
 //! iterations: it solves nothing.
 
