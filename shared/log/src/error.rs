@@ -15,6 +15,14 @@ pub enum WriteError {
         /// The OS error.
         source: std::io::Error,
     },
+    /// Writing the file failed (disk full, I/O error).
+    #[error("writing {path} failed: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
     /// The MCAP writer failed (disk full, I/O error).
     #[error("writing {path} failed: {source}")]
     Mcap {

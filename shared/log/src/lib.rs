@@ -16,6 +16,7 @@ mod error;
 pub mod reader;
 pub mod recover;
 pub mod scene;
+pub mod stream_writer;
 pub mod writer;
 
 pub use blocks::{BlockSample, BlockScan, read_blocks};

@@ -5,16 +5,18 @@
 //! header seq (low 32 bits). zstd chunks; [`LogWriter::flush`] closes the open chunk so a
 //! killed writer loses at most what came after the last flush.
 //!
-//! The writer writes straight to the file (no user-space buffer): every finished chunk is in
-//! the OS page cache the moment it is finished, so it survives a `kill -9` of the recorder.
+//! The writer ([`crate::stream_writer`]) writes straight to the file (no user-space buffer),
+//! one write per finished chunk: every finished chunk is in the OS page cache the moment it is
+//! finished, so it survives a `kill -9` of the recorder; and it keeps no state per chunk, so
+//! the recorder's memory does not grow with the run.
 
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::path::{Path, PathBuf};
 
 use knead_blocks::BlockKind;
-use mcap::records::{MessageHeader, Metadata};
-use mcap::{Compression, WriteOptions, Writer};
+
+use crate::stream_writer::StreamWriter;
 
 use crate::error::WriteError;
 use crate::scene::{SCENE_SCHEMA_NAME, SCENE_TOPIC, scene_update_schema};
@@ -50,12 +52,11 @@ pub struct RunMetadata {
 
 /// An MCAP log being written.
 pub struct LogWriter {
-    mcap: Writer<File>,
+    mcap: StreamWriter<File>,
     path: PathBuf,
     block_channels: [u16; BlockKind::ALL.len()],
     scene_channel: u16,
     offset_ns: i128,
-    scratch: Vec<u8>,
 }
 
 impl LogWriter {
@@ -70,28 +71,27 @@ impl LogWriter {
             path: path.to_path_buf(),
             source,
         })?;
-        let mcap_err = |source| WriteError::Mcap {
+        let io_err = |source| WriteError::Io {
             path: path.to_path_buf(),
             source,
         };
-        let mut mcap = WriteOptions::new()
-            .profile("ros2")
-            .library(concat!("knead-log ", env!("CARGO_PKG_VERSION")))
-            .compression(Some(Compression::Zstd))
-            .compression_level(options.zstd_level)
-            .chunk_size(Some(options.chunk_size))
-            .compression_threads(0)
-            .create(file)
-            .map_err(mcap_err)?;
+        let mut mcap = StreamWriter::new(
+            file,
+            "ros2",
+            concat!("knead-log ", env!("CARGO_PKG_VERSION")),
+            options.chunk_size as usize,
+            options.zstd_level as i32,
+        )
+        .map_err(io_err)?;
         let mut block_channels = [0u16; BlockKind::ALL.len()];
         for (i, kind) in BlockKind::ALL.into_iter().enumerate() {
             let info = kind.info();
             let schema = mcap
                 .add_schema(&info.schema_name(), "ros2msg", info.ros2msg().as_bytes())
-                .map_err(mcap_err)?;
+                .map_err(io_err)?;
             block_channels[i] = mcap
-                .add_channel(schema, &kind.topic(), "cdr", &BTreeMap::new())
-                .map_err(mcap_err)?;
+                .add_channel(schema, &kind.topic(), "cdr")
+                .map_err(io_err)?;
         }
         let scene_schema = mcap
             .add_schema(
@@ -99,10 +99,10 @@ impl LogWriter {
                 "ros2msg",
                 scene_update_schema().as_bytes(),
             )
-            .map_err(mcap_err)?;
+            .map_err(io_err)?;
         let scene_channel = mcap
-            .add_channel(scene_schema, SCENE_TOPIC, "cdr", &BTreeMap::new())
-            .map_err(mcap_err)?;
+            .add_channel(scene_schema, SCENE_TOPIC, "cdr")
+            .map_err(io_err)?;
 
         let mut entries = metadata.entries.clone();
         entries.insert(
@@ -116,21 +116,13 @@ impl LogWriter {
                 format!("{:016x}", info.layout_hash()),
             );
         }
-        mcap.write_metadata(&Metadata {
-            name: META_NAME.to_string(),
-            metadata: entries,
-        })
-        .map_err(mcap_err)?;
-        let max_block = BlockKind::ALL.iter().map(|k| k.size()).max().unwrap_or(0);
-        let mut scratch = Vec::with_capacity(CDR_HEADER.len() + max_block);
-        scratch.extend_from_slice(&CDR_HEADER);
+        mcap.write_metadata(META_NAME, &entries).map_err(io_err)?;
         Ok(LogWriter {
             mcap,
             path: path.to_path_buf(),
             block_channels,
             scene_channel,
             offset_ns: metadata.monotonic_to_unix_ns,
-            scratch,
         })
     }
 
@@ -162,19 +154,21 @@ impl LogWriter {
         }
         let seq = u64::from_le_bytes(bytes[0..8].try_into().expect("8 bytes"));
         let stamp = u64::from_le_bytes(bytes[8..16].try_into().expect("8 bytes"));
-        let header = MessageHeader {
-            channel_id: self.block_channels[kind as usize],
-            sequence: seq as u32,
-            log_time: self.to_unix_ns(recv_ns),
-            publish_time: self.to_unix_ns(stamp),
-        };
-        self.scratch.truncate(CDR_HEADER.len());
-        self.scratch.extend_from_slice(bytes);
-        let result = self.mcap.write_to_known_channel(&header, &self.scratch);
-        result.map_err(|source| WriteError::Mcap {
-            path: self.path.clone(),
-            source,
-        })
+        let (log_time, publish_time) = (self.to_unix_ns(recv_ns), self.to_unix_ns(stamp));
+        let channel = self.block_channels[kind as usize];
+        self.mcap
+            .write_message(
+                channel,
+                seq as u32,
+                log_time,
+                publish_time,
+                &CDR_HEADER,
+                bytes,
+            )
+            .map_err(|source| WriteError::Io {
+                path: self.path.clone(),
+                source,
+            })
     }
 
     /// Writes one `/scene` message (an encoded `SceneUpdate`, header included).
@@ -185,15 +179,10 @@ impl LogWriter {
         stamp_ns: u64,
         recv_ns: u64,
     ) -> Result<(), WriteError> {
-        let header = MessageHeader {
-            channel_id: self.scene_channel,
-            sequence: seq,
-            log_time: self.to_unix_ns(recv_ns),
-            publish_time: self.to_unix_ns(stamp_ns),
-        };
+        let (log_time, publish_time) = (self.to_unix_ns(recv_ns), self.to_unix_ns(stamp_ns));
         self.mcap
-            .write_to_known_channel(&header, cdr)
-            .map_err(|source| WriteError::Mcap {
+            .write_message(self.scene_channel, seq, log_time, publish_time, &[], cdr)
+            .map_err(|source| WriteError::Io {
                 path: self.path.clone(),
                 source,
             })
@@ -206,11 +195,8 @@ impl LogWriter {
         entries: BTreeMap<String, String>,
     ) -> Result<(), WriteError> {
         self.mcap
-            .write_metadata(&Metadata {
-                name: name.to_string(),
-                metadata: entries,
-            })
-            .map_err(|source| WriteError::Mcap {
+            .write_metadata(name, &entries)
+            .map_err(|source| WriteError::Io {
                 path: self.path.clone(),
                 source,
             })
@@ -219,15 +205,15 @@ impl LogWriter {
     /// Closes the open chunk and hands it to the OS: the file is readable up to here even if
     /// the process is killed next.
     pub fn flush(&mut self) -> Result<(), WriteError> {
-        self.mcap.flush().map_err(|source| WriteError::Mcap {
+        self.mcap.flush().map_err(|source| WriteError::Io {
             path: self.path.clone(),
             source,
         })
     }
 
     /// Writes the summary and footer.
-    pub fn finish(mut self) -> Result<(), WriteError> {
-        self.mcap.finish().map_err(|source| WriteError::Mcap {
+    pub fn finish(self) -> Result<(), WriteError> {
+        self.mcap.finish().map_err(|source| WriteError::Io {
             path: self.path.clone(),
             source,
         })?;
