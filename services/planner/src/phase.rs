@@ -285,9 +285,14 @@ impl Phases {
 
     fn flatten(&mut self, view: &View<'_>) -> [f64; 3] {
         let t = view.time;
-        let spec = self.task.spec.clone();
-        let high = self.task.target_height + self.radius + spec.clearance;
-        let above = self.top_height(view) + self.radius + spec.clearance;
+        // The phase parameters, copied out (no clone of the spec per plan).
+        let (clearance, press_depth, dwell) = (
+            self.task.spec.clearance,
+            self.task.spec.press_depth,
+            self.task.spec.dwell,
+        );
+        let high = self.task.target_height + self.radius + clearance;
+        let above = self.top_height(view) + self.radius + clearance;
         loop {
             match self.step {
                 Step::Approach { vertex, .. } => {
@@ -331,7 +336,7 @@ impl Phases {
                         self.presses[vertex]
                     };
                     let extra = 0.002 * f64::from(count.min(2));
-                    let z = self.task.target_height + self.radius - spec.press_depth - extra;
+                    let z = self.task.target_height + self.radius - press_depth - extra;
                     let wp = [xy[0], xy[1], z];
                     let at_bottom = view.ee[2] <= z + REACHED;
                     match (bottom_since, at_bottom) {
@@ -341,7 +346,7 @@ impl Phases {
                                 bottom_since: Some(t),
                             };
                         }
-                        (Some(since), _) if t - since >= spec.dwell => {
+                        (Some(since), _) if t - since >= dwell => {
                             if vertex == CENTRE {
                                 self.centre_pressed = true;
                             } else {
@@ -400,10 +405,10 @@ impl Phases {
 
     fn push(&mut self, view: &View<'_>) -> [f64; 3] {
         let t = view.time;
-        let spec = self.task.spec.clone();
+        let clearance = self.task.spec.clearance;
         let c = Self::centroid(view);
         let target = self.task.target;
-        let above = self.top_height(view) + self.radius + spec.clearance;
+        let above = self.top_height(view) + self.radius + clearance;
         let push_z = (0.5 * self.top_height(view)).max(self.table + self.radius + 0.002);
         loop {
             match self.step {
@@ -419,8 +424,7 @@ impl Phases {
                         self.set(t, Step::Approach { vertex: 0, leg: 0 });
                     }
                     let d = self.direction;
-                    let back =
-                        Self::half_extent(view, c, [-d[0], -d[1]]) + self.radius + spec.clearance;
+                    let back = Self::half_extent(view, c, [-d[0], -d[1]]) + self.radius + clearance;
                     let behind = [c[0] - d[0] * back, c[1] - d[1] * back];
                     let wp = match leg {
                         0 => [view.ee[0], view.ee[1], above],
@@ -466,8 +470,8 @@ impl Phases {
                     let wp = if leg == 0 {
                         let s = self.goal.unwrap_or(view.ee);
                         let b = *self.anchor.get_or_insert([
-                            s[0] - d[0] * spec.clearance,
-                            s[1] - d[1] * spec.clearance,
+                            s[0] - d[0] * clearance,
+                            s[1] - d[1] * clearance,
                             s[2],
                         ]);
                         if Self::near(view.ee, b, 0.004) && Self::near(g, b, 0.001) {

@@ -99,7 +99,6 @@ pub fn run(scene: &Scene, options: &LoopOptions) -> Result<LoopReport, String> {
         seq += 1;
         world.fill_state(&mut state, 0);
         state.header.seq = seq;
-        let t_ns = state.header.scene_time_ns;
         let out = bridge.tick(&state, have_plan.then_some(&*plan), true);
         bridge.fill_command(&out, &state, &mut command);
         world.apply_command(&command);
@@ -193,7 +192,6 @@ pub fn run(scene: &Scene, options: &LoopOptions) -> Result<LoopReport, String> {
                 );
             }
         }
-        let _ = t_ns;
     }
     world.fill_truth(&mut truth);
     report.top_surface = truth.top_surface_height;

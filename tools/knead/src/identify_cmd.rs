@@ -243,27 +243,10 @@ pub fn loss(model: &Curve, mpm: &Curve, depth: f64) -> f64 {
     sum / k as f64 + ((model.set - mpm.set) / depth).powi(2)
 }
 
+/// The scene text with `network.stiffness_scale` and `network.yield_scale` set.
 fn with_scales(text: &str, ks: f64, ys: f64) -> String {
-    let mut out = String::new();
-    let mut in_network = false;
-    for line in text.lines() {
-        let t = line.trim_start();
-        if t.starts_with('[') {
-            if in_network {
-                out.push_str(&format!(
-                    "stiffness_scale = {ks:.6}   # knead model identify\n"
-                ));
-                out.push_str(&format!("yield_scale = {ys:.6}\n"));
-            }
-            in_network = t.starts_with("[network]");
-        }
-        if in_network && (t.starts_with("stiffness_scale") || t.starts_with("yield_scale")) {
-            continue;
-        }
-        out.push_str(line);
-        out.push('\n');
-    }
-    out
+    let text = crate::scene_text::set_key(text, "network", "stiffness_scale", &format!("{ks:.6}"));
+    crate::scene_text::set_key(&text, "network", "yield_scale", &format!("{ys:.6}"))
 }
 
 /// Fits the factors; returns (stiffness_scale, yield_scale, loss at 1×1, loss at the fit,

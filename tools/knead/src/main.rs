@@ -11,8 +11,10 @@ mod lcp_cmd;
 mod log_cmd;
 mod plot;
 mod replay_cmd;
+mod scene_text;
 mod script_plans;
 mod sim_cmd;
+mod stats;
 
 use std::path::PathBuf;
 use std::process::ExitCode;

@@ -56,19 +56,7 @@ pub fn panels(
         .map_err(|e| e.to_string())?;
     let areas = root.split_evenly((1, panels.len().max(1)));
     for (area, series) in areas.iter().zip(panels) {
-        let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-        for &(x, y) in series.points {
-            x0 = x0.min(x);
-            x1 = x1.max(x);
-            y0 = y0.min(y);
-            y1 = y1.max(y);
-        }
-        let pad = |a: f64, b: f64| {
-            let d = (b - a).abs().max(1e-9) * 0.08;
-            (a - d, b + d)
-        };
-        let (x0, x1) = pad(x0, x1);
-        let (y0, y1) = pad(y0, y1);
+        let (x0, x1, y0, y1) = bounds(series.points.iter());
         let mut chart = ChartBuilder::on(area)
             .caption(series.label, (FontFamily::SansSerif, 16))
             .margin(10)

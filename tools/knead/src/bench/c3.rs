@@ -5,6 +5,7 @@
 
 use std::time::Instant;
 
+use crate::stats::percentile;
 use knead_c3::{Bounds, C3Plus, C3Settings, Cost, Lcs, QpPath, Stage};
 use knead_lcp::generate::Rng;
 use nalgebra::{DMatrix, DVector};
@@ -92,10 +93,6 @@ pub fn dough_size_problem() -> (Lcs, Cost, DVector<f64>, DVector<f64>, DVector<f
     let u = DVector::from_fn(nz, |i, _| if i >= nx + m + nu { 1e3 } else { 1.0 });
     let x0 = DVector::from_fn(nx, |_, _| rng.range(-0.01, 0.01));
     (lcs, cost, g, u, x0)
-}
-
-fn percentile(sorted: &[f64], p: f64) -> f64 {
-    sorted[(((sorted.len() - 1) as f64) * p).round() as usize]
 }
 
 /// Runs the benchmark: `solves` warm-started solves per configuration.

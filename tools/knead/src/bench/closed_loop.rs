@@ -23,13 +23,14 @@ pub struct Options {
     pub json: bool,
 }
 
+/// Percentile of unsorted samples (NaN when there are none: a case without plans).
 fn percentile(v: &[f64], p: f64) -> f64 {
     if v.is_empty() {
         return f64::NAN;
     }
     let mut s = v.to_vec();
     s.sort_by(f64::total_cmp);
-    s[((s.len() - 1) as f64 * p).round() as usize]
+    crate::stats::percentile(&s, p)
 }
 
 /// One configuration.
@@ -112,34 +113,6 @@ fn cases(full: bool) -> Vec<Case> {
             ..DEFAULT
         },
     ]
-}
-
-/// Replaces `key = …` in `[section]` (or appends it there).
-fn set_key(text: &str, section: &str, key: &str, value: &str) -> String {
-    let mut out = String::new();
-    let mut inside = false;
-    let mut done = false;
-    for line in text.lines() {
-        let t = line.trim_start();
-        if t.starts_with('[') {
-            if inside && !done {
-                out.push_str(&format!("{key} = {value}\n"));
-                done = true;
-            }
-            inside = t == format!("[{section}]");
-        }
-        if inside && t.split('=').next().map(str::trim) == Some(key) {
-            out.push_str(&format!("{key} = {value}\n"));
-            done = true;
-            continue;
-        }
-        out.push_str(line);
-        out.push('\n');
-    }
-    if inside && !done {
-        out.push_str(&format!("{key} = {value}\n"));
-    }
-    out
 }
 
 fn summarise(r: &LoopReport) -> serde_json::Value {
@@ -246,19 +219,25 @@ pub fn run(o: &Options) -> Result<ExitCode, CliError> {
         );
     }
     for case in all {
-        let mut text = set_key(
+        let mut text = crate::scene_text::set_key(
             &base,
             "network",
             "vertices_per_axis",
             &case.per_axis.to_string(),
         );
-        text = set_key(&text, "planner", "admm_iter", &case.admm_iter.to_string());
-        text = set_key(&text, "planner", "horizon", &case.horizon.to_string());
+        text =
+            crate::scene_text::set_key(&text, "planner", "admm_iter", &case.admm_iter.to_string());
+        text = crate::scene_text::set_key(&text, "planner", "horizon", &case.horizon.to_string());
         if case.identified
             && let Some((ks, ys)) = identified
         {
-            text = set_key(&text, "network", "stiffness_scale", &format!("{ks:.6}"));
-            text = set_key(&text, "network", "yield_scale", &format!("{ys:.6}"));
+            text = crate::scene_text::set_key(
+                &text,
+                "network",
+                "stiffness_scale",
+                &format!("{ks:.6}"),
+            );
+            text = crate::scene_text::set_key(&text, "network", "yield_scale", &format!("{ys:.6}"));
         }
         let scene = knead_model::parse_scene(&text, &base_path)
             .map_err(|e| CliError::input(e.to_string()))?;

@@ -7,6 +7,7 @@ use std::path::Path;
 use std::process::Command;
 use std::time::Instant;
 
+use crate::stats::percentile;
 use knead_lcp::generate::{Rng, stewart_trinkle};
 use knead_lcp::{Lcp, LcpSettings, LcpSolver, write_dat};
 use knead_model::{ContactSet, Element, Material, Stepper, World, lattice, step_lcp};
@@ -150,11 +151,6 @@ pub fn cases() -> Result<Vec<Case>, String> {
         });
     }
     Ok(out)
-}
-
-fn percentile(sorted: &[f64], p: f64) -> f64 {
-    let i = ((sorted.len() as f64 - 1.0) * p).round() as usize;
-    sorted[i.min(sorted.len() - 1)]
 }
 
 /// Wall-time budget per case: large cases stop repeating after it (at least 3 solves).

@@ -11,16 +11,10 @@
 
 use std::path::Path;
 
+use crate::stats::percentile;
 use knead_blocks::{BlockKind, Plan, SimTruth, from_bytes, plan::plan_status};
 use knead_model::{Scene, scene_task::TaskKind};
 use serde_json::{Value, json};
-
-fn percentile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return 0.0;
-    }
-    sorted[((sorted.len() - 1) as f64 * p).round() as usize]
-}
 
 /// The report of `mcap` for `scene` (None: the launch file names no scene).
 pub fn report(mcap: &Path, scene: Option<&Scene>) -> Result<Value, String> {
