@@ -1,13 +1,14 @@
 //! Two real processes on real iceoryx2 services: every block type crosses intact, and a binary
 //! with another block layout is refused with both hashes named.
 
+use std::io::Write;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use knead_blocks::testing::pattern_mismatch;
 use knead_blocks::{Block, BlockKind, Message, RobotState, as_bytes, with_block};
 use knead_bus::{BusNode, OpenError, PREFIX_ENV, Subscriber};
-use knead_tests::{Guarded, TestBus};
+use knead_tests::{Guarded, TestBus, shallowest_buffer};
 
 const PEER: &str = env!("CARGO_BIN_EXE_knead-test-peer");
 
@@ -38,20 +39,56 @@ fn every_block_type_crosses_processes_with_every_field_intact() {
             })
         })
         .collect();
+    // More samples than the shallowest buffer, sent in acknowledged batches that fit it: a
+    // loaded machine may delay the drain, never overwrite a sample (flow control, not timing).
     const N: u64 = 20;
+    let batch = shallowest_buffer() as u64;
+    assert!(
+        batch < N,
+        "the test must overflow one buffer without flow control"
+    );
     let mut peer = Guarded::spawn(
         Command::new(PEER)
-            .args(["publish-pattern", &N.to_string(), "1", "1000"])
+            .args([
+                "publish-pattern",
+                &N.to_string(),
+                "1",
+                "0",
+                &batch.to_string(),
+            ])
             .env(PREFIX_ENV, &prefix)
-            .stdout(Stdio::null()),
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped()),
     );
     let mut got: Vec<Vec<(u64, Option<String>)>> = vec![Vec::new(); subs.len()];
-    let start = Instant::now();
-    while got.iter().any(|g| (g.len() as u64) < N) && start.elapsed() < Duration::from_secs(30) {
-        for (i, s) in subs.iter().enumerate() {
-            s.drain(&mut got[i]);
+    loop {
+        let line = peer.stdout_line();
+        let sent = match line.strip_prefix("sent ") {
+            Some(k) => k.parse::<u64>().expect("sent K"),
+            None if line == "done" => N,
+            None => panic!("peer said {line:?}"),
+        };
+        let start = Instant::now();
+        while got.iter().any(|g| (g.len() as u64) < sent) {
+            assert!(
+                start.elapsed() < Duration::from_secs(30),
+                "samples up to {sent} never all came: {:?}",
+                got.iter().map(Vec::len).collect::<Vec<_>>()
+            );
+            for (i, s) in subs.iter().enumerate() {
+                s.drain(&mut got[i]);
+            }
+            std::thread::sleep(Duration::from_millis(1));
         }
-        std::thread::sleep(Duration::from_millis(2));
+        if sent == N {
+            break;
+        }
+        peer.0
+            .stdin
+            .as_mut()
+            .unwrap()
+            .write_all(b"more\n")
+            .expect("ack the batch");
     }
     assert!(
         peer.wait_timeout(Duration::from_secs(10))

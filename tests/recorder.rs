@@ -9,7 +9,9 @@ use std::process::{Command, Output, Stdio};
 use std::time::Duration;
 
 use knead_bus::PREFIX_ENV;
-use knead_tests::{Guarded, TestBus, venv_python, wait_until, workspace_bin, workspace_root};
+use knead_tests::{
+    Guarded, TestBus, shallowest_buffer, venv_python, wait_until, workspace_bin, workspace_root,
+};
 use serde_json::Value;
 
 const PEER: &str = env!("CARGO_BIN_EXE_knead-test-peer");
@@ -77,6 +79,23 @@ fn check_passes(file: &Path) -> Value {
     report
 }
 
+/// `knead log check FILE --json` on a file that must be complete, with every message
+/// decodable (gaps allowed; the test pattern is not meant to pass block validation); its
+/// report.
+fn check_intact(file: &Path) -> Value {
+    let check = knead(&["log", "check", file.to_str().unwrap(), "--json"]);
+    let report = json_of(&check);
+    assert_eq!(report["complete"], true, "{report}");
+    assert_eq!(report["unknown_channel_messages"], 0, "{report}");
+    for (topic, t) in report["topics"].as_object().unwrap() {
+        assert_eq!(t["undecodable"], 0, "{topic}");
+        if t["gaps"] != 0 {
+            eprintln!("{topic}: {} samples not drained in time", t["gaps"]);
+        }
+    }
+    report
+}
+
 fn json_of(out: &Output) -> Value {
     serde_json::from_slice(&out.stdout)
         .unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&out.stdout)))
@@ -91,8 +110,10 @@ fn every_field_of_every_block_reads_back_with_the_python_mcap_reader() {
     // The 12 edges of a cube's vertices 0..8 drawn as joints in /scene.
     let joints = "0-1,2-3,4-5,6-7,0-2,1-3,4-6,5-7,0-4,1-5,2-6,3-7";
     let mut recorder = start_recorder_with(&prefix, &file, 500, &["--joints", joints]);
-    const N: u32 = 12;
-    publish_pattern(&prefix, N, 2000);
+    // No more samples than the shallowest service buffer holds: however late a loaded machine
+    // schedules the recorder, nothing is overwritten before it drains.
+    let n = shallowest_buffer() as u32;
+    publish_pattern(&prefix, n, 2000);
     std::thread::sleep(Duration::from_millis(200));
     recorder.signal(libc::SIGINT);
     let status = recorder
@@ -103,14 +124,14 @@ fn every_field_of_every_block_reads_back_with_the_python_mcap_reader() {
     let report = check_passes(&file);
     for kind in knead_blocks::BlockKind::ALL {
         let t = &report["topics"][kind.topic()];
-        assert_eq!(t["count"], N, "{}", kind.topic());
+        assert_eq!(t["count"], n, "{}", kind.topic());
         assert_eq!(t["gaps"], 0);
     }
 
     let read = Command::new(venv_python())
         .arg(workspace_root().join("tests/python/read_mcap.py"))
         .arg(&file)
-        .arg(N.to_string())
+        .arg(n.to_string())
         .arg("12")
         .output()
         .unwrap();
@@ -190,7 +211,9 @@ fn a_killed_recorder_loses_only_the_open_chunk_and_recovers() {
         "every message of every completed chunk"
     );
 
-    let checked = check_passes(&recovered);
+    // Samples the live recorder could not drain in time on a loaded machine show as gaps
+    // (a capacity figure, measured by `knead bench bus`); recovery must keep the rest.
+    let checked = check_intact(&recovered);
     assert_eq!(checked["messages"], readable);
     let after = stream(&recovered);
     assert_eq!(after["complete"], true);
@@ -252,7 +275,7 @@ fn record_small_log(path: &Path) {
     let bus = TestBus::new("small");
     let prefix = bus.prefix.clone();
     let mut recorder = start_recorder(&prefix, path, 50);
-    publish_pattern(&prefix, 30, 500);
+    publish_pattern(&prefix, shallowest_buffer() as u32, 500);
     recorder.signal(libc::SIGTERM); // SIGTERM finishes the file like SIGINT
     assert!(
         recorder

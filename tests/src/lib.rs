@@ -137,3 +137,14 @@ pub fn wait_until(timeout: Duration, mut cond: impl FnMut() -> bool) -> bool {
     }
     cond()
 }
+
+/// The shallowest subscriber buffer of any block service: a test that publishes no more than
+/// this many samples per kind between drains cannot lose one to overwriting, however late a
+/// loaded machine schedules the subscriber.
+pub fn shallowest_buffer() -> usize {
+    knead_blocks::BlockKind::ALL
+        .iter()
+        .map(|k| k.qos().buffer)
+        .min()
+        .expect("at least one block kind")
+}

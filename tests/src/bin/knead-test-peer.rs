@@ -1,8 +1,11 @@
 //! A peer process for the integration tests.
 //!
-//! - `publish-pattern COUNT SUBSCRIBERS [PERIOD_US]`: waits until every block service has
-//!   SUBSCRIBERS subscribers, then publishes COUNT samples of every block kind, each filled
-//!   with the test pattern, PERIOD_US apart (default 0), and prints `done`.
+//! - `publish-pattern COUNT SUBSCRIBERS [PERIOD_US [BATCH]]`: waits until every block service
+//!   has SUBSCRIBERS subscribers, then publishes COUNT samples of every block kind, each filled
+//!   with the test pattern, PERIOD_US apart (default 0), and prints `done`. With BATCH > 0 it
+//!   prints `sent K` after every BATCH rounds and waits for a line on stdin before going on:
+//!   flow control, so a subscriber that drains between batches loses nothing however loaded
+//!   the machine is (BATCH no deeper than the shallowest service buffer).
 //! - `publish-until-killed PERIOD_US`: publishes the pattern on every kind until killed.
 //! - `fake-layout`: creates `knead/robot/state` with a wrong layout hash and holds it.
 //!
@@ -69,6 +72,7 @@ fn main() {
             let subscribers: usize = args[2].parse().expect("SUBSCRIBERS");
             let period =
                 Duration::from_micros(args.get(3).map_or(0, |a| a.parse().expect("PERIOD_US")));
+            let batch: u64 = args.get(4).map_or(0, |a| a.parse().expect("BATCH"));
             let mut pubs = publishers(&node);
             let start = Instant::now();
             while pubs.iter().any(|p| p.subscribers() < subscribers) {
@@ -78,11 +82,17 @@ fn main() {
                 );
                 std::thread::sleep(Duration::from_millis(5));
             }
-            for _ in 0..count {
+            for round in 1..=count {
                 for p in pubs.iter_mut() {
                     p.send();
                 }
                 std::thread::sleep(period);
+                if batch > 0 && round % batch == 0 && round < count {
+                    println!("sent {round}");
+                    let _ = std::io::stdout().flush();
+                    let mut ack = String::new();
+                    std::io::stdin().read_line(&mut ack).expect("ack on stdin");
+                }
             }
             println!("done");
         }
