@@ -1,10 +1,21 @@
-//! Lexicographic Lemke on the tableau `B⁻¹ [I | −M | −e | q]`.
+//! Lexicographic Lemke, revised: the basis inverse is kept in product form.
 //!
-//! Variables are numbered w₀…wₙ₋₁ (0..n), z₀…zₙ₋₁ (n..2n) and the artificial z₀ (2n). The
-//! ratio test breaks ties lexicographically on the rows of B⁻¹ (the tableau's w columns),
-//! which rules out cycling, and lets the artificial variable leave first when it is among
-//! the tied rows (the solution is then reached one pivot earlier, and degenerate problems
-//! such as Siconos' CPS_5 need it). Pivot tolerances scale with ‖M‖∞.
+//! Variables are numbered w₀…wₙ₋₁ (0..n), z₀…zₙ₋₁ (n..2n) and the artificial z₀ (2n); their
+//! columns are those of A = [I | −M | −e]. Instead of updating the whole tableau B⁻¹A at
+//! every pivot (n² entries, memory-bound), the workspace keeps B⁻¹ as a base factor (the
+//! identity at the start, an LU after a refactorisation) followed by one eta column per
+//! pivot, and computes only what a pivot needs: the entering column B⁻¹a (FTRAN: the base
+//! solve, then one axpy per eta) and the right-hand side B⁻¹q (updated per pivot). A run of
+//! k pivots costs O(n·k²/2) instead of O(n²·k) — the dough cube's step LCP (n = 150, ~90
+//! pivots) takes a quarter of the tableau's time. After 2n etas (or every
+//! [`Lemke::refactor_every`] pivots) the basis is refactored with an LU and the etas dropped,
+//! so long pivot paths stay O(n²) per pivot and rounding does not accumulate.
+//!
+//! The ratio test breaks ties lexicographically on the rows of B⁻¹ (column k of B⁻¹ is the
+//! FTRAN of e_k, computed only while ties remain), which rules out cycling, and lets the
+//! artificial variable leave first when it is among the tied rows (the solution is then
+//! reached one pivot earlier, and degenerate problems such as Siconos' CPS_5 need it). Pivot
+//! tolerances scale with ‖M‖∞.
 //!
 //! The workspace is sized once ([`Lemke::with_capacity`]); a solve allocates nothing.
 
@@ -17,22 +28,38 @@ pub enum LemkeEnd {
     Ray,
     /// The pivot cap was reached.
     Cap,
+    /// Refactoring found the basis singular to working precision (rounding along the path);
+    /// the run stops where it is.
+    Singular,
 }
 
 /// Tableau workspace.
 pub struct Lemke {
     capacity: usize,
-    t: Vec<f64>,
-    b: Vec<f64>,
+    /// Variable basic in each row.
     basis: Vec<usize>,
-    ties: Vec<usize>,
-    prow: Vec<f64>,
+    /// B⁻¹q.
+    b: Vec<f64>,
+    /// Mᵀ, row-major (column j of M is row j here), so columns of A read contiguously.
+    mt: Vec<f64>,
+    /// Whether the base factor is the LU in `lu` (of the basis at the last refactorisation)
+    /// rather than the identity.
+    base_lu: bool,
     lu: Vec<f64>,
     lu_piv: Vec<usize>,
+    /// Eta columns (each the FTRAN'd entering column of one pivot), `capacity` apart.
+    etas: Vec<f64>,
+    eta_rows: Vec<usize>,
+    eta_count: usize,
+    /// The entering column B⁻¹a.
+    d: Vec<f64>,
+    /// Scratch column (lexicographic ties, refactorisation).
     column: Vec<f64>,
-    /// Recompute the tableau from the basis with an LU every this many pivots (None: never).
-    /// Explicit tableau updates accumulate rounding over long pivot paths; refactoring keeps
-    /// the path exact to working precision at O(n³) per refactorisation.
+    ties: Vec<usize>,
+    kernel: AxpyKernel,
+    /// Refactor the basis with an LU every this many pivots (None: only when the eta file is
+    /// full). Long pivot paths through degenerate problems stray when rounding accumulates;
+    /// refactoring keeps them exact to working precision at O(n³) per refactorisation.
     pub refactor_every: Option<usize>,
     /// Pivots of the last run.
     pub pivots: usize,
@@ -41,16 +68,22 @@ pub struct Lemke {
 impl Lemke {
     /// A workspace for problems up to `capacity`.
     pub fn with_capacity(capacity: usize) -> Self {
+        let eta_cap = 2 * capacity.max(8);
         Lemke {
             capacity,
-            t: vec![0.0; capacity * (2 * capacity + 1)],
-            b: vec![0.0; capacity],
             basis: vec![0; capacity],
-            ties: Vec::with_capacity(capacity),
-            prow: vec![0.0; 2 * capacity + 1],
+            b: vec![0.0; capacity],
+            mt: vec![0.0; capacity * capacity],
+            base_lu: false,
             lu: vec![0.0; capacity * capacity],
             lu_piv: vec![0; capacity],
+            etas: vec![0.0; eta_cap * capacity],
+            eta_rows: vec![0; eta_cap],
+            eta_count: 0,
+            d: vec![0.0; capacity],
             column: vec![0.0; capacity],
+            ties: Vec::with_capacity(capacity),
+            kernel: AxpyKernel::detect(),
             refactor_every: None,
             pivots: 0,
         }
@@ -73,7 +106,6 @@ impl Lemke {
     ) -> LemkeEnd {
         assert!(n <= self.capacity, "Lemke workspace too small");
         self.pivots = 0;
-        let width = 2 * n + 1;
         let art = 2 * n;
         let m_norm = (0..n)
             .map(|i| m[i * n..(i + 1) * n].iter().map(|v| v.abs()).sum::<f64>())
@@ -81,18 +113,13 @@ impl Lemke {
         let piv_tol = (n as f64 * 10.0 * f64::EPSILON * m_norm).max(1e-300);
         let q_norm = q[..n].iter().fold(1.0f64, |a, v| a.max(v.abs()));
         let b_tol = n as f64 * 10.0 * f64::EPSILON * q_norm;
-        // Tableau [I | -M | -e], rhs q.
+        // Basis w (B = I), rhs q.
+        self.base_lu = false;
+        self.eta_count = 0;
         for i in 0..n {
-            let row = &mut self.t[i * width..(i + 1) * width];
-            row.fill(0.0);
-            row[i] = 1.0;
-            for j in 0..n {
-                row[n + j] = -m[i * n + j];
-            }
-            row[art] = -cover[i];
-            self.b[i] = q[i];
             self.basis[i] = i;
         }
+        self.b[..n].copy_from_slice(&q[..n]);
         // q ≥ 0: z = 0 solves it. Otherwise the artificial variable enters and the row with
         // the most negative q_i/e_i leaves; ties go to the largest index, as the
         // lexicographic perturbation q + (ε, ε², …, εⁿ) decides.
@@ -104,7 +131,13 @@ impl Lemke {
             None => return LemkeEnd::Complementary,
             Some(r) => r,
         };
+        for j in 0..n {
+            for i in 0..n {
+                self.mt[j * n + i] = m[i * n + j];
+            }
+        }
         let mut entering = art;
+        self.ftran_column(n, entering, cover);
         loop {
             let leaving = self.basis[r];
             self.pivot(n, r, entering);
@@ -120,135 +153,138 @@ impl Lemke {
             if self.pivots >= max_pivots {
                 return LemkeEnd::Cap;
             }
-            if self
+            let scheduled = self
                 .refactor_every
-                .is_some_and(|k| self.pivots.is_multiple_of(k))
-            {
-                self.refactor(n, m, q, cover);
+                .is_some_and(|k| self.pivots.is_multiple_of(k));
+            if (scheduled || self.eta_count == self.eta_rows.len()) && !self.refactor(n, q, cover) {
+                return LemkeEnd::Singular;
             }
-            match self.ratio_test(n, entering, piv_tol, b_tol) {
+            self.ftran_column(n, entering, cover);
+            match self.ratio_test(n, piv_tol, b_tol) {
                 Some(row) => r = row,
                 None => return LemkeEnd::Ray,
             }
         }
     }
 
-    fn pivot(&mut self, n: usize, r: usize, col: usize) {
-        let width = 2 * n + 1;
-        let inv = 1.0 / self.t[r * width + col];
-        for v in &mut self.t[r * width..(r + 1) * width] {
-            *v *= inv;
-        }
-        self.b[r] *= inv;
-        self.t[r * width + col] = 1.0;
-        self.prow[..width].copy_from_slice(&self.t[r * width..(r + 1) * width]);
-        let br = self.b[r];
-        for i in (0..n).filter(|&i| i != r) {
-            let row = &mut self.t[i * width..(i + 1) * width];
-            let f = row[col];
-            if f != 0.0 {
-                for (x, y) in row.iter_mut().zip(&self.prow[..width]) {
-                    *x -= f * y;
-                }
-                row[col] = 0.0;
-                self.b[i] -= f * br;
+    /// Writes column `var` of A = [I | −M | −e] into `out`.
+    fn a_column(&self, n: usize, var: usize, cover: &[f64], out: &mut [f64]) {
+        if var < n {
+            out[..n].fill(0.0);
+            out[var] = 1.0;
+        } else if var < 2 * n {
+            let j = var - n;
+            for (o, v) in out[..n].iter_mut().zip(&self.mt[j * n..(j + 1) * n]) {
+                *o = -v;
+            }
+        } else {
+            for (o, c) in out[..n].iter_mut().zip(cover) {
+                *o = -c;
             }
         }
-        self.basis[r] = col;
     }
 
-    /// Rebuilds T = B⁻¹[I | −M | −e] and b = B⁻¹q from the current basis (columns of
-    /// [I | −M | −e]) with an LU of B. Keeps the old tableau if B is singular.
-    fn refactor(&mut self, n: usize, m: &[f64], q: &[f64], cover: &[f64]) {
-        let width = 2 * n + 1;
-        let col_of = |var: usize, row: usize| -> f64 {
-            if var < n {
-                if row == var { 1.0 } else { 0.0 }
-            } else if var < 2 * n {
-                -m[row * n + (var - n)]
-            } else {
-                -cover[row]
-            }
-        };
-        for row in 0..n {
-            for r in 0..n {
-                self.lu[row * n + r] = col_of(self.basis[r], row);
-            }
+    /// d = B⁻¹ a_var.
+    fn ftran_column(&mut self, n: usize, var: usize, cover: &[f64]) {
+        let mut d = std::mem::take(&mut self.d);
+        self.a_column(n, var, cover, &mut d);
+        self.ftran(n, &mut d[..n]);
+        self.d = d;
+    }
+
+    /// x ← B⁻¹ x: the base factor, then every eta in order.
+    fn ftran(&self, n: usize, x: &mut [f64]) {
+        if self.base_lu {
+            crate::lu::solve(&self.lu[..n * n], n, &self.lu_piv[..n], x);
         }
-        if crate::lu::factor(&mut self.lu[..n * n], n, &mut self.lu_piv[..n]).is_err() {
-            return;
+        for k in 0..self.eta_count {
+            let eta = &self.etas[k * self.capacity..k * self.capacity + n];
+            apply_eta(self.kernel, eta, self.eta_rows[k], x);
         }
-        for var in 0..width {
-            for row in 0..n {
-                self.column[row] = col_of(var, row);
-            }
-            crate::lu::solve(
-                &self.lu[..n * n],
-                n,
-                &self.lu_piv[..n],
-                &mut self.column[..n],
-            );
-            for row in 0..n {
-                self.t[row * width + var] = self.column[row];
-            }
-        }
-        self.column[..n].copy_from_slice(&q[..n]);
-        crate::lu::solve(
-            &self.lu[..n * n],
-            n,
-            &self.lu_piv[..n],
-            &mut self.column[..n],
+    }
+
+    /// Pivots `entering` (its column B⁻¹a in `d`) into row `r`.
+    fn pivot(&mut self, n: usize, r: usize, entering: usize) {
+        let k = self.eta_count;
+        let cap = self.capacity;
+        self.etas[k * cap..k * cap + n].copy_from_slice(&self.d[..n]);
+        self.eta_rows[k] = r;
+        self.eta_count += 1;
+        apply_eta(
+            self.kernel,
+            &self.etas[k * cap..k * cap + n],
+            r,
+            &mut self.b[..n],
         );
-        self.b[..n].copy_from_slice(&self.column[..n]);
+        self.basis[r] = entering;
     }
 
-    /// Leaving row for `entering`, or None on ray termination.
-    fn ratio_test(&mut self, n: usize, entering: usize, piv_tol: f64, b_tol: f64) -> Option<usize> {
-        let width = 2 * n + 1;
+    /// LU of the current basis as the new base factor, the etas dropped, b = B⁻¹q afresh.
+    /// False if the basis is singular to working precision.
+    fn refactor(&mut self, n: usize, q: &[f64], cover: &[f64]) -> bool {
+        let mut column = std::mem::take(&mut self.column);
+        for r in 0..n {
+            self.a_column(n, self.basis[r], cover, &mut column);
+            for row in 0..n {
+                self.lu[row * n + r] = column[row];
+            }
+        }
+        self.column = column;
+        if crate::lu::factor(&mut self.lu[..n * n], n, &mut self.lu_piv[..n]).is_err() {
+            return false;
+        }
+        self.base_lu = true;
+        self.eta_count = 0;
+        self.b[..n].copy_from_slice(&q[..n]);
+        crate::lu::solve(&self.lu[..n * n], n, &self.lu_piv[..n], &mut self.b[..n]);
+        true
+    }
+
+    /// Leaving row for the entering column in `d`, or None on ray termination.
+    fn ratio_test(&mut self, n: usize, piv_tol: f64, b_tol: f64) -> Option<usize> {
         let art = 2 * n;
+        let d = &self.d[..n];
         let mut theta = f64::INFINITY;
         for i in 0..n {
-            let d = self.t[i * width + entering];
-            if d > piv_tol {
-                theta = theta.min(self.b[i].max(0.0) / d);
+            if d[i] > piv_tol {
+                theta = theta.min(self.b[i].max(0.0) / d[i]);
             }
         }
         if !theta.is_finite() {
             if std::env::var_os("KNEAD_LEMKE_DEBUG").is_some() {
-                let dmax = (0..n)
-                    .map(|i| self.t[i * width + entering])
-                    .fold(f64::MIN, f64::max);
-                eprintln!("ray: entering {entering}, max d {dmax:e}, tol {piv_tol:e}");
+                let dmax = d.iter().copied().fold(f64::MIN, f64::max);
+                eprintln!("ray: max d {dmax:e}, tol {piv_tol:e}");
             }
             return None;
         }
         // Rows whose ratio equals θ up to rounding of b (b_i − θ d_i within b_tol) tie.
         self.ties.clear();
         for i in 0..n {
-            let d = self.t[i * width + entering];
-            if d > piv_tol && self.b[i].max(0.0) - theta * d <= b_tol {
+            if d[i] > piv_tol && self.b[i].max(0.0) - theta * d[i] <= b_tol {
                 self.ties.push(i);
             }
         }
         if let Some(&i) = self.ties.iter().find(|&&i| self.basis[i] == art) {
             return Some(i);
         }
-        // Lexicographic minimum of (B⁻¹ row i) / d_i over the tied rows.
+        // Lexicographic minimum of (B⁻¹ row i) / d_i over the tied rows, column by column.
+        let mut ties = std::mem::take(&mut self.ties);
+        let mut column = std::mem::take(&mut self.column);
         let mut k = 0;
-        while self.ties.len() > 1 && k < n {
-            let value = |i: usize| self.t[i * width + k] / self.t[i * width + entering];
-            let best = self
-                .ties
-                .iter()
-                .map(|&i| value(i))
-                .fold(f64::INFINITY, f64::min);
+        while ties.len() > 1 && k < n {
+            column[..n].fill(0.0);
+            column[k] = 1.0;
+            self.ftran(n, &mut column[..n]);
+            let value = |i: usize| column[i] / self.d[i];
+            let best = ties.iter().map(|&i| value(i)).fold(f64::INFINITY, f64::min);
             let scale = 1e-12 * best.abs().max(1e-12);
-            let t = &self.t;
-            self.ties
-                .retain(|&i| t[i * width + k] / t[i * width + entering] <= best + scale);
+            ties.retain(|&i| value(i) <= best + scale);
             k += 1;
         }
-        self.ties.first().copied()
+        let chosen = ties.first().copied();
+        self.ties = ties;
+        self.column = column;
+        chosen
     }
 
     /// After [`LemkeEnd::Complementary`]: marks which z are basic, and their values in `z`.
@@ -263,4 +299,74 @@ impl Lemke {
             }
         }
     }
+}
+
+/// x ← E x for the eta of a pivot on row r with entering column `eta` (= B⁻¹a before the
+/// pivot): x_r ← x_r / eta_r, then x_i ← x_i − eta_i · x_r for i ≠ r.
+#[inline]
+fn apply_eta(kernel: AxpyKernel, eta: &[f64], r: usize, x: &mut [f64]) {
+    let t = x[r] / eta[r];
+    if t != 0.0 {
+        kernel.subtract_scaled(x, t, eta);
+    }
+    x[r] = t;
+}
+
+/// `x −= t · y`, compiled for the widest vector unit found (checked once per workspace).
+/// Multiplies and subtracts separately (no fused multiply-add), so every CPU gets the same
+/// bits.
+#[derive(Debug, Clone, Copy)]
+enum AxpyKernel {
+    #[cfg(target_arch = "x86_64")]
+    Avx512,
+    #[cfg(target_arch = "x86_64")]
+    Avx2,
+    Portable,
+}
+
+impl AxpyKernel {
+    fn detect() -> AxpyKernel {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                return AxpyKernel::Avx512;
+            }
+            if std::arch::is_x86_feature_detected!("avx2") {
+                return AxpyKernel::Avx2;
+            }
+        }
+        AxpyKernel::Portable
+    }
+
+    #[inline]
+    fn subtract_scaled(self, x: &mut [f64], t: f64, y: &[f64]) {
+        match self {
+            // SAFETY: the variant exists only when `detect` found the feature.
+            #[cfg(target_arch = "x86_64")]
+            AxpyKernel::Avx512 => unsafe { subtract_scaled_avx512(x, t, y) },
+            // SAFETY: as above.
+            #[cfg(target_arch = "x86_64")]
+            AxpyKernel::Avx2 => unsafe { subtract_scaled_avx2(x, t, y) },
+            AxpyKernel::Portable => subtract_scaled(x, t, y),
+        }
+    }
+}
+
+#[inline(always)]
+fn subtract_scaled(x: &mut [f64], t: f64, y: &[f64]) {
+    for (a, b) in x.iter_mut().zip(y) {
+        *a -= t * b;
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn subtract_scaled_avx512(x: &mut [f64], t: f64, y: &[f64]) {
+    subtract_scaled(x, t, y)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn subtract_scaled_avx2(x: &mut [f64], t: f64, y: &[f64]) {
+    subtract_scaled(x, t, y)
 }

@@ -156,9 +156,21 @@ pub fn cases() -> Result<Vec<Case>, String> {
 /// Wall-time budget per case: large cases stop repeating after it (at least 3 solves).
 const CASE_BUDGET_S: f64 = 3.0;
 
-/// Times up to `repeats` cold solves of each case (one solver, sized once).
-pub fn run(repeats: usize, vs_drake: Option<&Path>) -> Result<Value, String> {
-    let cases = cases()?;
+/// Name of the warm-started sequence case.
+const WARM_SEQUENCE: &str = "dough_cube_step_sequence_warm";
+
+/// Times up to `repeats` cold solves of each case (one solver, sized once); with `only`, just
+/// the cases whose name contains it.
+pub fn run(repeats: usize, only: Option<&str>, vs_drake: Option<&Path>) -> Result<Value, String> {
+    let keep = |name: &str| only.is_none_or(|text| name.contains(text));
+    let cases: Vec<Case> = cases()?.into_iter().filter(|c| keep(&c.name)).collect();
+    if cases.is_empty() && !keep(WARM_SEQUENCE) {
+        return Err(format!(
+            "--case `{}`: no case has that in its name (cases: dough_cube_step, lattice27_step, \
+             lattice64_step, stewart_trinkle_50|100|200, {WARM_SEQUENCE})",
+            only.unwrap_or_default()
+        ));
+    }
     let mut out = Map::new();
     for case in &cases {
         let n = case.lcp.n;
@@ -191,10 +203,9 @@ pub fn run(repeats: usize, vs_drake: Option<&Path>) -> Result<Value, String> {
             }),
         );
     }
-    out.insert(
-        "dough_cube_step_sequence_warm".to_string(),
-        warm_sequence(&cube_sequence()?)?,
-    );
+    if keep(WARM_SEQUENCE) {
+        out.insert(WARM_SEQUENCE.to_string(), warm_sequence(&cube_sequence()?)?);
+    }
     let mut result = json!({ "cases": out, "repeats": repeats });
     if let Some(python) = vs_drake {
         result["peer"] = drake(python, &cases, repeats)?;

@@ -57,6 +57,9 @@ pub enum BenchCommand {
         /// Cold solves per case.
         #[arg(long, default_value_t = 100)]
         repeats: usize,
+        /// Only the cases whose name contains this text (e.g. `dough_cube`).
+        #[arg(long)]
+        case: Option<String>,
         /// Also time Drake's MobyLcpSolver on the same problems (`drake`: the Python of a
         /// venv with PyPI drake; or give its path).
         #[arg(long)]
@@ -333,7 +336,12 @@ pub fn run(command: BenchCommand) -> Result<ExitCode, CliError> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        BenchCommand::Lcp { repeats, vs, json } => {
+        BenchCommand::Lcp {
+            repeats,
+            case,
+            vs,
+            json,
+        } => {
             if repeats == 0 || repeats > 100_000 {
                 return Err(CliError::input(format!(
                     "--repeats must be in 1..=100000, got {repeats}"
@@ -352,7 +360,8 @@ pub fn run(command: BenchCommand) -> Result<ExitCode, CliError> {
                     )));
                 }
             };
-            let report = lcp::run(repeats, python.as_deref()).map_err(CliError::input)?;
+            let report =
+                lcp::run(repeats, case.as_deref(), python.as_deref()).map_err(CliError::input)?;
             if json {
                 println!("{report}");
             } else {
