@@ -225,8 +225,8 @@ impl Lemke {
         let mut column = std::mem::take(&mut self.column);
         for r in 0..n {
             self.a_column(n, self.basis[r], cover, &mut column);
-            for row in 0..n {
-                self.lu[row * n + r] = column[row];
+            for (row, v) in column[..n].iter().enumerate() {
+                self.lu[row * n + r] = *v;
             }
         }
         self.column = column;
@@ -245,9 +245,9 @@ impl Lemke {
         let art = 2 * n;
         let d = &self.d[..n];
         let mut theta = f64::INFINITY;
-        for i in 0..n {
-            if d[i] > piv_tol {
-                theta = theta.min(self.b[i].max(0.0) / d[i]);
+        for (di, bi) in d.iter().zip(&self.b[..n]) {
+            if *di > piv_tol {
+                theta = theta.min(bi.max(0.0) / di);
             }
         }
         if !theta.is_finite() {
@@ -259,8 +259,8 @@ impl Lemke {
         }
         // Rows whose ratio equals θ up to rounding of b (b_i − θ d_i within b_tol) tie.
         self.ties.clear();
-        for i in 0..n {
-            if d[i] > piv_tol && self.b[i].max(0.0) - theta * d[i] <= b_tol {
+        for (i, (di, bi)) in d.iter().zip(&self.b[..n]).enumerate() {
+            if *di > piv_tol && bi.max(0.0) - theta * di <= b_tol {
                 self.ties.push(i);
             }
         }
