@@ -360,7 +360,6 @@ impl Planner {
                         warm_start: true,
                         qp: QpPath::Riccati,
                         projection: Projection::C3Plus,
-                        allocation_free: false,
                     },
                 ));
             }

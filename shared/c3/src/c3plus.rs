@@ -27,9 +27,6 @@ pub struct C3Settings {
     pub qp: QpPath,
     /// Projection: C3+'s closed form (default) or original C3's exact MIQP (m ≤ 16).
     pub projection: Projection,
-    /// Riccati QPs with the allocation-free GEMM (default off: see
-    /// [`RiccatiWorkspace::set_allocation_free`]).
-    pub allocation_free: bool,
 }
 
 impl Default for C3Settings {
@@ -40,7 +37,6 @@ impl Default for C3Settings {
             warm_start: true,
             qp: QpPath::Riccati,
             projection: Projection::C3Plus,
-            allocation_free: false,
         }
     }
 }
@@ -375,8 +371,7 @@ impl C3Plus {
                     .as_ref()
                     .is_some_and(|ws| ws.fits(n, m, p, big_n))
                 {
-                    let mut ws = RiccatiWorkspace::new(n, m, p, big_n);
-                    ws.set_allocation_free(self.settings.allocation_free);
+                    let ws = RiccatiWorkspace::new(n, m, p, big_n);
                     self.last_qp = ws.solution();
                     self.riccati = Some(ws);
                 }

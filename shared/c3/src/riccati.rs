@@ -5,11 +5,10 @@
 //! Cholesky factorisation, regularised (and reported) when G leaves it singular.
 //!
 //! [`RiccatiWorkspace`] holds every buffer of the recursion, sized once per problem size. Its
-//! matrix products go to nalgebra's GEMM (matrixmultiply), whose only allocations are its own
-//! packing buffers; with [`RiccatiWorkspace::set_allocation_free`] they go to an
-//! allocation-free kernel ([`crate::gemm`], about half as fast on AVX-512) and a solve into a
-//! preallocated [`QpSolution`] allocates nothing (`tests/riccati_no_alloc.rs` proves it with a
-//! counting allocator). For a time-invariant LCS with the same G at every
+//! matrix products go to knead's allocation-free GEMM ([`crate::gemm`], as fast as
+//! nalgebra's matrixmultiply here or faster, which allocates packing buffers per call), so a
+//! solve into a preallocated [`QpSolution`] allocates nothing (`tests/riccati_no_alloc.rs`
+//! proves it with a counting allocator). For a time-invariant LCS with the same G at every
 //! stage (the planner's case) the stage's quadratic terms are formed once per QP; products
 //! with transposes use transposed copies kept in the workspace, so every matrix product is a
 //! GEMM; the Cholesky solve runs on the transpose, blocked, so its bulk is GEMM too.
@@ -25,7 +24,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use crate::gemm::mul;
+use crate::gemm::gemm;
 use crate::lcs::{Lcs, Stage};
 use crate::qp::{Cost, QpError, QpSolution};
 
@@ -98,7 +97,6 @@ pub struct RiccatiWorkspace {
     zt: Vec<DMatrix<f64>>,
     // Forward pass.
     x: DVector<f64>,
-    allocation_free: bool,
     xn: DVector<f64>,
     v: DVector<f64>,
 }
@@ -158,17 +156,9 @@ impl RiccatiWorkspace {
             qdes: DVector::zeros(n),
             zt: vec![z(n + 1, nv); big_n],
             x: DVector::zeros(n),
-            allocation_free: false,
             xn: DVector::zeros(n),
             v: DVector::zeros(nv),
         }
-    }
-
-    /// Products by the allocation-free GEMM ([`crate::gemm::gemm`]) instead of nalgebra's
-    /// (default off: nalgebra's matrixmultiply is about twice as fast on AVX-512 but allocates
-    /// its packing buffers; with this on a solve allocates nothing at all).
-    pub fn set_allocation_free(&mut self, on: bool) {
-        self.allocation_free = on;
     }
 
     /// Whether this workspace is sized for the problem.
@@ -188,7 +178,6 @@ impl RiccatiWorkspace {
     /// G-weighted products with penalty `gk`.
     fn form_products(&mut self, st: &Stage, gk: &DVector<f64>) {
         let (n, m, p) = (self.n, self.m, self.p);
-        let af = self.allocation_free;
         st.a.transpose_to(&mut self.at);
         self.bbar.view_mut((0, 0), (n, m)).copy_from(&st.d);
         self.bbar.view_mut((0, m), (n, p)).copy_from(&st.b);
@@ -237,13 +226,13 @@ impl RiccatiWorkspace {
             self.ge_f.row_mut(j).scale_mut(w);
             self.ge_h.row_mut(j).scale_mut(w);
         }
-        mul(af, &mut self.p_ee, 1.0, &self.et, &self.ge_e, 0.0);
-        mul(af, &mut self.p_ff, 1.0, &self.ft, &self.ge_f, 0.0);
-        mul(af, &mut self.p_fh, 1.0, &self.ft, &self.ge_h, 0.0);
-        mul(af, &mut self.p_hf, 1.0, &self.ht, &self.ge_f, 0.0);
-        mul(af, &mut self.p_hh, 1.0, &self.ht, &self.ge_h, 0.0);
-        mul(af, &mut self.p_fe, 1.0, &self.ft, &self.ge_e, 0.0);
-        mul(af, &mut self.p_he, 1.0, &self.ht, &self.ge_e, 0.0);
+        gemm(&mut self.p_ee, 1.0, &self.et, &self.ge_e, 0.0);
+        gemm(&mut self.p_ff, 1.0, &self.ft, &self.ge_f, 0.0);
+        gemm(&mut self.p_fh, 1.0, &self.ft, &self.ge_h, 0.0);
+        gemm(&mut self.p_hf, 1.0, &self.ht, &self.ge_f, 0.0);
+        gemm(&mut self.p_hh, 1.0, &self.ht, &self.ge_h, 0.0);
+        gemm(&mut self.p_fe, 1.0, &self.ft, &self.ge_e, 0.0);
+        gemm(&mut self.p_he, 1.0, &self.ht, &self.ge_e, 0.0);
         self.products_g.copy_from(gk);
         match &mut self.products_stage {
             Some(kept) if kept.a.shape() == st.a.shape() => {
@@ -359,7 +348,6 @@ impl RiccatiWorkspace {
             });
         }
         let nv = m + p;
-        let af = self.allocation_free;
         let mut report = RiccatiReport::default();
         // Backward pass from P_N = 2 Q_N, p_N = −2 Q_N x_des.
         self.pm.copy_from(&cost.qn);
@@ -405,11 +393,11 @@ impl RiccatiWorkspace {
                 qu.gemv(2.0, &self.ht, &self.gce, 1.0);
             }
             // The cost-to-go through the dynamics x' = A x + B̄ v + d.
-            mul(af, &mut self.pa, 1.0, &self.pm, &st.a, 0.0);
+            gemm(&mut self.pa, 1.0, &self.pm, &st.a, 0.0);
             self.lin.copy_from(&self.pv);
             self.lin.gemv(1.0, &self.pm, &st.d0, 1.0);
             self.txx.copy_from(&self.qxx);
-            mul(af, &mut self.txx, 1.0, &self.at, &self.pa, 1.0);
+            gemm(&mut self.txx, 1.0, &self.at, &self.pa, 1.0);
             // B̄ᵀ P B̄ and B̄ᵀ P A through B̄'s nonzero rows only: B̃ᵀ (P_rr B̃), B̃ᵀ (P A)_r.
             let r = self.r;
             let compressed = 4 * r < 3 * n;
@@ -438,18 +426,16 @@ impl RiccatiWorkspace {
                 let bct = self.bct.view((0, 0), (nv, r));
                 {
                     let mut m1 = self.m1.view_mut((0, 0), (r, nv));
-                    mul(af, &mut m1, 1.0, &self.prr.view((0, 0), (r, r)), &bc, 0.0);
+                    gemm(&mut m1, 1.0, &self.prr.view((0, 0), (r, r)), &bc, 0.0);
                 }
-                mul(
-                    af,
+                gemm(
                     &mut self.tvv,
                     1.0,
                     &bct,
                     &self.m1.view((0, 0), (r, nv)),
                     1.0,
                 );
-                mul(
-                    af,
+                gemm(
                     &mut self.tvx,
                     1.0,
                     &bct,
@@ -457,9 +443,9 @@ impl RiccatiWorkspace {
                     1.0,
                 );
             } else {
-                mul(af, &mut self.pb, 1.0, &self.pm, &self.bbar, 0.0);
-                mul(af, &mut self.tvv, 1.0, &self.bbart, &self.pb, 1.0);
-                mul(af, &mut self.tvx, 1.0, &self.bbart, &self.pa, 1.0);
+                gemm(&mut self.pb, 1.0, &self.pm, &self.bbar, 0.0);
+                gemm(&mut self.tvv, 1.0, &self.bbart, &self.pb, 1.0);
+                gemm(&mut self.tvx, 1.0, &self.bbart, &self.pa, 1.0);
             }
             let zt = &mut self.zt[k];
             {
@@ -505,10 +491,10 @@ impl RiccatiWorkspace {
                 }
             }
             self.tvv.transpose_to(&mut self.ut);
-            cholesky_solve_right(af, &self.tvv, &self.ut, zt);
+            cholesky_solve_right(&self.tvv, &self.ut, zt);
             // With Z = [T_vx t_v]ᵀ T_vv⁻¹: P = T_xx − Z_x T_vx, p = t_x − Z_x t_v.
             let zx = zt.view((0, 0), (n, nv));
-            mul(af, &mut self.txx, -1.0, &zx, &self.tvx, 1.0);
+            gemm(&mut self.txx, -1.0, &zx, &self.tvx, 1.0);
             self.pm.copy_from(&self.txx);
             symmetrise(&mut self.pm);
             self.pv.copy_from(&self.qx);
@@ -598,7 +584,7 @@ fn cholesky_in_place(a: &mut DMatrix<f64>) -> bool {
 /// lower triangle of `l`, `ut` its transpose (for the GEMM of the forward block update).
 /// Blocked: a block of columns is updated by all finished columns in one GEMM; only the
 /// triangle inside a block is substituted column by column.
-fn cholesky_solve_right(af: bool, l: &DMatrix<f64>, ut: &DMatrix<f64>, z: &mut DMatrix<f64>) {
+fn cholesky_solve_right(l: &DMatrix<f64>, ut: &DMatrix<f64>, z: &mut DMatrix<f64>) {
     const BLOCK: usize = 16;
     let nv = l.nrows();
     let r = z.nrows();
@@ -608,14 +594,7 @@ fn cholesky_solve_right(af: bool, l: &DMatrix<f64>, ut: &DMatrix<f64>, z: &mut D
         let i1 = (i0 + BLOCK).min(nv);
         if i0 > 0 {
             let (done, mut blk) = z.columns_range_pair_mut(0..i0, i0..i1);
-            mul(
-                af,
-                &mut blk,
-                -1.0,
-                &done,
-                &ut.view((0, i0), (i0, i1 - i0)),
-                1.0,
-            );
+            gemm(&mut blk, -1.0, &done, &ut.view((0, i0), (i0, i1 - i0)), 1.0);
         }
         let data = z.as_mut_slice();
         for i in i0..i1 {
@@ -638,8 +617,7 @@ fn cholesky_solve_right(af: bool, l: &DMatrix<f64>, ut: &DMatrix<f64>, z: &mut D
         let i0 = i1.saturating_sub(BLOCK);
         if i1 < nv {
             let (mut blk, later) = z.columns_range_pair_mut(i0..i1, i1..nv);
-            mul(
-                af,
+            gemm(
                 &mut blk,
                 -1.0,
                 &later,

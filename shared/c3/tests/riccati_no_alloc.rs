@@ -1,5 +1,4 @@
-//! The Riccati path in allocation-free mode allocates nothing per solve once its workspace is
-//! sized (and agrees with the default products): a counting
+//! The Riccati path allocates nothing per solve once its workspace is sized: a counting
 //! global allocator watches repeated solves of a dough-size QP (n_x 54, m 72, n_u 3, N 10,
 //! the same LCS at every stage, λ acting through the velocity rows only) and of a
 //! time-varying one.
@@ -104,7 +103,6 @@ fn riccati_solves_allocate_nothing_once_sized() {
     for time_varying in [false, true] {
         let (lcs, cost, g, target, x0) = problem(time_varying);
         let mut ws = RiccatiWorkspace::new(lcs.nx(), lcs.nlambda(), lcs.nu(), lcs.horizon());
-        ws.set_allocation_free(true);
         let mut out = ws.solution();
         ws.solve(&lcs, &cost, &x0, &g, &target, &mut out).unwrap();
         let first = out.clone();
@@ -120,21 +118,6 @@ fn riccati_solves_allocate_nothing_once_sized() {
             "time-varying {time_varying}: {n} allocations in 5 solves"
         );
         assert_eq!(out, first, "the same QP gives the same solution");
-        // The default (matrixmultiply) products agree.
-        let mut fast = RiccatiWorkspace::new(lcs.nx(), lcs.nlambda(), lcs.nu(), lcs.horizon());
-        let mut out_fast = fast.solution();
-        fast.solve(&lcs, &cost, &x0, &g, &target, &mut out_fast)
-            .unwrap();
-        let diff = out
-            .stages
-            .iter()
-            .zip(&out_fast.stages)
-            .map(|(a, b)| (a - b).amax())
-            .fold(0.0, f64::max);
-        assert!(
-            diff < 1e-9,
-            "allocation-free and default products differ by {diff:e}"
-        );
         assert!(out.x_terminal.iter().all(|v| v.is_finite()));
     }
 }

@@ -106,17 +106,12 @@ pub fn run(solves: usize) -> Result<Value, String> {
     };
     let mut cases = Map::new();
     for admm_iter in [3, 10] {
-        for (qp, name, allocation_free) in [
-            (QpPath::Riccati, "riccati", false),
-            (QpPath::Riccati, "riccati_noalloc", true),
-            (QpPath::Clarabel, "clarabel", false),
-        ] {
+        for (qp, name) in [(QpPath::Riccati, "riccati"), (QpPath::Clarabel, "clarabel")] {
             let settings = C3Settings {
                 admm_iter,
                 rho_scale: 2.0,
                 warm_start: true,
                 qp,
-                allocation_free,
                 ..C3Settings::default()
             };
             let mut c3 = dough.controller(settings);
@@ -147,7 +142,11 @@ pub fn run(solves: usize) -> Result<Value, String> {
     }
     flatten_scene_cases(solves, &mut cases)?;
     let versus = miqp_cases(&mut cases)?;
-    Ok(json!({ "cases": cases, "c3plus_vs_miqp": versus }))
+    Ok(json!({
+        "cases": cases,
+        "c3plus_vs_miqp": versus,
+        "gemm_vs_matrixmultiply": gemm_versus_matrixmultiply(),
+    }))
 }
 
 /// The plan's cost Σ (x_k − x_d)ᵀ Q (x_k − x_d) + u_kᵀ R u_k + terminal.
@@ -487,4 +486,47 @@ pub fn sweep_json(points: &[SweepPoint]) -> Value {
             })
             .collect(),
     )
+}
+
+/// The Riccati recursion's GEMM shapes (m × n × k: the cart-pole's and the dough scene's): knead's
+/// allocation-free kernel against nalgebra's matrixmultiply, interleaved in one run; the
+/// ratio of medians (< 1: knead's is faster).
+fn gemm_versus_matrixmultiply() -> Value {
+    use nalgebra::DMatrix;
+    let mut out = Map::new();
+    for (m, n, k) in [
+        (4, 4, 4),
+        (3, 4, 3),
+        (54, 54, 54),
+        (75, 54, 54),
+        (75, 75, 54),
+        (27, 54, 27),
+        (84, 84, 72),
+    ] {
+        let a = DMatrix::<f64>::from_fn(m, k, |i, j| ((i * 7 + j * 3) % 11) as f64 - 5.0);
+        let b = DMatrix::<f64>::from_fn(k, n, |i, j| ((i * 5 + j * 2) % 13) as f64 - 6.0);
+        let mut c = DMatrix::<f64>::zeros(m, n);
+        let (mut ours, mut theirs) = (Vec::new(), Vec::new());
+        for _ in 0..200 {
+            let t = Instant::now();
+            for _ in 0..20 {
+                knead_c3::gemm::gemm(&mut c, 1.0, &a, &b, 0.0);
+            }
+            ours.push(t.elapsed().as_secs_f64() * 1e6 / 20.0);
+            let t = Instant::now();
+            for _ in 0..20 {
+                c.gemm(1.0, &a, &b, 0.0);
+            }
+            theirs.push(t.elapsed().as_secs_f64() * 1e6 / 20.0);
+        }
+        ours.sort_by(f64::total_cmp);
+        theirs.sort_by(f64::total_cmp);
+        let (o, t) = (percentile(&ours, 0.5), percentile(&theirs, 0.5));
+        out.insert(
+            format!("{m}x{n}x{k}"),
+            json!({ "knead_us": o, "matrixmultiply_us": t, "ratio": o / t,
+                    "kernel": format!("{:?}", knead_c3::gemm::Kernel::detect()) }),
+        );
+    }
+    Value::Object(out)
 }

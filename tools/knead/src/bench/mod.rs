@@ -420,6 +420,17 @@ pub fn run(command: BenchCommand) -> Result<ExitCode, CliError> {
                     v["cost_ratio_max"].as_f64().unwrap_or(f64::NAN),
                     v["time_ratio_median"].as_f64().unwrap_or(f64::NAN)
                 );
+                if let Some(shapes) = report["gemm_vs_matrixmultiply"].as_object() {
+                    for (shape, g) in shapes {
+                        println!(
+                            "GEMM {shape} ({}): knead {:.2} µs, matrixmultiply {:.2} µs, ratio {:.2}",
+                            g["kernel"].as_str().unwrap_or("?"),
+                            g["knead_us"].as_f64().unwrap_or(f64::NAN),
+                            g["matrixmultiply_us"].as_f64().unwrap_or(f64::NAN),
+                            g["ratio"].as_f64().unwrap_or(f64::NAN)
+                        );
+                    }
+                }
             }
             Ok(ExitCode::SUCCESS)
         }
