@@ -1,12 +1,16 @@
 //! knead-bridge between knead-sim and a test planner, all real processes on real iceoryx2
 //! services: the bridge arms on the first plan, holds a pose, follows a 2 cm press into the
 //! dough, and holds (STALE_PLAN) when plans stop.
+//!
+//! The test stands in for estimator and planner under the sim's lockstep: one estimate and
+//! one plan per camera frame, so the sim waits for each plan and a loaded machine cannot let
+//! scene time run past them (plans every 33 ms of scene time, under the 60 ms staleness).
 
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use knead_blocks::{
-    BridgeStatus, Plan, RobotCommand, RobotState, SimTruth,
+    BridgeStatus, DeformableState, Header, Plan, PointCloud, RobotCommand, RobotState, SimTruth,
     status::{bridge_mode, hold_reason},
 };
 use knead_bus::{BusNode, PREFIX_ENV};
@@ -59,7 +63,13 @@ fn bridge_arms_holds_presses_and_holds_again_when_plans_stop() {
         .every_sample()
         .create()
         .unwrap();
+    let clouds = node
+        .subscriber::<PointCloud>()
+        .every_sample()
+        .create()
+        .unwrap();
     let commands = node.subscriber::<RobotCommand>().create().unwrap();
+    let mut estimates = Some(node.publisher::<DeformableState>().create().unwrap());
     let mut plans = node.publisher::<Plan>().create().unwrap();
     let scene = workspace_root().join("shared/scenes/flatten.toml");
     let _bridge = Guarded::spawn(
@@ -81,25 +91,50 @@ fn bridge_arms_holds_presses_and_holds_again_when_plans_stop() {
             .stderr(Stdio::null()),
     );
     let stop_planning_at = 2_400 * MS;
-    let mut next_plan = 0i64;
+    let mut first_plan_time = None;
     let mut last_plan_time = 0i64;
+    let mut last_state: Option<(Header, u64)> = None;
     let mut status_log: Vec<(i64, u64, u64, [f64; 3])> = Vec::new();
     let mut ee: Vec<(i64, [f64; 3])> = Vec::new();
     let mut last_truth = None;
     let finished = wait_until(Duration::from_secs(120), || {
         while let Some(s) = states.receive().unwrap() {
-            let t = s.header.scene_time_ns;
-            ee.push((t, s.ee_position));
-            if t >= next_plan && t < stop_planning_at {
-                plans
-                    .publish(|p| {
-                        plan_at(p, t);
-                        p.header.set_input(1, &s.header, s.recv_ns);
-                    })
-                    .unwrap();
-                last_plan_time = t;
-                next_plan = t + 20 * MS;
+            ee.push((s.header.scene_time_ns, s.ee_position));
+            last_state = Some((s.header, s.recv_ns));
+        }
+        while let Some(c) = clouds.receive().unwrap() {
+            let t = c.header.scene_time_ns;
+            if t >= stop_planning_at {
+                // No estimator any more: the sim stops waiting for estimates and plans, while
+                // the plan publisher stays (the planner is alive, its plans only go stale).
+                estimates = None;
             }
+            let Some(est) = estimates.as_mut() else {
+                continue;
+            };
+            let e = est
+                .publish(|e| {
+                    e.header.scene_time_ns = t;
+                    e.header.set_input(0, &c.header, c.recv_ns);
+                })
+                .unwrap();
+            let estimate = Header {
+                seq: e.seq,
+                stamp_ns: e.stamp_ns,
+                scene_time_ns: t,
+                ..Header::ZERO
+            };
+            plans
+                .publish(|p| {
+                    plan_at(p, t);
+                    p.header.set_input(0, &estimate, e.stamp_ns);
+                    if let Some((h, recv)) = &last_state {
+                        p.header.set_input(1, h, *recv);
+                    }
+                })
+                .unwrap();
+            first_plan_time.get_or_insert(t);
+            last_plan_time = t;
         }
         while let Some(st) = statuses.receive().unwrap() {
             status_log.push((
@@ -126,14 +161,24 @@ fn bridge_arms_holds_presses_and_holds_again_when_plans_stop() {
     }
     // One status per state: every tick answered (lockstep).
     assert!(status_log.len() >= 2600, "{} statuses", status_log.len());
-    // Armed on the first plan and never held while plans came.
+    // Armed on the first plan (the first camera frame's) and never held while plans came.
+    let first_plan_time = first_plan_time.expect("plans were sent");
+    assert!(
+        first_plan_time < 100 * MS,
+        "first frame at {first_plan_time} ns"
+    );
     let armed: Vec<_> = status_log
         .iter()
-        .filter(|s| s.0 > 5 * MS && s.0 < stop_planning_at)
+        .filter(|s| s.0 > first_plan_time + 5 * MS && s.0 < stop_planning_at)
         .collect();
     assert!(
         armed.iter().all(|s| s.1 == bridge_mode::ARMED),
-        "held while planning"
+        "held while planning: {:?}",
+        armed
+            .iter()
+            .filter(|s| s.1 != bridge_mode::ARMED)
+            .take(5)
+            .collect::<Vec<_>>()
     );
     // Holding the start pose: the EE stays within 1 mm of it.
     let held = ee.iter().filter(|(t, _)| *t > 200 * MS && *t < 500 * MS);

@@ -3,7 +3,8 @@
 usage: drake_lcp.py REPEATS FILE.dat [FILE.dat ...]
 Each .dat is the Siconos format knead writes (n; 0; n; n; n n; M column-major; q).
 Times the solve alone (MathematicalProgram built once per problem) and prints one JSON
-object: name -> {n, median_us, p99_us, residual, success, solves}."""
+object: name -> {n, median_us, p99_us, residual, success, solves, z} (z: Drake's solution,
+which knead re-measures with its own residual so both solvers are judged by one function)."""
 
 import json
 import os
@@ -57,6 +58,7 @@ def main():
             "residual": residual(zs, m, q),
             "success": bool(result.is_success()),
             "solves": len(times),
+            "z": [float(v) for v in zs],
         }
     print(json.dumps(out))
 

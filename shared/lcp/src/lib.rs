@@ -1,6 +1,7 @@
 //! Dense linear complementarity problems: find z with w = Mz + q, 0 ≤ z ⊥ w ≥ 0.
 //!
-//! [`LcpSolver`] runs lexicographic Lemke with tolerances relative to ‖M‖, polishes the final
+//! [`LcpSolver`] runs lexicographic Lemke (revised: the basis inverse in product form, see
+//! [`lemke`]) with tolerances relative to ‖M‖, polishes the final
 //! basis with an exact LU solve, and falls back through a documented chain (see [`solver`])
 //! that only ever returns a solution it has verified. Its status is honest: `solved`,
 //! `infeasible` (certified by an LP), `not_processable` or `cap_reached`.

@@ -245,7 +245,26 @@ fn drake(python: &Path, cases: &[Case], repeats: usize) -> Result<Value, String>
             String::from_utf8_lossy(&out.stderr)
         ));
     }
-    serde_json::from_slice(&out.stdout).map_err(|e| format!("drake peer output: {e}"))
+    let mut peer: Value =
+        serde_json::from_slice(&out.stdout).map_err(|e| format!("drake peer output: {e}"))?;
+    // Drake's z measured by knead's residual, so both solvers are judged by one function (its
+    // own numpy residual sums in another order: they differ at the 10⁻¹⁷ level).
+    for case in cases {
+        let entry = &mut peer[&case.name];
+        let Some(z) = entry["z"].as_array() else {
+            continue;
+        };
+        let z: Vec<f64> = z.iter().map(|v| v.as_f64().unwrap_or(f64::NAN)).collect();
+        if z.len() == case.lcp.n {
+            let mut w = vec![0.0; z.len()];
+            case.lcp.w_of(&z, &mut w);
+            entry["residual_knead_measure"] = json!(knead_lcp::residual(&z, &w, &case.lcp.q));
+        }
+        if let Some(map) = entry.as_object_mut() {
+            map.remove("z");
+        }
+    }
+    Ok(peer)
 }
 
 /// Prints the report.
