@@ -220,6 +220,9 @@ const SCALE_SPREAD: f64 = 1e3;
 /// Principal-pivot refinements of a basis before it is given up.
 const POLISH_ROUNDS: usize = 6;
 
+/// Most steps of iterative refinement in a basis solve.
+const REFINE_STEPS: usize = 3;
+
 impl LcpSolver {
     /// A solver for problems up to `capacity` unknowns.
     pub fn new(capacity: usize, settings: LcpSettings) -> Result<LcpSolver, SettingsError> {
@@ -643,22 +646,32 @@ impl LcpSolver {
                 &self.lu_piv[..k],
                 &mut self.lu_rhs[..k],
             );
-            // One step of iterative refinement against the unfactored M_JJ.
-            for (a, &i) in self.index[..k].iter().enumerate() {
-                let mut r = -q[i];
-                for (b, &j) in self.index[..k].iter().enumerate() {
-                    r -= m[i * n + j] * self.lu_rhs[b];
+            // Iterative refinement against the unfactored M_JJ while its residual shrinks (at
+            // most REFINE_STEPS): the basis solve ends at the rounding floor of M_JJ z_J + q_J.
+            let mut last = f64::INFINITY;
+            for _ in 0..REFINE_STEPS {
+                let mut size: f64 = 0.0;
+                for (a, &i) in self.index[..k].iter().enumerate() {
+                    let mut r = -q[i];
+                    for (b, &j) in self.index[..k].iter().enumerate() {
+                        r -= m[i * n + j] * self.lu_rhs[b];
+                    }
+                    self.check_w[a] = r;
+                    size = size.max(r.abs());
                 }
-                self.check_w[a] = r;
-            }
-            lu::solve(
-                &self.lu_a[..k * k],
-                k,
-                &self.lu_piv[..k],
-                &mut self.check_w[..k],
-            );
-            for a in 0..k {
-                self.lu_rhs[a] += self.check_w[a];
+                if size == 0.0 || size >= last {
+                    break;
+                }
+                last = size;
+                lu::solve(
+                    &self.lu_a[..k * k],
+                    k,
+                    &self.lu_piv[..k],
+                    &mut self.check_w[..k],
+                );
+                for a in 0..k {
+                    self.lu_rhs[a] += self.check_w[a];
+                }
             }
         }
         self.trial_z[..n].fill(0.0);
