@@ -186,15 +186,11 @@ fn plan_content(p: &Plan) -> Vec<u64> {
     v
 }
 
-/// Replays the first `seconds` of `mcap`'s estimates and robot states into a fresh lockstep
-/// planner, recording its plans; returns that recording.
-fn replay_into_planner(
-    bus: &TestBus,
-    dir: &Path,
-    mcap: &Path,
-    scene: &Path,
-    seconds: f64,
-) -> PathBuf {
+/// Replays all of `mcap`'s estimates and robot states into a fresh lockstep planner (one
+/// estimate at a time: the replay waits for each plan), recording its plans; returns that
+/// recording. The whole log, not a window of log time: the wall time a loaded machine took to
+/// record it must not decide how much is checked.
+fn replay_into_planner(bus: &TestBus, dir: &Path, mcap: &Path, scene: &Path) -> PathBuf {
     let out = dir.join("replay.mcap");
     let mut recorder = Guarded::spawn(
         Command::new(workspace_bin("knead-recorder"))
@@ -232,8 +228,6 @@ fn replay_into_planner(
             "--lockstep",
             "plan",
             "--no-sleep",
-            "--end",
-            &seconds.to_string(),
         ])
         .env(PREFIX_ENV, &bus.prefix)
         .stdout(Stdio::null())
@@ -284,17 +278,17 @@ fn flatten_the_default_block_and_replay_its_plans_bit_for_bit() {
     let horizon_ns = (scene.spec.planner.horizon as f64 * scene.world.dt * 1e9) as i64;
     let (pruned, checked) = check_pruning(&mcap, scene.world.ee_radius, horizon_ns);
     assert!(pruned > 0 && checked > 0);
-    // Replay determinism on the first 8 s of the recording.
-    let replay = replay_into_planner(&bus, dir.path(), &mcap, &scene_path, 8.0);
+    // Replay determinism: every recorded plan comes back bit for bit.
+    let replay = replay_into_planner(&bus, dir.path(), &mcap, &scene_path);
     let live: BTreeMap<u64, Vec<u64>> = plans(&mcap)
         .iter()
         .map(|p| (p.header.inputs[0].seq, plan_content(p)))
         .collect();
     let replayed = plans(&replay);
-    assert!(
-        replayed.len() >= 100,
-        "only {} plans replayed",
-        replayed.len()
+    assert_eq!(
+        replayed.len(),
+        live.len(),
+        "one replayed plan per recorded plan"
     );
     for p in &replayed {
         let seq = p.header.inputs[0].seq;
