@@ -407,7 +407,12 @@ unsafe fn block_portable(blk: &Block) {
         let mut acc = [[0.0f64; MR]; NR];
         for kk in 0..blk.kc {
             let a = blk.a.add(kk * blk.lda);
-            let av: [f64; MR] = std::array::from_fn(|i| if i < blk.mr { *a.add(i) } else { 0.0 });
+            // Full blocks load unconditionally (so the compiler vectorises the loop).
+            let av: [f64; MR] = if blk.mr == MR {
+                std::array::from_fn(|i| *a.add(i))
+            } else {
+                std::array::from_fn(|i| if i < blk.mr { *a.add(i) } else { 0.0 })
+            };
             let bv = std::slice::from_raw_parts(blk.panel.add(kk * NR), NR);
             for (col, &b) in acc.iter_mut().zip(bv) {
                 for i in 0..MR {

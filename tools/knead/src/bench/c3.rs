@@ -488,11 +488,14 @@ pub fn sweep_json(points: &[SweepPoint]) -> Value {
     )
 }
 
-/// The Riccati recursion's GEMM shapes (m × n × k: the cart-pole's and the dough scene's): knead's
-/// allocation-free kernel against nalgebra's matrixmultiply, interleaved in one run; the
-/// ratio of medians (< 1: knead's is faster).
+/// The Riccati recursion's GEMM shapes (m × n × k: the cart-pole's and the dough scene's):
+/// knead's allocation-free GEMM against nalgebra's matrixmultiply, interleaved in one run; the
+/// ratio of medians (< 1: knead's is faster); and each micro-kernel this CPU runs (`kernels`,
+/// µs), so an AVX2-only machine's path is timed too.
 fn gemm_versus_matrixmultiply() -> Value {
+    use knead_c3::gemm::{Kernel, gemm, gemm_with};
     use nalgebra::DMatrix;
+    let kernels = Kernel::available();
     let mut out = Map::new();
     for (m, n, k) in [
         (4, 4, 4),
@@ -506,26 +509,39 @@ fn gemm_versus_matrixmultiply() -> Value {
         let a = DMatrix::<f64>::from_fn(m, k, |i, j| ((i * 7 + j * 3) % 11) as f64 - 5.0);
         let b = DMatrix::<f64>::from_fn(k, n, |i, j| ((i * 5 + j * 2) % 13) as f64 - 6.0);
         let mut c = DMatrix::<f64>::zeros(m, n);
-        let (mut ours, mut theirs) = (Vec::new(), Vec::new());
+        // Per repetition: knead's default, matrixmultiply, then each kernel (µs per product).
+        let mut times = vec![Vec::new(); 2 + kernels.len()];
+        let mut timed = |slot: usize, f: &mut dyn FnMut()| {
+            let t = Instant::now();
+            for _ in 0..20 {
+                f();
+            }
+            times[slot].push(t.elapsed().as_secs_f64() * 1e6 / 20.0);
+        };
         for _ in 0..200 {
-            let t = Instant::now();
-            for _ in 0..20 {
-                knead_c3::gemm::gemm(&mut c, 1.0, &a, &b, 0.0);
+            timed(0, &mut || gemm(&mut c, 1.0, &a, &b, 0.0));
+            timed(1, &mut || c.gemm(1.0, &a, &b, 0.0));
+            for (i, &kernel) in kernels.iter().enumerate() {
+                timed(2 + i, &mut || gemm_with(kernel, &mut c, 1.0, &a, &b, 0.0));
             }
-            ours.push(t.elapsed().as_secs_f64() * 1e6 / 20.0);
-            let t = Instant::now();
-            for _ in 0..20 {
-                c.gemm(1.0, &a, &b, 0.0);
-            }
-            theirs.push(t.elapsed().as_secs_f64() * 1e6 / 20.0);
         }
-        ours.sort_by(f64::total_cmp);
-        theirs.sort_by(f64::total_cmp);
-        let (o, t) = (percentile(&ours, 0.5), percentile(&theirs, 0.5));
+        let medians: Vec<f64> = times
+            .iter_mut()
+            .map(|t| {
+                t.sort_by(f64::total_cmp);
+                percentile(t, 0.5)
+            })
+            .collect();
+        let per_kernel: Map<String, Value> = kernels
+            .iter()
+            .enumerate()
+            .map(|(i, kernel)| (format!("{kernel:?}"), json!(medians[2 + i])))
+            .collect();
         out.insert(
             format!("{m}x{n}x{k}"),
-            json!({ "knead_us": o, "matrixmultiply_us": t, "ratio": o / t,
-                    "kernel": format!("{:?}", knead_c3::gemm::Kernel::detect()) }),
+            json!({ "knead_us": medians[0], "matrixmultiply_us": medians[1],
+                    "ratio": medians[0] / medians[1],
+                    "kernel": format!("{:?}", Kernel::detect()), "kernels": per_kernel }),
         );
     }
     Value::Object(out)

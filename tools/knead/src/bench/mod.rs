@@ -422,12 +422,23 @@ pub fn run(command: BenchCommand) -> Result<ExitCode, CliError> {
                 );
                 if let Some(shapes) = report["gemm_vs_matrixmultiply"].as_object() {
                     for (shape, g) in shapes {
+                        let kernels: Vec<String> = g["kernels"]
+                            .as_object()
+                            .map(|k| {
+                                k.iter()
+                                    .map(|(name, us)| {
+                                        format!("{name} {:.2}", us.as_f64().unwrap_or(f64::NAN))
+                                    })
+                                    .collect()
+                            })
+                            .unwrap_or_default();
                         println!(
-                            "GEMM {shape} ({}): knead {:.2} µs, matrixmultiply {:.2} µs, ratio {:.2}",
+                            "GEMM {shape} ({}): knead {:.2} µs, matrixmultiply {:.2} µs, ratio {:.2}; kernels µs: {}",
                             g["kernel"].as_str().unwrap_or("?"),
                             g["knead_us"].as_f64().unwrap_or(f64::NAN),
                             g["matrixmultiply_us"].as_f64().unwrap_or(f64::NAN),
-                            g["ratio"].as_f64().unwrap_or(f64::NAN)
+                            g["ratio"].as_f64().unwrap_or(f64::NAN),
+                            kernels.join(", ")
                         );
                     }
                 }
