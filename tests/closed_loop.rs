@@ -12,65 +12,23 @@ use std::time::Duration;
 
 use knead_blocks::{BlockKind, Plan, SimTruth, capacity::MAX_VERTICES, from_bytes};
 use knead_bus::PREFIX_ENV;
-use knead_tests::{Guarded, TestBus, workspace_bin, workspace_root};
+use knead_tests::{Guarded, SimSet, TestBus, workspace_bin, workspace_root};
 
 /// The simulated set of shared/launch/sim.toml, every binary by absolute path, the run
 /// folder in `dir`.
 fn launch_file(dir: &Path, scene: &Path) -> PathBuf {
-    let bin = |n: &str| workspace_bin(n).display().to_string();
-    let text = format!(
-        r#"[launch]
-name = "closed-loop"
-scene = "{scene}"
-run_dir = "{run}"
-stop_first = ["bridge"]
-stop_last = ["recorder"]
-
-[[process]]
-name = "recorder"
-binary = "{recorder}"
-args = ["--out", "{{run_dir}}/run.mcap", "--scene", "{{scene}}", "--quiet"]
-required = true
-
-[[process]]
-name = "estimator"
-binary = "{estimator}"
-args = ["--scene", "{{scene}}"]
-after = ["recorder"]
-ready_services = ["estimate/deformable"]
-
-[[process]]
-name = "planner"
-binary = "{planner}"
-args = ["--scene", "{{scene}}", "--lockstep"]
-after = ["recorder"]
-ready_services = ["plan"]
-
-[[process]]
-name = "bridge"
-binary = "{bridge}"
-args = ["--scene", "{{scene}}"]
-after = ["recorder"]
-ready_services = ["robot/command"]
-
-[[process]]
-name = "sim"
-binary = "{sim}"
-args = ["--scene", "{{scene}}", "--lockstep", "--lockstep-timeout-ms", "2000"]
-after = ["estimator", "planner", "bridge"]
-ready_services = ["robot/state"]
-"#,
-        scene = scene.display(),
-        run = dir.join("run").display(),
-        recorder = bin("knead-recorder"),
-        estimator = bin("knead-estimator"),
-        planner = bin("knead-planner"),
-        bridge = bin("knead-bridge"),
-        sim = bin("knead-sim"),
-    );
-    let path = dir.join("closed_loop.toml");
-    std::fs::write(&path, text).unwrap();
-    path
+    SimSet {
+        name: "closed-loop",
+        scene,
+        run_dir: &dir.join("run"),
+        recorder_args: r#""--out", "{run_dir}/run.mcap", "--scene", "{scene}", "--quiet""#,
+        recorder_policy: "required = true",
+        planner_policy: "",
+        bridge_policy: "",
+        sim_policy: "",
+        sim_lockstep_timeout_ms: 2000,
+    }
+    .write(&dir.join("closed_loop.toml"))
 }
 
 /// Runs the set for `seconds` of scene time; the summary.json.

@@ -18,7 +18,7 @@ use knead_blocks::{
     status::{bridge_mode, hold_reason},
 };
 use knead_bus::{BusNode, PREFIX_ENV};
-use knead_tests::{Guarded, TestBus, wait_until, workspace_bin, workspace_root};
+use knead_tests::{Guarded, SimSet, TestBus, wait_until, workspace_bin, workspace_root};
 
 /// The simulated set, every binary by absolute path, the run folder in `dir`.
 fn launch_file(dir: &Path, bridge_required: bool) -> std::path::PathBuf {
@@ -42,69 +42,19 @@ fn launch_file_full(
     recorder_restart: &str,
     stage_restart: &str,
 ) -> std::path::PathBuf {
-    let bin = |n: &str| workspace_bin(n).display().to_string();
-    let text = format!(
-        r#"[launch]
-name = "faults"
-scene = "{scene}"
-run_dir = "{run}"
-stop_first = ["bridge"]
-stop_last = ["recorder"]
-
-[[process]]
-name = "recorder"
-binary = "{recorder}"
-args = ["--out", "{{run_dir}}/run-{{restart}}.mcap", "--quiet", "--flush-ms", "100"]
-restart = "{recorder_restart}"
-restart_backoff = 0.1
-
-[[process]]
-name = "estimator"
-binary = "{estimator}"
-args = ["--scene", "{{scene}}"]
-after = ["recorder"]
-ready_services = ["estimate/deformable"]
-
-[[process]]
-name = "planner"
-binary = "{planner}"
-args = ["--scene", "{{scene}}", "--lockstep"]
-after = ["recorder"]
-ready_services = ["plan"]
-restart = "{stage_restart}"
-restart_backoff = 0.2
-
-[[process]]
-name = "bridge"
-binary = "{bridge}"
-args = ["--scene", "{{scene}}"]
-required = {bridge_required}
-after = ["recorder"]
-ready_services = ["robot/command"]
-
-[[process]]
-name = "sim"
-binary = "{sim}"
-args = ["--scene", "{{scene}}", "--lockstep", "--lockstep-timeout-ms", "50"]
-after = ["estimator", "planner", "bridge"]
-ready_services = ["robot/state"]
-restart = "{stage_restart}"
-restart_backoff = 0.2
-"#,
-        scene = workspace_root().join("shared/scenes/push.toml").display(),
-        run = dir.join("run").display(),
-        recorder = bin("knead-recorder"),
-        estimator = bin("knead-estimator"),
-        planner = bin("knead-planner"),
-        bridge = bin("knead-bridge"),
-        sim = bin("knead-sim"),
-        bridge_required = bridge_required,
-        recorder_restart = recorder_restart,
-        stage_restart = stage_restart,
-    );
-    let path = dir.join("faults.toml");
-    std::fs::write(&path, text).unwrap();
-    path
+    let restart = format!("restart = \"{stage_restart}\"\nrestart_backoff = 0.2");
+    SimSet {
+        name: "faults",
+        scene: &workspace_root().join("shared/scenes/push.toml"),
+        run_dir: &dir.join("run"),
+        recorder_args: r#""--out", "{run_dir}/run-{restart}.mcap", "--quiet", "--flush-ms", "100""#,
+        recorder_policy: &format!("restart = \"{recorder_restart}\"\nrestart_backoff = 0.1"),
+        planner_policy: &restart,
+        bridge_policy: &format!("required = {bridge_required}"),
+        sim_policy: &restart,
+        sim_lockstep_timeout_ms: 50,
+    }
+    .write(&dir.join("faults.toml"))
 }
 
 /// The launcher, with its stderr lines on a channel.

@@ -148,3 +148,97 @@ pub fn shallowest_buffer() -> usize {
         .min()
         .expect("at least one block kind")
 }
+
+/// The simulated process set of `shared/launch/sim.toml` (recorder, estimator, lockstep
+/// planner, bridge, lockstep sim) as a launch file for the tests, every binary by absolute
+/// path. The policy fields are TOML lines added to that process's table (a restart policy,
+/// `required = …`); the recorder's arguments are the body of its `args` array.
+pub struct SimSet<'a> {
+    /// `[launch] name`.
+    pub name: &'a str,
+    /// The scene file.
+    pub scene: &'a Path,
+    /// `[launch] run_dir`.
+    pub run_dir: &'a Path,
+    /// The recorder's `args` (TOML array body; `{run_dir}`, `{scene}`, `{restart}` expand).
+    pub recorder_args: &'a str,
+    /// Extra TOML lines of each process's table.
+    pub recorder_policy: &'a str,
+    /// See `recorder_policy`.
+    pub planner_policy: &'a str,
+    /// See `recorder_policy`.
+    pub bridge_policy: &'a str,
+    /// See `recorder_policy`.
+    pub sim_policy: &'a str,
+    /// The sim's wall-clock budget per lockstep wait.
+    pub sim_lockstep_timeout_ms: u64,
+}
+
+impl SimSet<'_> {
+    /// Writes the launch file to `path` and returns it.
+    pub fn write(&self, path: &Path) -> PathBuf {
+        let bin = |n: &str| workspace_bin(n).display().to_string();
+        let text = format!(
+            r#"[launch]
+name = "{name}"
+scene = "{scene}"
+run_dir = "{run}"
+stop_first = ["bridge"]
+stop_last = ["recorder"]
+
+[[process]]
+name = "recorder"
+binary = "{recorder}"
+args = [{recorder_args}]
+{recorder_policy}
+
+[[process]]
+name = "estimator"
+binary = "{estimator}"
+args = ["--scene", "{{scene}}"]
+after = ["recorder"]
+ready_services = ["estimate/deformable"]
+
+[[process]]
+name = "planner"
+binary = "{planner}"
+args = ["--scene", "{{scene}}", "--lockstep"]
+after = ["recorder"]
+ready_services = ["plan"]
+{planner_policy}
+
+[[process]]
+name = "bridge"
+binary = "{bridge}"
+args = ["--scene", "{{scene}}"]
+after = ["recorder"]
+ready_services = ["robot/command"]
+{bridge_policy}
+
+[[process]]
+name = "sim"
+binary = "{sim}"
+args = ["--scene", "{{scene}}", "--lockstep", "--lockstep-timeout-ms", "{timeout}"]
+after = ["estimator", "planner", "bridge"]
+ready_services = ["robot/state"]
+{sim_policy}
+"#,
+            name = self.name,
+            scene = self.scene.display(),
+            run = self.run_dir.display(),
+            recorder = bin("knead-recorder"),
+            estimator = bin("knead-estimator"),
+            planner = bin("knead-planner"),
+            bridge = bin("knead-bridge"),
+            sim = bin("knead-sim"),
+            recorder_args = self.recorder_args,
+            recorder_policy = self.recorder_policy,
+            planner_policy = self.planner_policy,
+            bridge_policy = self.bridge_policy,
+            sim_policy = self.sim_policy,
+            timeout = self.sim_lockstep_timeout_ms,
+        );
+        std::fs::write(path, text).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        path.to_path_buf()
+    }
+}
