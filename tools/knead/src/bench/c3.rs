@@ -12,14 +12,27 @@ use nalgebra::{DMatrix, DVector};
 use serde_json::{Map, Value, json};
 
 /// The dough-size problem, ready to build controllers from.
-struct DoughProblem {
+/// An LCS, its cost and the ADMM weights: what a controller of each benchmark case is built
+/// from.
+struct Problem {
     lcs: Lcs,
     cost: Cost,
     g: DVector<f64>,
     u: DVector<f64>,
 }
 
-impl DoughProblem {
+/// G over [x; λ; u; η]: 1 on the consensus variables λ and η, 0 on x and u.
+fn consensus_g(nx: usize, m: usize, nu: usize) -> DVector<f64> {
+    DVector::from_fn(nx + 2 * m + nu, |i, _| {
+        if (nx..nx + m).contains(&i) || i >= nx + m + nu {
+            1.0
+        } else {
+            0.0
+        }
+    })
+}
+
+impl Problem {
     fn controller(&self, settings: C3Settings) -> C3Plus {
         C3Plus::new(
             self.lcs.clone(),
@@ -83,13 +96,7 @@ pub fn dough_size_problem() -> (Lcs, Cost, DVector<f64>, DVector<f64>, DVector<f
         x_des: DVector::zeros(nx),
     };
     let nz = nx + 2 * m + nu;
-    let g = DVector::from_fn(nz, |i, _| {
-        if (nx..nx + m).contains(&i) || i >= nx + m + nu {
-            1.0
-        } else {
-            0.0
-        }
-    });
+    let g = consensus_g(nx, m, nu);
     let u = DVector::from_fn(nz, |i, _| if i >= nx + m + nu { 1e3 } else { 1.0 });
     let x0 = DVector::from_fn(nx, |_, _| rng.range(-0.01, 0.01));
     (lcs, cost, g, u, x0)
@@ -98,7 +105,7 @@ pub fn dough_size_problem() -> (Lcs, Cost, DVector<f64>, DVector<f64>, DVector<f
 /// Runs the benchmark: `solves` warm-started solves per configuration.
 pub fn run(solves: usize) -> Result<Value, String> {
     let (lcs, cost, g, u, x0) = dough_size_problem();
-    let dough = DoughProblem {
+    let dough = Problem {
         lcs: lcs.clone(),
         cost,
         g,
@@ -194,15 +201,12 @@ fn miqp_cases(cases: &mut Map<String, Value>) -> Result<Value, String> {
             qn: DMatrix::identity(n, n),
             x_des: DVector::zeros(n),
         };
-        let nz = n + 2 * m + k;
-        let g = DVector::from_fn(nz, |i, _| {
-            if (n..n + m).contains(&i) || i >= n + m + k {
-                1.0
-            } else {
-                0.0
-            }
-        });
-        let u = DVector::from_element(nz, 1.0);
+        let problem = Problem {
+            lcs,
+            cost,
+            g: consensus_g(n, m, k),
+            u: DVector::from_element(n + 2 * m + k, 1.0),
+        };
         let x0 = DVector::from_fn(n, |_, _| rng.range(-1.0, 1.0));
         let mut result = [(0.0, 0.0); 2];
         for (slot, projection) in [knead_c3::Projection::C3Plus, knead_c3::Projection::Miqp]
@@ -216,14 +220,7 @@ fn miqp_cases(cases: &mut Map<String, Value>) -> Result<Value, String> {
                 projection,
                 ..C3Settings::default()
             };
-            let mut c3 = C3Plus::new(
-                lcs.clone(),
-                cost.clone(),
-                Bounds::default(),
-                g.clone(),
-                u.clone(),
-                settings,
-            );
+            let mut c3 = problem.controller(settings);
             let t = Instant::now();
             let plan = c3.solve(&x0).map_err(|e| e.to_string())?;
             let us = t.elapsed().as_secs_f64() * 1e6;
@@ -300,15 +297,13 @@ fn flatten_scene_cases(solves: usize, cases: &mut Map<String, Value>) -> Result<
         qn: qm,
         x_des: x0.clone(),
     };
-    let nz = nx + 2 * m + nu;
-    let g = DVector::from_fn(nz, |i, _| {
-        if (nx..nx + m).contains(&i) || i >= nx + m + nu {
-            1.0
-        } else {
-            0.0
-        }
-    });
-    let u = DVector::from_element(nz, 1.0);
+    let horizon = lcs.horizon();
+    let problem = Problem {
+        lcs,
+        cost,
+        g: consensus_g(nx, m, nu),
+        u: DVector::from_element(nx + 2 * m + nu, 1.0),
+    };
     for admm_iter in [3, 10] {
         for (qp, name) in [(QpPath::Riccati, "riccati"), (QpPath::Clarabel, "clarabel")] {
             let settings = C3Settings {
@@ -317,14 +312,7 @@ fn flatten_scene_cases(solves: usize, cases: &mut Map<String, Value>) -> Result<
                 qp,
                 ..C3Settings::default()
             };
-            let mut c3 = C3Plus::new(
-                lcs.clone(),
-                cost.clone(),
-                Bounds::default(),
-                g.clone(),
-                u.clone(),
-                settings,
-            );
+            let mut c3 = problem.controller(settings);
             let reps = if qp == QpPath::Clarabel {
                 solves.min(10)
             } else {
@@ -344,7 +332,7 @@ fn flatten_scene_cases(solves: usize, cases: &mut Map<String, Value>) -> Result<
                     "p99_us": percentile(&times, 0.99),
                     "qp": name,
                     "admm_iter": admm_iter,
-                    "nx": nx, "m": m, "nu": nu, "N": lcs.horizon(),
+                    "nx": nx, "m": m, "nu": nu, "N": horizon,
                     "solves": reps,
                 }),
             );
@@ -383,7 +371,7 @@ pub fn sweep(dough_solves: usize) -> Result<Vec<SweepPoint>, String> {
     let mut out = Vec::new();
     let cp = cartpole_problem()?;
     let (lcs, cost, g, u, x0) = dough_size_problem();
-    let dough = DoughProblem {
+    let dough = Problem {
         lcs: lcs.clone(),
         cost: cost.clone(),
         g,
