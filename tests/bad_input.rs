@@ -151,15 +151,7 @@ fn the_planner_refuses_and_counts_nan_and_stale_estimates() {
             .env(PREFIX_ENV, &bus.prefix)
             .stderr(Stdio::piped()),
     );
-    let err = planner.0.stderr.take().unwrap();
-    let mut lines = std::io::BufRead::lines(std::io::BufReader::new(err));
-    assert!(
-        lines
-            .by_ref()
-            .map_while(Result::ok)
-            .any(|l| l.contains("ready"))
-    );
-    std::thread::spawn(move || lines.for_each(drop));
+    assert!(planner.await_stderr("ready"));
     std::thread::sleep(Duration::from_millis(300));
     let net = &scene.world.network;
     let send = |estimates: &mut knead_bus::Publisher<DeformableState>,

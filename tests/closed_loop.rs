@@ -166,16 +166,7 @@ fn replay_into_planner(bus: &TestBus, dir: &Path, mcap: &Path, scene: &Path) -> 
             .env(PREFIX_ENV, &bus.prefix)
             .stderr(Stdio::piped()),
     );
-    let err = planner.0.stderr.take().unwrap();
-    let mut lines = std::io::BufRead::lines(std::io::BufReader::new(err));
-    assert!(
-        lines
-            .by_ref()
-            .map_while(Result::ok)
-            .any(|l| l.contains("ready")),
-        "the planner did not come up"
-    );
-    std::thread::spawn(move || lines.for_each(drop));
+    assert!(planner.await_stderr("ready"), "the planner did not come up");
     std::thread::sleep(Duration::from_millis(500));
     let status = Command::new(workspace_bin("knead"))
         .arg("replay")

@@ -98,6 +98,21 @@ impl Guarded {
         line.trim().to_string()
     }
 
+    /// Reads the child's piped stderr until a line contains `word` (e.g. its `ready`), then
+    /// drains the rest on a thread so the child never blocks on a full pipe. False if stderr
+    /// closed first.
+    pub fn await_stderr(&mut self, word: &str) -> bool {
+        use std::io::BufRead;
+        let stderr = self.0.stderr.take().expect("stderr is piped");
+        let mut lines = std::io::BufReader::new(stderr).lines();
+        let seen = lines
+            .by_ref()
+            .map_while(Result::ok)
+            .any(|l| l.contains(word));
+        std::thread::spawn(move || lines.for_each(drop));
+        seen
+    }
+
     /// Sends `signal`.
     pub fn signal(&self, signal: i32) {
         // SAFETY: a signal to our own child.
