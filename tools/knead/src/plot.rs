@@ -3,6 +3,7 @@
 
 use std::path::Path;
 
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::{FontFamily, register_font};
 
@@ -56,21 +57,13 @@ pub fn panels(
         .map_err(|e| e.to_string())?;
     let areas = root.split_evenly((1, panels.len().max(1)));
     for (area, series) in areas.iter().zip(panels) {
-        let (x0, x1, y0, y1) = bounds(series.points.iter());
-        let mut chart = ChartBuilder::on(area)
-            .caption(series.label, (FontFamily::SansSerif, 16))
-            .margin(10)
-            .x_label_area_size(36)
-            .y_label_area_size(48)
-            .build_cartesian_2d(x0..x1, y0..y1)
-            .map_err(|e| e.to_string())?;
-        chart
-            .configure_mesh()
-            .x_desc(x_label)
-            .y_desc(y_label)
-            .label_style((FontFamily::SansSerif, 12))
-            .draw()
-            .map_err(|e| e.to_string())?;
+        let frame = Frame {
+            caption: series.label,
+            caption_size: 16,
+            margin: 10,
+            y_label_area: 48,
+        };
+        let mut chart = linear_chart(area, &frame, series.points.iter(), x_label, y_label)?;
         chart
             .draw_series(LineSeries::new(
                 series.points.iter().copied(),
@@ -79,6 +72,41 @@ pub fn panels(
             .map_err(|e| e.to_string())?;
     }
     root.present().map_err(|e| e.to_string())
+}
+
+/// Caption and spacing of one chart.
+struct Frame<'a> {
+    caption: &'a str,
+    caption_size: u32,
+    margin: u32,
+    y_label_area: u32,
+}
+
+/// A chart on `area` with linear axes over the points' bounds, its caption and a labelled
+/// mesh.
+fn linear_chart<'a, 'p, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, plotters::coord::Shift>,
+    frame: &Frame<'_>,
+    points: impl Iterator<Item = &'p (f64, f64)>,
+    x_label: &str,
+    y_label: &str,
+) -> Result<ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>, String> {
+    let (x0, x1, y0, y1) = bounds(points);
+    let mut chart = ChartBuilder::on(area)
+        .caption(frame.caption, (FontFamily::SansSerif, frame.caption_size))
+        .margin(frame.margin)
+        .x_label_area_size(36)
+        .y_label_area_size(frame.y_label_area)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .label_style((FontFamily::SansSerif, 12))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    Ok(chart)
 }
 
 fn bounds<'a>(points: impl Iterator<Item = &'a (f64, f64)>) -> (f64, f64, f64, f64) {
@@ -120,21 +148,14 @@ pub fn overlay(
     ensure_font()?;
     let root = BitMapBackend::new(path, (900, 420)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| e.to_string())?;
-    let (x0, x1, y0, y1) = bounds(series.iter().flat_map(|s| s.points.iter()));
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, (FontFamily::SansSerif, 18))
-        .margin(12)
-        .x_label_area_size(36)
-        .y_label_area_size(52)
-        .build_cartesian_2d(x0..x1, y0..y1)
-        .map_err(|e| e.to_string())?;
-    chart
-        .configure_mesh()
-        .x_desc(x_label)
-        .y_desc(y_label)
-        .label_style((FontFamily::SansSerif, 12))
-        .draw()
-        .map_err(|e| e.to_string())?;
+    let frame = Frame {
+        caption: title,
+        caption_size: 18,
+        margin: 12,
+        y_label_area: 52,
+    };
+    let points = series.iter().flat_map(|s| s.points.iter());
+    let mut chart = linear_chart(&root, &frame, points, x_label, y_label)?;
     for (i, s) in series.iter().enumerate() {
         let c = COLOURS[i % COLOURS.len()];
         chart
