@@ -360,6 +360,7 @@ impl Planner {
                         warm_start: true,
                         qp: QpPath::Riccati,
                         projection: Projection::C3Plus,
+                        scale_lcs: true,
                     },
                 ));
             }

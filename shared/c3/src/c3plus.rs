@@ -2,6 +2,20 @@
 //! η = E x + F λ + H u + c as an equality, and a per-pair closed-form projection onto the
 //! complementarity set, weighted by U; the penalty G on λ and η grows by rho_scale each
 //! iteration; one final QP gives the plan.
+//!
+//! As the reference (DAIRLab/c3, `c3.cc`, `c3_plus.cc`) does:
+//! - the **final QP targets δ** itself, not δ − w: it pulls the returned plan onto the
+//!   projected, complementarity-feasible point instead of the ADMM's running average;
+//! - **λ is scaled** (`scale_lcs`, on by default): the controller works on the system in
+//!   λ̃ = λ/s with s = ‖A‖_F/‖D‖_F (D ← sD, E, H, c ← ·/s, so η̃ = η/s as well; see
+//!   [`Lcs::scale_lambda`]). The pair (λ, η) then has the magnitude of the state it moves,
+//!   whatever its units (impulses in N·s, gap rates in m/s), so one G and one U serve
+//!   every problem; the plan is returned in the problem's own units;
+//! - **each solve starts with w = 0** and the penalty G reset: a w carried over from the
+//!   previous solve was divided by rho_scale once per iteration to match a G grown by
+//!   rho_scaleᴷ, and would pull the first QP of the reset G by a stale, rescaled amount.
+//!   Warm starting keeps δ only (the previous solve's, shifted by one stage, or one given
+//!   by [`C3Plus::warm_start_from`]).
 
 use std::time::{Duration, Instant};
 
@@ -27,6 +41,8 @@ pub struct C3Settings {
     pub qp: QpPath,
     /// Projection: C3+'s closed form (default) or original C3's exact MIQP (m ≤ 16).
     pub projection: Projection,
+    /// Work on the system in λ/s, s = ‖A‖_F/‖D‖_F (the reference's default: on).
+    pub scale_lcs: bool,
 }
 
 impl Default for C3Settings {
@@ -37,6 +53,7 @@ impl Default for C3Settings {
             warm_start: true,
             qp: QpPath::Riccati,
             projection: Projection::C3Plus,
+            scale_lcs: true,
         }
     }
 }
@@ -94,8 +111,12 @@ impl C3Status {
 
 /// A C3+ controller for one problem.
 pub struct C3Plus {
-    /// The system.
+    /// The system, in the problem's units.
     pub lcs: Lcs,
+    /// The system the iterations run on: `lcs` in λ/s (the same as `lcs` without scaling).
+    scaled: Lcs,
+    /// s (1 without scaling).
+    scale: f64,
     /// The cost.
     pub cost: Cost,
     /// Bounds.
@@ -141,7 +162,10 @@ impl C3Plus {
     ) -> Self {
         let nz = lcs.nx() + 2 * lcs.nlambda() + lcs.nu();
         let big_n = lcs.horizon();
+        let (scaled, scale) = scaled(&lcs, settings.scale_lcs);
         C3Plus {
+            scaled,
+            scale,
             lcs,
             cost,
             bounds,
@@ -171,7 +195,7 @@ impl C3Plus {
                 let (n, m, p) = self.layout();
                 let head = v.rows(0, n + m + p).clone_owned();
                 let weights = self.u_weight.rows(0, n + m + p).clone_owned();
-                let st = self.lcs.stage(k);
+                let st = self.scaled.stage(k);
                 let d = project_miqp(st, &head, &weights)?;
                 let eta =
                     &st.e * d.rows(0, n) + &st.f * d.rows(n, m) + &st.h * d.rows(n + m, p) + &st.c;
@@ -205,19 +229,56 @@ impl C3Plus {
 
     /// Replaces the system (a new linearisation), keeping the warm start when `keep_warm`
     /// and the sizes agree (the caller knows whether λ still means the same contacts).
+    /// Buffers of an unchanged size are reused.
     pub fn replace_lcs(&mut self, lcs: Lcs, keep_warm: bool) {
         let same = lcs.nx() == self.lcs.nx()
             && lcs.nlambda() == self.lcs.nlambda()
             && lcs.nu() == self.lcs.nu()
             && lcs.horizon() == self.lcs.horizon();
+        (self.scaled, self.scale) = scaled(&lcs, self.settings.scale_lcs);
         self.lcs = lcs;
-        if !(same && keep_warm) {
+        if !same {
             let nz = self.lcs.nx() + 2 * self.lcs.nlambda() + self.lcs.nu();
             let big_n = self.lcs.horizon();
             self.delta = vec![DVector::zeros(nz); big_n];
             self.w = vec![DVector::zeros(nz); big_n];
             self.target = vec![DVector::zeros(nz); big_n];
+        } else if !keep_warm {
+            self.delta.iter_mut().for_each(|d| d.fill(0.0));
         }
+    }
+
+    /// Sets δ, the consensus the next solve's first QP is drawn to (in the problem's units;
+    /// one vector per stage over z = [x; λ; u; η]), as a warm start. Ignored unless
+    /// `settings.warm_start`.
+    pub fn warm_start_from(&mut self, delta: &[DVector<f64>]) {
+        let (n, m, p) = self.layout();
+        for (d, src) in self.delta.iter_mut().zip(delta) {
+            d.copy_from(src);
+            let inv = 1.0 / self.scale;
+            d.rows_mut(n, m).scale_mut(inv);
+            d.rows_mut(n + m + p, m).scale_mut(inv);
+        }
+    }
+
+    /// δ of the last solve, shifted by one stage when warm starting (the next solve's start),
+    /// in the problem's units.
+    pub fn consensus(&self) -> Vec<DVector<f64>> {
+        let (n, m, p) = self.layout();
+        self.delta
+            .iter()
+            .map(|d| {
+                let mut d = d.clone();
+                d.rows_mut(n, m).scale_mut(self.scale);
+                d.rows_mut(n + m + p, m).scale_mut(self.scale);
+                d
+            })
+            .collect()
+    }
+
+    /// The λ scale s the iterations run with (1 without `scale_lcs`).
+    pub fn lambda_scale(&self) -> f64 {
+        self.scale
     }
 
     /// One solve from `x0`.
@@ -235,11 +296,11 @@ impl C3Plus {
     ) -> Result<C3Plan, QpError> {
         let start = Instant::now();
         let big_n = self.lcs.horizon();
-        if !self.settings.warm_start {
-            for k in 0..big_n {
+        for k in 0..big_n {
+            if !self.settings.warm_start {
                 self.delta[k].fill(0.0);
-                self.w[k].fill(0.0);
             }
+            self.w[k].fill(0.0);
         }
         let mut g: Vec<DVector<f64>> = vec![self.g.clone(); big_n];
         let mut stats = C3Stats {
@@ -285,14 +346,14 @@ impl C3Plus {
             let (mut vz, mut vd): (f64, f64) = (0.0, 0.0);
             for k in 0..big_n {
                 let zk = &self.last_qp.stages[k];
-                vz = vz.max(self.complementarity_violation(k, zk));
+                vz = vz.max(self.scaled_violation(k, zk));
                 let new_delta = self
                     .project_stage(k, &(zk + &self.w[k]))
                     .map_err(|e| QpError {
                         status: e.to_string(),
                     })?;
                 dual = dual.max((&new_delta - &self.delta[k]).amax());
-                vd = vd.max(self.complementarity_violation(k, &new_delta));
+                vd = vd.max(self.scaled_violation(k, &new_delta));
                 self.delta[k] = new_delta;
                 let r = zk - &self.delta[k];
                 primal = primal.max(r.amax());
@@ -309,11 +370,24 @@ impl C3Plus {
             stats.iterations += 1;
             slowest = slowest.max(iteration_start.elapsed());
         }
-        self.fill_target();
+        // The final QP is drawn to δ itself (the reference's final solve), not δ − w.
+        for (t, d) in self.target.iter_mut().zip(&self.delta) {
+            t.copy_from(d);
+        }
         let t = Instant::now();
         self.qp(path, invariant, x0, &g, &mut stats)?;
         stats.qp_time += t.elapsed();
-        let z = self.last_qp.stages.clone();
+        let mut z = self.last_qp.stages.clone();
+        {
+            let (n, m, p) = self.layout();
+            for zk in &mut z {
+                zk.rows_mut(n, m).scale_mut(self.scale);
+                zk.rows_mut(n + m + p, m).scale_mut(self.scale);
+            }
+        }
+        for v in stats.violation_z.iter_mut().chain(&mut stats.violation_delta) {
+            *v *= self.scale;
+        }
         let x_terminal = self.last_qp.x_terminal.clone();
         let (n, m, p) = self.layout();
         let mut u0 = z[0].rows(n + m, p).clone_owned();
@@ -357,7 +431,8 @@ impl C3Plus {
     ) -> Result<(), QpError> {
         match path {
             QpPath::Clarabel => {
-                self.last_qp = solve_qp(&self.lcs, &self.cost, &self.bounds, x0, g, &self.target)?;
+                self.last_qp =
+                    solve_qp(&self.scaled, &self.cost, &self.bounds, x0, g, &self.target)?;
             }
             QpPath::Riccati => {
                 let (n, m, p, big_n) = (
@@ -383,7 +458,7 @@ impl C3Plus {
                 }
                 let ws = self.riccati.as_mut().expect("set above");
                 let report = ws.solve_known(
-                    &self.lcs,
+                    &self.scaled,
                     invariant,
                     &self.cost,
                     x0,
@@ -397,10 +472,28 @@ impl C3Plus {
         Ok(())
     }
 
-    /// max_j |min(λ_j, (E x + F λ + H u + c)_j)| of a stage vector (stage `k`).
+    /// max_j |min(λ_j, (E x + F λ + H u + c)_j)| of a stage vector (stage `k`, the
+    /// problem's units, as a returned plan is).
     pub fn complementarity_violation(&self, k: usize, z: &DVector<f64>) -> f64 {
-        let (n, m, p) = self.layout();
-        let st = self.lcs.stage(k);
+        violation(self.lcs.stage(k), self.layout(), z)
+    }
+
+    /// The same of a vector of the scaled system (the iterations' own).
+    fn scaled_violation(&self, k: usize, z: &DVector<f64>) -> f64 {
+        violation(self.scaled.stage(k), self.layout(), z)
+    }
+}
+
+/// The system the iterations run on and its λ scale.
+fn scaled(lcs: &Lcs, on: bool) -> (Lcs, f64) {
+    let mut s = lcs.clone();
+    let scale = if on { s.scale_lambda() } else { 1.0 };
+    (s, scale)
+}
+
+/// max_j |min(λ_j, (E x + F λ + H u + c)_j)| of stage vector `z` of `st`.
+fn violation(st: &crate::lcs::Stage, (n, m, p): (usize, usize, usize), z: &DVector<f64>) -> f64 {
+    {
         let x = z.rows(0, n);
         let lam = z.rows(n, m);
         let u = z.rows(n + m, p);

@@ -5,7 +5,8 @@
 //! diagonal or `"dare"`), `G`, `U` (diagonals over [x; λ; u; η]), `x0`, optional `x_des`,
 //! `bounds` (`u_min`, `u_max`, `x_min`, `x_max`), `options` (`admm_iter`, `rho_scale`,
 //! `projection`: `"c3plus"` | `"miqp"`, `qp`: `"riccati"` | `"clarabel"`, `warm_start`,
-//! `scale_lcs`). Errors name the file, the key and the expected shape.
+//! `scale_lcs`, default true as in the reference). Errors name the file, the key and the
+//! expected shape.
 
 use std::path::{Path, PathBuf};
 
@@ -428,7 +429,7 @@ pub fn parse_problem(text: &str, path: &Path) -> Result<Problem, ProblemFileErro
         }
     }
     let mut settings = C3Settings::default();
-    let (mut projection, mut qp, mut scale_lcs) = (Projection::C3Plus, QpPath::Riccati, false);
+    let (mut projection, mut qp, mut scale_lcs) = (Projection::C3Plus, QpPath::Riccati, true);
     if let Some(ov) = root.get("options") {
         let obj = ov
             .as_object()
@@ -467,6 +468,7 @@ pub fn parse_problem(text: &str, path: &Path) -> Result<Problem, ProblemFileErro
     }
     settings.qp = qp;
     settings.projection = projection;
+    settings.scale_lcs = scale_lcs;
     Ok(Problem {
         lcs,
         cost: Cost {

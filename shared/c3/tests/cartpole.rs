@@ -79,6 +79,8 @@ fn balance(qp: QpPath) {
         rho_scale: 2.0,
         warm_start: true,
         qp,
+        // As the reference's cart-pole options (core/test/resources/c3_cartpole_options.yaml).
+        scale_lcs: false,
         ..C3Settings::default()
     };
     let mut c3 = C3Plus::new(lcs.clone(), cost, Bounds::default(), g, u, settings);

@@ -1,5 +1,5 @@
 //! Builders of common bodies: the paper's 8-vertex / 18-joint cube (a 5-tetrahedron split:
-//! 12 edges + 6 face diagonals) and n × n × n lattices of such cells, with alternating cell
+//! 12 edges + 6 face diagonals) and n_x × n_y × n_z lattices of such cells, with alternating cell
 //! parity so neighbouring cells share their face diagonals.
 //!
 //! Vertex numbering of a cell: index = x + 2y + 4z with x, y, z ∈ {0, 1}; in the cube this is
@@ -141,46 +141,62 @@ pub fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
 
-/// An axis-aligned box `size` with its minimum corner at `min_corner`, `per_axis` vertices
-/// along each axis (2: the paper's 8-vertex cube; 3: 27 vertices; 4: 64), split into
-/// tetrahedra. Vertex index = i + per_axis·(j + per_axis·k).
+/// An axis-aligned box `size` with its minimum corner at `min_corner`, `counts[a]` vertices
+/// along axis a (2 × 2 × 2: the paper's 8-vertex cube; 3 × 3 × 2: a two-layer slab whose top
+/// layer has 9 vertices; 3 × 3 × 3: 27), split into 5 tetrahedra per cell.
+/// Vertex index = i + n_x·(j + n_y·k).
+///
+/// Masses are lumped per cell, an eighth of each cell's mass on each of its corners, so the
+/// vertices of a uniform lattice carry equal shares of their neighbourhood (a corner 1/8 of a
+/// cell, an edge vertex 2/8, …). The 5-tetrahedron split's own quarter-per-tetrahedron
+/// lumping would put 36 g and 7.2 g on alternate corners of the dough cube — the corner that
+/// heads the central tetrahedron gets 5 shares, the others 2 — a mass distribution the
+/// dough does not have.
 pub fn lattice(
-    per_axis: usize,
+    counts: [usize; 3],
     size: [f64; 3],
     min_corner: [f64; 3],
     element: Element,
     material: &Material,
 ) -> Result<Network, BuildError> {
     assert!(
-        per_axis >= 2,
+        counts.iter().all(|&c| c >= 2),
         "a lattice needs at least 2 vertices per axis"
     );
-    let c = per_axis - 1;
-    let id = |i: usize, j: usize, k: usize| i + per_axis * (j + per_axis * k);
-    let mut vertices = Vec::with_capacity(per_axis.pow(3));
-    for k in 0..per_axis {
-        for j in 0..per_axis {
-            for i in 0..per_axis {
+    let [nx, ny, nz] = counts;
+    let id = |i: usize, j: usize, k: usize| i + nx * (j + ny * k);
+    let mut vertices = Vec::with_capacity(nx * ny * nz);
+    for k in 0..nz {
+        for j in 0..ny {
+            for i in 0..nx {
                 vertices.push([
-                    min_corner[0] + size[0] * i as f64 / c as f64,
-                    min_corner[1] + size[1] * j as f64 / c as f64,
-                    min_corner[2] + size[2] * k as f64 / c as f64,
+                    min_corner[0] + size[0] * i as f64 / (nx - 1) as f64,
+                    min_corner[1] + size[1] * j as f64 / (ny - 1) as f64,
+                    min_corner[2] + size[2] * k as f64 / (nz - 1) as f64,
                 ]);
             }
         }
     }
     let mut tets = Vec::new();
-    for k in 0..c {
-        for j in 0..c {
-            for i in 0..c {
+    let mut masses = vec![0.0; vertices.len()];
+    let cell_mass = material.density * size[0] * size[1] * size[2]
+        / ((nx - 1) * (ny - 1) * (nz - 1)) as f64;
+    for k in 0..nz - 1 {
+        for j in 0..ny - 1 {
+            for i in 0..nx - 1 {
                 let local = |v: usize| id(i + (v & 1), j + ((v >> 1) & 1), k + ((v >> 2) & 1));
                 for t in cell_tetrahedra((i + j + k) % 2 == 1) {
                     tets.push([local(t[0]), local(t[1]), local(t[2]), local(t[3])]);
                 }
+                for v in 0..8 {
+                    masses[local(v)] += cell_mass / 8.0;
+                }
             }
         }
     }
-    from_tetrahedra(vertices, &tets, element, material)
+    let mut network = from_tetrahedra(vertices, &tets, element, material)?;
+    network.masses = masses;
+    Ok(network)
 }
 
 /// The paper's 8-vertex, 18-joint cube.
@@ -190,7 +206,7 @@ pub fn cube(
     element: Element,
     material: &Material,
 ) -> Result<Network, BuildError> {
-    lattice(2, size, min_corner, element, material)
+    lattice([2; 3], size, min_corner, element, material)
 }
 
 #[cfg(test)]
@@ -219,12 +235,38 @@ mod tests {
 
     #[test]
     fn lattices_share_face_diagonals() {
-        let net = lattice(3, [0.06; 3], [0.0; 3], Element::Spring, &dough()).unwrap();
+        let net = lattice([3; 3], [0.06; 3], [0.0; 3], Element::Spring, &dough()).unwrap();
         assert_eq!(net.len(), 27);
         // 54 cell edges on the grid lines + 36 face diagonals + 8 cells × 0 interior = 90.
         assert_eq!(net.joints.len(), 54 + 36);
-        let net4 = lattice(4, [0.06; 3], [0.0; 3], Element::Spring, &dough()).unwrap();
+        let net4 = lattice([4; 3], [0.06; 3], [0.0; 3], Element::Spring, &dough()).unwrap();
         assert_eq!(net4.len(), 64);
         assert!((net4.total_mass() - 1200.0 * 0.06f64.powi(3)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_two_layer_slab_has_nine_top_vertices_and_uniform_masses() {
+        let size = [0.06, 0.06, 0.04];
+        let net = lattice([3, 3, 2], size, [0.0; 3], Element::Series, &dough()).unwrap();
+        assert_eq!(net.len(), 18);
+        let top = net.vertices.iter().filter(|v| v[2] > 0.039).count();
+        assert_eq!(top, 9);
+        // 33 grid edges + 20 face diagonals.
+        assert_eq!(net.joints.len(), 53);
+        let total = 1200.0 * 0.06 * 0.06 * 0.04;
+        assert!((net.total_mass() - total).abs() < 1e-12 * total);
+        // Per cell an eighth to each corner: a box corner 1/8 cell, an edge middle 2/8, the
+        // face centre 4/8 (4 cells of total/4).
+        let cell = total / 4.0;
+        assert!((net.masses[0] - cell / 8.0).abs() < 1e-15);
+        assert!((net.masses[1] - cell / 4.0).abs() < 1e-15);
+        assert!((net.masses[4] - cell / 2.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn the_cube_lumps_its_mass_uniformly() {
+        let net = cube([0.06, 0.06, 0.04], [0.0; 3], Element::Series, &dough()).unwrap();
+        let each = 1200.0 * 0.06 * 0.06 * 0.04 / 8.0;
+        assert!(net.masses.iter().all(|m| (m - each).abs() < 1e-15));
     }
 }

@@ -9,6 +9,15 @@
 //! axes are frozen; the explicit forces (gravity, springs: f(q) ≈ f₀ + K₀(q − q₀)), the gaps
 //! φ(q) ≈ φ₀ + J_nᵀ(q − q₀) and the joint elongations e(q) ≈ e₀ + J_pᵀ(q − q₀) are linearised
 //! exactly. The planner prunes contacts by passing a smaller set.
+//!
+//! **Quasi-static dough** ([`StateLayout::quasi_static`]): the planner may drop the dough's
+//! velocities from the state, x = [q; v_EE; s]. Each step then starts from the dough at rest
+//! (its momentum M v is not carried; the EE's is), which is the step of the full LCS with the
+//! dough's velocity rows removed and their columns zeroed ([`reduce`]). At the planner's
+//! Δt of 50–100 ms this loses little: the linearly implicit step already damps the network's
+//! ≈ 20 Hz modes (ω Δt ≫ 1), and the estimator's filtered vertex velocities are the noisiest
+//! part of its output. It halves the dough's share of n_x, and the Riccati recursion's cost
+//! grows with n_x³.
 
 use nalgebra::{DMatrix, DVector, Vector3};
 
@@ -17,6 +26,116 @@ use crate::world::{ContactSet, State, World};
 
 /// The linearised step: one stage of a [`knead_c3::Lcs`], the type C3+ plans on.
 pub use knead_c3::Stage as Lcs;
+
+/// Which parts of [q; v; s] are the LCS's state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StateLayout {
+    /// Generalised coordinates (3N + 3).
+    pub nv: usize,
+    /// Slip states.
+    pub slips: usize,
+    /// The dough's velocities are states (else only the EE's three are).
+    pub dough_velocities: bool,
+}
+
+impl StateLayout {
+    /// Every velocity a state: x = [q; v; s] (paper eq. 3).
+    pub fn full(world: &World, slips: usize) -> Self {
+        StateLayout {
+            nv: world.dofs(),
+            slips,
+            dough_velocities: true,
+        }
+    }
+
+    /// The dough at rest at the start of every step: x = [q; v_EE; s].
+    pub fn quasi_static(world: &World, slips: usize) -> Self {
+        StateLayout {
+            nv: world.dofs(),
+            slips,
+            dough_velocities: false,
+        }
+    }
+
+    /// Velocity states.
+    pub fn velocities(&self) -> usize {
+        if self.dough_velocities { self.nv } else { 3 }
+    }
+
+    /// n_x.
+    pub fn len(&self) -> usize {
+        self.nv + self.velocities() + self.slips
+    }
+
+    /// Never empty (there is always the EE).
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+
+    /// Index of velocity `dof` (0 ≤ dof < nv) in x, if it is a state.
+    pub fn velocity(&self, dof: usize) -> Option<usize> {
+        if self.dough_velocities {
+            Some(self.nv + dof)
+        } else {
+            (dof >= self.nv - 3).then(|| self.nv + dof - (self.nv - 3))
+        }
+    }
+
+    /// Index of slip `j` in x.
+    pub fn slip(&self, j: usize) -> usize {
+        self.nv + self.velocities() + j
+    }
+
+    /// The indices of the full [q; v; s] this layout keeps, in order.
+    pub fn kept(&self) -> Vec<usize> {
+        let nv = self.nv;
+        (0..nv)
+            .chain((0..nv).filter_map(|d| self.velocity(d).map(|_| nv + d)))
+            .chain((0..self.slips).map(|j| 2 * nv + j))
+            .collect()
+    }
+
+    /// The state as x in this layout.
+    pub fn pack(&self, state: &State) -> DVector<f64> {
+        let full = pack(state);
+        DVector::from_iterator(self.len(), self.kept().into_iter().map(|i| full[i]))
+    }
+}
+
+/// The LCS of `layout` from the full one: rows of dropped states removed, their columns
+/// removed too (those states are taken as zero at the start of every step).
+pub fn reduce(full: &Lcs, layout: &StateLayout) -> Lcs {
+    if layout.dough_velocities {
+        return full.clone();
+    }
+    let keep = layout.kept();
+    let n = keep.len();
+    let pick_rows = |m: &DMatrix<f64>| {
+        DMatrix::from_fn(n, m.ncols(), |r, c| m[(keep[r], c)])
+    };
+    let a = DMatrix::from_fn(n, n, |r, c| full.a[(keep[r], keep[c])]);
+    let e = DMatrix::from_fn(full.e.nrows(), n, |r, c| full.e[(r, keep[c])]);
+    Lcs {
+        a,
+        b: pick_rows(&full.b),
+        d: pick_rows(&full.d),
+        d0: DVector::from_fn(n, |r, _| full.d0[keep[r]]),
+        e,
+        f: full.f.clone(),
+        h: full.h.clone(),
+        c: full.c.clone(),
+    }
+}
+
+/// [`linearize`] in a state layout.
+pub fn linearize_in(
+    world: &World,
+    state: &State,
+    contacts: &ContactSet,
+    layout: &StateLayout,
+) -> Result<Lcs, AssemblyError> {
+    Ok(reduce(&linearize(world, state, contacts)?, layout))
+}
 
 /// The state as one vector [q; v; s].
 pub fn pack(state: &State) -> DVector<f64> {

@@ -132,4 +132,36 @@ impl Network {
     pub fn total_mass(&self) -> f64 {
         self.masses.iter().sum()
     }
+
+    /// This network with the slip joints not in `keep` frozen at their current slip: a
+    /// frozen `series` joint becomes a `spring` of the same k with rest length l₀ + s, a
+    /// frozen `hardening` joint one spring k + k₂ with the rest length of its two springs'
+    /// balance, (k (l₀ + s) + k₂ l₀)/(k + k₂). It then carries exactly the force it carried,
+    /// elastically, as long as the model does not take it past its yield force, and needs
+    /// neither its slip state nor its three LCP unknowns. Sliders and parallel elements have
+    /// no elastic form and are always kept. `slips` holds one slip per slip joint
+    /// ([`Network::slip_joints`]); returns the network and the slips of the joints kept, in
+    /// the new network's slip order.
+    pub fn freeze_joints(&self, keep: impl Fn(usize) -> bool, slips: &[f64]) -> (Network, Vec<f64>) {
+        let mut out = self.clone();
+        let mut kept = Vec::new();
+        let mut slot = 0;
+        for (j, joint) in out.joints.iter_mut().enumerate() {
+            if !joint.element.has_slip() {
+                continue;
+            }
+            let s = slips[slot];
+            slot += 1;
+            if keep(j) {
+                kept.push(s);
+                continue;
+            }
+            let (k, k2, l0) = (joint.k, joint.k2, joint.rest_length);
+            joint.rest_length = (k * (l0 + s) + k2 * l0) / (k + k2);
+            joint.k = k + k2;
+            joint.k2 = 0.0;
+            joint.element = Element::Spring;
+        }
+        (out, kept)
+    }
 }

@@ -11,7 +11,7 @@
 //!
 //! [network]
 //! shape = "lattice"          # "lattice" (builder) or "explicit"
-//! vertices_per_axis = 2      # 2: the paper's 8-vertex / 18-joint cube
+//! vertices_per_axis = 2      # 2: the paper's 8-vertex / 18-joint cube; or [3, 3, 2]
 //! size = [0.06, 0.06, 0.04]  # m
 //! min_corner = [-0.03, -0.03, 0.0]
 //! element = "series"         # spring | slider | parallel | series | hardening
@@ -134,8 +134,9 @@ pub struct MaterialSpec {
 pub struct NetworkSpec {
     /// "lattice" or "explicit".
     pub shape: String,
-    /// Lattice: vertices per axis (2 = cube).
-    pub vertices_per_axis: Option<usize>,
+    /// Lattice: vertices per axis, one count for all three (2 = the cube) or
+    /// `[n_x, n_y, n_z]` (e.g. `[3, 3, 2]`: a two-layer slab with 9 top vertices).
+    pub vertices_per_axis: Option<PerAxis>,
     /// Lattice: box size (m).
     pub size: Option<[f64; 3]>,
     /// Lattice: minimum corner (m).
@@ -160,6 +161,26 @@ pub struct NetworkSpec {
     pub joints: Option<Vec<JointSpec>>,
     /// Explicit joints: vertex masses (kg).
     pub masses: Option<Vec<f64>>,
+}
+
+/// `network.vertices_per_axis`: one count for every axis, or one per axis.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(untagged)]
+pub enum PerAxis {
+    /// The same count along x, y and z.
+    All(usize),
+    /// `[n_x, n_y, n_z]`.
+    Each([usize; 3]),
+}
+
+impl PerAxis {
+    /// The three counts.
+    pub fn counts(self) -> [usize; 3] {
+        match self {
+            PerAxis::All(n) => [n; 3],
+            PerAxis::Each(c) => c,
+        }
+    }
 }
 
 /// One explicit joint.
@@ -338,17 +359,21 @@ pub fn parse_scene(text: &str, path: &Path) -> Result<Scene, SceneError> {
     let build_err = |e: BuildError| check.field("network.tetrahedra", e.to_string());
     let network = match net.shape.as_str() {
         "lattice" => {
-            let per_axis = net.vertices_per_axis.ok_or_else(|| {
-                check.field(
-                    "network.vertices_per_axis",
-                    "required for shape = \"lattice\"".into(),
-                )
-            })?;
-            if !(2..=4).contains(&per_axis) {
+            let counts = net
+                .vertices_per_axis
+                .ok_or_else(|| {
+                    check.field(
+                        "network.vertices_per_axis",
+                        "required for shape = \"lattice\"".into(),
+                    )
+                })?
+                .counts();
+            let total: usize = counts.iter().product();
+            if counts.iter().any(|c| !(2..=4).contains(c)) || total > MAX_SCENE_VERTICES {
                 return Err(check.field(
                     "network.vertices_per_axis",
                     format!(
-                        "expected 2, 3 or 4 (at most {MAX_SCENE_VERTICES} vertices), got {per_axis}"
+                        "expected 2, 3 or 4 per axis (at most {MAX_SCENE_VERTICES} vertices), got {counts:?}"
                     ),
                 ));
             }
@@ -360,7 +385,7 @@ pub fn parse_scene(text: &str, path: &Path) -> Result<Scene, SceneError> {
             }
             let corner = net.min_corner.unwrap_or([0.0; 3]);
             check.finite3("network.min_corner", corner)?;
-            lattice(per_axis, size, corner, element, &material).map_err(build_err)?
+            lattice(counts, size, corner, element, &material).map_err(build_err)?
         }
         "explicit" => {
             let vertices = net.vertices.clone().ok_or_else(|| {

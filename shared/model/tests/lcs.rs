@@ -2,7 +2,7 @@
 //! point, first-order accurate nearby, and exact for a 1-D chain of linear springs.
 
 use knead_lcp::{LcpSettings, LcpSolver, LcpStatus};
-use knead_model::lcs::{Lcs, linearize, pack, unpack};
+use knead_model::lcs::{Lcs, StateLayout, linearize, linearize_in, pack, unpack};
 use knead_model::{ContactSet, Element, Joint, Material, Network, State, Stepper, World, cube};
 use nalgebra::DVector;
 
@@ -165,4 +165,81 @@ fn exact_for_a_one_dimensional_chain_of_linear_springs() {
         let err = (&predicted - &exact).amax();
         assert!(err <= 1e-12, "perturbation {scale}: error {err:e}");
     }
+}
+
+#[test]
+fn the_quasi_static_lcs_is_the_full_one_with_the_dough_at_rest() {
+    let world = dough_world();
+    let contacts = ContactSet::all(&world);
+    let state = pressed_state(&world);
+    let slips = state.slip.len();
+    let full = linearize(&world, &state, &contacts).unwrap();
+    let layout = StateLayout::quasi_static(&world, slips);
+    let reduced = linearize_in(&world, &state, &contacts, &layout).unwrap();
+    let nv = world.dofs();
+    assert_eq!(layout.len(), nv + 3 + slips);
+    assert_eq!(reduced.a.nrows(), layout.len());
+    // The full state with the dough's velocities zeroed, and the same state in the layout.
+    let mut rest = state.clone();
+    for v in &mut rest.v[..nv - 3] {
+        *v = 0.0;
+    }
+    let x_full = pack(&rest);
+    let x = layout.pack(&rest);
+    let u = [0.3, 0.0, -2.0];
+    let next_full = lcs_step(&full, &x_full, u);
+    let next = lcs_step(&reduced, &x, u);
+    let kept = layout.kept();
+    for (r, &i) in kept.iter().enumerate() {
+        assert!(
+            (next[r] - next_full[i]).abs() <= 1e-12 * (1.0 + next_full[i].abs()),
+            "state {i}: {} against {}",
+            next[r],
+            next_full[i]
+        );
+    }
+    // The dough's velocities are ignored: changing them changes nothing.
+    let mut moving = rest.clone();
+    moving.v[0] = 0.3;
+    assert_eq!(layout.pack(&moving), x);
+    assert_eq!(layout.velocity(0), None);
+    assert_eq!(layout.velocity(nv - 1), Some(nv + 2));
+    assert_eq!(layout.slip(0), nv + 3);
+}
+
+#[test]
+fn a_frozen_series_joint_carries_its_elastic_force_as_a_spring() {
+    // Series joints inside their yield force, frozen with their slips: one step of the
+    // frozen network equals one step of the original (the sliders stick; the springs carry
+    // the same force, implicitly), with a pressing EE and the table.
+    let mut world = dough_world();
+    for j in &mut world.network.joints {
+        j.element = Element::Series;
+        j.k2 = 0.0;
+    }
+    let contacts = ContactSet::all(&world);
+    let mut state = world.rest_state([0.0, 0.0, 0.0605]);
+    // A small set on every joint, and a squeeze of the top face: all in compression.
+    for (i, s) in state.slip.iter_mut().enumerate() {
+        *s = 0.0004 + 0.00002 * i as f64;
+    }
+    for i in 4..8 {
+        state.q[3 * i + 2] -= 0.001;
+    }
+    let (frozen, kept) = world.network.freeze_joints(|j| j % 3 == 0, &state.slip);
+    assert_eq!(kept.len(), world.network.joints.len().div_ceil(3));
+    let frozen_world = World {
+        network: frozen,
+        ..world.clone()
+    };
+    let frozen_state = State {
+        slip: kept,
+        ..state.clone()
+    };
+    let u = [0.0, 0.0, -0.5];
+    let a = step(&world, &state, &contacts, u);
+    let b = step(&frozen_world, &frozen_state, &contacts, u);
+    let nv = world.dofs();
+    let err = (a.rows(0, 2 * nv) - b.rows(0, 2 * nv)).amax();
+    assert!(err <= 1e-9, "positions and velocities differ by {err:e}");
 }

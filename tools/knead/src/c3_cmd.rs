@@ -16,15 +16,9 @@ pub fn solve(file: &Path, steps: usize, as_json: bool) -> Result<ExitCode, CliEr
             "--steps must be in 1..=1000000, got {steps}"
         )));
     }
-    let mut lcs = problem.lcs.clone();
-    let scale = if problem.scale_lcs {
-        lcs.scale_lambda()
-    } else {
-        1.0
-    };
     let simulator = problem.lcs.clone();
     let mut c3 = C3Plus::new(
-        lcs,
+        problem.lcs.clone(),
         problem.cost.clone(),
         problem.bounds.clone(),
         problem.g.clone(),
@@ -51,7 +45,7 @@ pub fn solve(file: &Path, steps: usize, as_json: bool) -> Result<ExitCode, CliEr
             }
         };
         times.push(plan.stats.total.as_secs_f64() * 1e6);
-        violations.push(c3.complementarity_violation(0, &plan.z[0]) * scale);
+        violations.push(c3.complementarity_violation(0, &plan.z[0]));
         let dx = &x - &problem.cost.x_des;
         cost += (dx.transpose() * q * &dx)[(0, 0)] + (plan.u0.transpose() * r * &plan.u0)[(0, 0)];
         let Some((next, _)) = simulator.simulate(k, &x, &plan.u0) else {

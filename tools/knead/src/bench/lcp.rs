@@ -31,7 +31,7 @@ fn dough_world(per_axis: usize) -> World {
     };
     World {
         network: lattice(
-            per_axis,
+            [per_axis; 3],
             [0.06, 0.06, 0.04],
             [-0.03, -0.03, 0.0],
             Element::Series,
