@@ -368,8 +368,9 @@ pub fn parse_scene(text: &str, path: &Path) -> Result<Scene, SceneError> {
                     )
                 })?
                 .counts();
-            let total: usize = counts.iter().product();
-            if counts.iter().any(|c| !(2..=4).contains(c)) || total > MAX_SCENE_VERTICES {
+            if counts.iter().any(|c| !(2..=4).contains(c))
+                || counts.iter().product::<usize>() > MAX_SCENE_VERTICES
+            {
                 return Err(check.field(
                     "network.vertices_per_axis",
                     format!(
