@@ -34,7 +34,12 @@ fn every_block_type_crosses_processes_with_every_field_intact() {
         .into_iter()
         .map(|kind| {
             with_block!(kind, B => {
-                let s = node.subscriber::<B>().every_sample().create().unwrap();
+                let s = node
+                    .subscriber::<B>()
+                    .on_service(kind.service())
+                    .every_sample()
+                    .create()
+                    .unwrap();
                 Box::new((kind, s)) as Box<dyn Check>
             })
         })

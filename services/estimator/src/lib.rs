@@ -28,8 +28,10 @@ pub fn settings_for(scene: &Scene) -> EstimatorSettings {
 
 /// The estimator of a scene.
 pub fn estimator_for(scene: &Scene) -> Result<VertexEstimator, String> {
+    let m = &scene.spec.mpm;
     let layout = VertexLayout::new(&scene.world.network.vertices, MAX_VERTICES)
-        .map_err(|e| format!("{}: network: {e}", scene.path.display()))?;
+        .map_err(|e| format!("{}: network: {e}", scene.path.display()))?
+        .with_tie(0.5 * m.dx / m.particles_per_cell_axis as f64);
     Ok(VertexEstimator::new(layout, settings_for(scene)))
 }
 

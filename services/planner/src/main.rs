@@ -1,9 +1,10 @@
 //! `knead-planner --scene FILE [--lockstep] [--stats-json FILE]`
 //!
 //! For each `estimate/deformable` (one per planner period of scene time) with the newest
-//! `robot/state`: one C3+ plan, published on `plan`. The first knot's scene time is the
-//! estimate's plus the measured solve time — or, under `--lockstep`, plus `planner.budget`
-//! with the solve counted in ADMM iterations, so a run (and its replay) is deterministic.
+//! `robot/state`: one cycle of the sampling C3+ planner, published on `plan`. The first
+//! knot's scene time is the estimate's plus the expected latency (the filtered cycle time)
+//! — or, under `--lockstep`, plus `planner.budget` with the solves counted in ADMM
+//! iterations, so a run (and its replay) is deterministic.
 //! Estimates that are flagged, non-finite or older than `planner.stale_estimate` against the
 //! newest robot state get no plan, and each such reason is counted; a scene-time reset (a
 //! restarted sim) re-initialises the planner instead of planning across it.
@@ -14,7 +15,9 @@ use std::time::Duration;
 
 use clap::Parser;
 use knead_blocks::{
-    Block, DeformableState, Plan, RobotState, perception::deformable_flags, plan::plan_phase,
+    Block, DeformableState, Plan, RobotState,
+    perception::deformable_flags,
+    plan::{plan_mode, plan_phase, plan_reason},
 };
 use knead_bus::{BusNode, Flow, WaitLoop, Wake};
 use knead_planner::{Budget, PlanError, PlanInput, Planner, write_plan};
@@ -96,6 +99,7 @@ fn run(args: &Args) -> Result<(), String> {
     let mut refusals = Refusals::default();
     let mut solve_us: Vec<f64> = Vec::new();
     let mut phase = u64::MAX;
+    let mut expected_latency = budget.as_secs_f64() * 0.5;
     let mut failure = None;
     let mut wait = WaitLoop::new().interval(Duration::from_millis(500));
     let id = wait.attach(&estimates);
@@ -163,6 +167,11 @@ fn run(args: &Args) -> Result<(), String> {
             vertex_velocities: &est.velocities[..3 * n],
             ee: robot.ee_position,
             ee_velocity: robot.ee_linear_velocity,
+            latency: if args.lockstep {
+                budget.as_secs_f64()
+            } else {
+                expected_latency
+            },
         };
         let result = planner.plan(
             &input,
@@ -189,20 +198,22 @@ fn run(args: &Args) -> Result<(), String> {
         };
         let solve_ns = r.solve_time.as_nanos() as u64;
         solve_us.push(solve_ns as f64 * 1e-3);
-        if r.phase != phase {
+        if r.mode_reason != plan_reason::KEPT || r.phase != phase {
             phase = r.phase;
             let name = ["approach", "act", "retreat", "done"][phase.min(plan_phase::DONE) as usize];
+            let mode = ["c3", "reposition", "retreat", "done"][r.mode.min(plan_mode::DONE) as usize];
             eprintln!(
-                "knead-planner: t {:.3} s: phase {name} ({})",
+                "knead-planner: t {:.3} s: phase {name}, mode {mode} ({}) toward [{:.1}, {:.1}, {:.1}] mm",
                 input.time,
-                planner.phases().step()
+                plan_reason::name(r.mode_reason),
+                r.target[0] * 1e3,
+                r.target[1] * 1e3,
+                r.target[2] * 1e3
             );
         }
-        let latency_ns = if args.lockstep {
-            budget.as_nanos() as i64
-        } else {
-            solve_ns as i64
-        };
+        let latency_ns = (input.latency * 1e9).round() as i64;
+        // Real time: the next plan's knots are placed on the filtered cycle time.
+        expected_latency = 0.8 * expected_latency + 0.2 * r.solve_time.as_secs_f64();
         let published = plans.publish(|p| {
             write_plan(&r, p);
             p.header.scene_time_ns = t;
@@ -242,7 +253,13 @@ fn run(args: &Args) -> Result<(), String> {
             "p99_us": percentile(&solve_us, 0.99),
             "over_budget": c.over_budget,
             "clipped": c.clipped,
-            "warm_starts": c.warm_starts,
+            "failed_candidates": c.failed_candidates,
+            "modes": {
+                "c3": c.modes[0],
+                "reposition": c.modes[1],
+                "retreat": c.modes[2],
+                "done": c.modes[3],
+            },
             "no_plan": {
                 "invalid": refusals.invalid,
                 "flagged": refusals.flagged,

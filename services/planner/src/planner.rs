@@ -1,36 +1,31 @@
-//! One plan: the newest estimate and robot state → the scene's model state (vertex
-//! positions/velocities from the estimate, the EE from the robot, slips by the
-//! [`PlasticState`] return map) → pruned contacts → the LCS of the step linearised there
-//! (the same stage at every knot) → C3+ → knots of EE position, velocity and force, the
-//! predicted contact and plastic modes, cost and statistics. No I/O: the bus loop
-//! ([`crate::service`]), `knead replay` and `knead bench closed-loop` drive it.
+//! One planning cycle: the newest estimate and robot state → the model state ([`NetworkModel`])
+//! → the candidate EE states ([`crate::candidates`]) → C3+ from each, in parallel
+//! ([`SolverPool`], [`crate::local`]) → the mode machine's choice ([`ModeMachine`]) → the
+//! plan: C3+'s knots from the current state, or a repositioning move, with the mode, its
+//! reason and every candidate's compared cost. No I/O: the bus loop (`src/main.rs`),
+//! `knead replay` and `knead bench closed-loop` drive it.
 //!
-//! Cost (terminal Q_N = Q: the free dough is not stabilisable, so no DARE): the task's
-//! vertex coordinates (flatten: the top vertices' heights toward the target; push: every
-//! vertex's x, y toward its place with the centroid at the target) with `vertex_weight`, the
-//! EE toward the phase goal with `ee_weight`, all velocities toward 0 with
-//! `velocity_weight`, the EE force with R = `force_weight`·I. ADMM penalty G and projection
-//! weight U act on λ and η only.
+//! Safety envelope (the only logic besides the mode machine): knot positions are kept inside
+//! the bridge's workspace box, planned forces within `force_limit` per axis (clipped and
+//! flagged).
 
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use knead_blocks::{
     Plan,
-    capacity::{MAX_HORIZON, MODE_WORDS},
-    plan::plan_status,
+    capacity::{MAX_CANDIDATES, MAX_HORIZON, MODE_WORDS},
+    plan::{plan_mode, plan_phase, plan_reason, plan_status},
 };
-use knead_c3::{Bounds, C3Plus, C3Settings, Cost, Lcs, Projection, QpPath};
-use knead_model::{
-    Scene,
-    lcs::{linearize, pack},
-    scene_task::TaskKind,
-    world::{ContactSet, State},
-};
-use nalgebra::{DMatrix, DVector};
+use knead_model::{Scene, scene_task::Task, world::ContactSet};
 
-use crate::phase::{Phases, View};
-use crate::plastic_state::PlasticState;
-use crate::prune::{PruneSettings, kept_mask, select_contacts};
+use crate::candidates::{Candidate, CandidateKind, SampleSpace, draw_samples};
+use crate::local::{LocalPlan, LocalSettings};
+use crate::modes::{Mode, ModeMachine, ModeSettings, Observation};
+use crate::network_model::NetworkModel;
+use crate::pool::{Cycle, SolverPool};
+use crate::prune::{PruneSettings, kept_mask};
+use crate::task_cost::TaskCost;
 
 /// A plan that could not be made.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -65,7 +60,7 @@ pub enum PlanError {
 pub enum Budget {
     /// `admm_iter` iterations, whatever they take (lockstep: deterministic).
     Iterations,
-    /// A wall-clock budget; over it the best iterate is published, flagged.
+    /// A wall-clock budget for the whole cycle; over it the best iterates are used, flagged.
     Wall(Duration),
 }
 
@@ -82,16 +77,19 @@ pub struct PlanInput<'a> {
     pub ee: [f64; 3],
     /// EE velocity.
     pub ee_velocity: [f64; 3],
+    /// The latency the plan's first knot will be stamped with (s): knot 0 is at
+    /// `time + latency` (moves are placed on that clock).
+    pub latency: f64,
 }
 
 /// One plan.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlanResult {
-    /// Knot positions of the EE (N + 1), `dt` apart, the first at the input's state.
+    /// Knot positions of the EE (N + 1), `dt` apart.
     pub positions: Vec<[f64; 3]>,
     /// Knot velocities.
     pub velocities: Vec<[f64; 3]>,
-    /// Knot forces (the last repeats u_{N−1}).
+    /// Knot forces (the last repeats u_{N−1}); zero for moves.
     pub forces: Vec<[f64; 3]>,
     /// Knot spacing (s).
     pub dt: f64,
@@ -99,25 +97,35 @@ pub struct PlanResult {
     pub contact_modes: Vec<[u64; MODE_WORDS]>,
     /// Per knot k < N: plastic joint j slides (γ > 0).
     pub plastic_modes: Vec<[u64; MODE_WORDS]>,
-    /// The contacts modelled.
+    /// The contacts modelled (candidate 0's).
     pub contacts: ContactSet,
     /// Plastic joints modelled.
     pub plastic_count: usize,
-    /// The plan's cost.
+    /// The plan's cost (the rollout's, for C3 plans).
     pub cost: f64,
-    /// max_j |min(λ_j, η_j)| at the first knot.
+    /// max_j |min(λ_j, η_j)| at the first knot of C3+'s plan (candidate 0).
     pub complementarity_violation: f64,
-    /// ADMM iterations run.
+    /// ADMM iterations run (candidate 0).
     pub iterations: usize,
     /// plan_status::SOLVED or OVER_BUDGET.
     pub status: u64,
     /// plan_phase code.
     pub phase: u64,
-    /// The EE goal of the phase.
-    pub goal: [f64; 3],
+    /// plan_mode code.
+    pub mode: u64,
+    /// plan_reason code.
+    pub mode_reason: u64,
+    /// The candidates' EE positions.
+    pub candidates: Vec<[f64; 3]>,
+    /// Their compared costs (idle cost − score: lower is better; NaN where the plan failed).
+    pub candidate_costs: Vec<f64>,
+    /// The candidate acted from or moved to.
+    pub chosen: usize,
+    /// The repositioning target (the EE position otherwise).
+    pub target: [f64; 3],
     /// A planned force was clipped to `force_limit`.
     pub clipped: bool,
-    /// Measured solve time (LCS build + C3+).
+    /// Measured time of the whole cycle.
     pub solve_time: Duration,
     /// LCS sizes: n_x, m.
     pub nx: usize,
@@ -138,60 +146,95 @@ pub struct PlannerCounters {
     pub qp_failures: u64,
     /// Plans refused: bad model state.
     pub model_failures: u64,
-    /// Warm starts kept.
-    pub warm_starts: u64,
+    /// Candidates whose plan failed (the cycle went on without them).
+    pub failed_candidates: u64,
+    /// Cycles per mode (C3, reposition, retreat, done).
+    pub modes: [u64; 4],
 }
 
 /// The planner of one scene.
 pub struct Planner {
     scene: Scene,
-    plastic: PlasticState,
-    phases: Phases,
-    c3: Option<C3Plus>,
-    last_contacts: Option<ContactSet>,
-    top: Vec<usize>,
-    prune: PruneSettings,
+    model: NetworkModel,
+    cost: TaskCost,
+    local: LocalSettings,
+    space: SampleSpace,
+    joints: Vec<(usize, usize)>,
+    samples: usize,
+    seed: u64,
+    cycle: u64,
+    pool: SolverPool,
+    modes: ModeMachine,
+    acted: bool,
     counters: PlannerCounters,
     prediction: Vec<f64>,
+    last_plans: Vec<Result<LocalPlan, PlanError>>,
+    last_candidates: Vec<Candidate>,
 }
-
-const MODE_THRESHOLD: f64 = 1e-9;
 
 impl Planner {
     /// The planner of `scene` (which must have a `[task]`).
     pub fn new(scene: &Scene) -> Result<Self, PlanError> {
-        let task = scene
+        let task: Task = scene
             .task
             .clone()
             .ok_or_else(|| PlanError::NoTask(scene.path.display().to_string()))?;
-        let net = &scene.world.network;
-        let zmax = net.vertices.iter().map(|v| v[2]).fold(f64::MIN, f64::max);
-        let top: Vec<usize> = (0..net.len())
-            .filter(|&i| net.vertices[i][2] >= zmax - 1e-9)
-            .collect();
+        let world = &scene.world;
         let p = &scene.spec.planner;
-        let phases = Phases::new(
-            task,
-            scene.world.ee_radius,
-            scene.world.table_height,
-            scene.ee_start,
-            top.clone(),
-            net.len(),
-        );
+        let cost = TaskCost::new(&task, world);
+        let zmin = world.network.vertices.iter().map(|v| v[2]).fold(f64::MAX, f64::min);
+        let bottom = world
+            .network
+            .vertices
+            .iter()
+            .filter(|v| v[2] <= zmin + 1e-9)
+            .count();
+        let b = &scene.spec.bridge;
+        let r = world.ee_radius;
         Ok(Planner {
-            plastic: PlasticState::new(net),
-            phases,
-            c3: None,
-            last_contacts: None,
-            top,
-            prune: PruneSettings {
-                enabled: p.prune,
-                ee_margin: p.ee_contact_margin,
-                table_margin: p.table_contact_margin,
-                horizon_s: p.horizon as f64 * scene.world.dt,
+            model: NetworkModel::new(world),
+            local: LocalSettings {
+                horizon: p.horizon,
+                admm_iter: p.admm_iter,
+                rho_scale: p.rho_scale,
+                admm_weight: p.admm_weight,
+                projection_weight: p.projection_weight,
+                prune: PruneSettings {
+                    ee_contacts: p.ee_contacts,
+                    table_contacts: p.table_contacts.unwrap_or(bottom),
+                    plastic_joints: p.plastic_joints,
+                },
+                dough_inertia: p.dough_inertia,
             },
+            space: SampleSpace {
+                radius: r,
+                gap: p.sample_gap,
+                table: world.table_height,
+                workspace_min: std::array::from_fn(|k| b.workspace_min[k] + 0.001),
+                workspace_max: std::array::from_fn(|k| b.workspace_max[k] - 0.001),
+            },
+            joints: world.network.joints.iter().map(|j| (j.a, j.b)).collect(),
+            samples: p.samples,
+            seed: p.seed,
+            cycle: 0,
+            pool: SolverPool::new(p.threads),
+            modes: ModeMachine::new(ModeSettings {
+                hysteresis: p.hysteresis,
+                travel_cost: p.travel_cost,
+                stall_window: p.stall_window,
+                stall_progress: p.stall_progress,
+                hold_time: p.hold_time,
+                speed: p.reposition_speed,
+                clearance: p.clearance,
+                radius: r,
+                home: scene.ee_start,
+            }),
+            acted: false,
             counters: PlannerCounters::default(),
             prediction: Vec::new(),
+            last_plans: Vec::new(),
+            last_candidates: Vec::new(),
+            cost,
             scene: scene.clone(),
         })
     }
@@ -206,302 +249,307 @@ impl Planner {
         &self.counters
     }
 
-    /// The phase machine (its events are the phase log).
-    pub fn phases(&self) -> &Phases {
-        &self.phases
+    /// The mode machine (its events are the mode log).
+    pub fn modes(&self) -> &ModeMachine {
+        &self.modes
     }
 
-    /// The top vertices (flatten's task coordinates).
-    pub fn top_vertices(&self) -> &[usize] {
-        &self.top
+    /// The network model (re-based on the first estimate).
+    pub fn model(&self) -> &NetworkModel {
+        &self.model
     }
 
-    /// The last plan's predicted vertex positions at the end of its horizon (x_N), for
-    /// scoring the model against the truth.
+    /// The task's cost and condition.
+    pub fn task_cost(&self) -> &TaskCost {
+        &self.cost
+    }
+
+    /// The last cycle's candidates and their plans.
+    pub fn last_cycle(&self) -> (&[Candidate], &[Result<LocalPlan, PlanError>]) {
+        (&self.last_candidates, &self.last_plans)
+    }
+
+    /// The last C3 plan's predicted vertex positions at the end of its horizon, for scoring
+    /// the model against the truth (None while moving: the knots then are not C3+'s).
     pub fn last_prediction(&self) -> Option<&[f64]> {
         (!self.prediction.is_empty()).then_some(&self.prediction[..])
     }
 
-    /// Overrides pruning (benchmarks compare on/off).
-    pub fn set_pruning(&mut self, enabled: bool) {
-        self.prune.enabled = enabled;
+    /// Overrides the number of samples (benchmarks compare with and without).
+    pub fn set_samples(&mut self, samples: usize) {
+        self.samples = samples.min(MAX_CANDIDATES - 2);
     }
 
     /// Forgets everything carried between plans (a scene-time reset).
     pub fn reset(&mut self) {
-        self.plastic.reset();
-        self.phases.reset();
-        self.c3 = None;
-        self.last_contacts = None;
+        self.model.reset();
+        self.modes.reset();
+        self.acted = false;
+        self.cycle = 0;
+        self.prediction.clear();
     }
 
-    /// The model state of an input (slips by the return map, which this advances).
-    pub fn model_state(&mut self, input: &PlanInput<'_>) -> Result<State, PlanError> {
-        let n = self.scene.world.vertices();
-        if input.vertices.len() != 3 * n || input.vertex_velocities.len() != 3 * n {
-            return Err(PlanError::VertexCount {
-                got: input.vertices.len() / 3,
-                expected: n,
+    /// The candidates of this cycle.
+    fn candidates(&self, input: &PlanInput<'_>) -> Vec<Candidate> {
+        let mut out = vec![Candidate {
+            position: input.ee,
+            velocity: input.ee_velocity,
+            kind: CandidateKind::Current,
+        }];
+        if let Some(t) = self.modes.target() {
+            out.push(Candidate {
+                position: t,
+                velocity: [0.0; 3],
+                kind: CandidateKind::Target,
             });
         }
-        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
-        if !finite(input.vertices) {
-            return Err(PlanError::NonFinite("vertices"));
+        if self.samples > 0 {
+            out.extend(draw_samples(
+                &self.cost,
+                &self.joints,
+                input.vertices,
+                &self.space,
+                self.samples,
+                self.seed,
+                self.cycle,
+            ));
+        } else if self.modes.mode().is_none() {
+            // No sampling: the first approach goes just above the top of the dough's centre.
+            let top = &self.cost.top;
+            let c = crate::task_cost::centroid(input.vertices);
+            let z = top
+                .iter()
+                .map(|&i| input.vertices[3 * i + 2])
+                .fold(f64::MIN, f64::max);
+            out.push(Candidate {
+                position: [c[0], c[1], z + self.space.radius + self.space.gap],
+                velocity: [0.0; 3],
+                kind: CandidateKind::Sample,
+            });
         }
-        if !finite(input.vertex_velocities) {
-            return Err(PlanError::NonFinite("vertex_velocities"));
-        }
-        if !finite(&input.ee) || !finite(&input.ee_velocity) || !input.time.is_finite() {
-            return Err(PlanError::NonFinite("robot state"));
-        }
-        self.plastic
-            .update(&self.scene.world.network, input.vertices);
-        let mut q = input.vertices.to_vec();
-        q.extend_from_slice(&input.ee);
-        let mut v = input.vertex_velocities.to_vec();
-        v.extend_from_slice(&input.ee_velocity);
-        Ok(State {
-            q,
-            v,
-            slip: self.plastic.slips().to_vec(),
-        })
-    }
-
-    /// The cost around the phase goal.
-    fn cost(&self, state: &State, goal: [f64; 3], nx: usize) -> Cost {
-        let world = &self.scene.world;
-        let task = self.scene.task.as_ref().expect("checked in new");
-        let spec = &task.spec;
-        let n = world.vertices();
-        let nv = world.dofs();
-        let mut q = DVector::zeros(nx);
-        let mut x_des = DVector::zeros(nx);
-        match task.kind {
-            TaskKind::Flatten => {
-                for &i in &self.top {
-                    q[3 * i + 2] = spec.vertex_weight;
-                    x_des[3 * i + 2] = task.target_height;
-                }
-            }
-            TaskKind::Push => {
-                let (mut cx, mut cy) = (0.0, 0.0);
-                for i in 0..n {
-                    cx += state.q[3 * i] / n as f64;
-                    cy += state.q[3 * i + 1] / n as f64;
-                }
-                for i in 0..n {
-                    q[3 * i] = spec.vertex_weight;
-                    q[3 * i + 1] = spec.vertex_weight;
-                    x_des[3 * i] = state.q[3 * i] + task.target[0] - cx;
-                    x_des[3 * i + 1] = state.q[3 * i + 1] + task.target[1] - cy;
-                }
-            }
-        }
-        for k in 0..3 {
-            q[3 * n + k] = spec.ee_weight;
-            x_des[3 * n + k] = goal[k];
-        }
-        for i in nv..2 * nv {
-            q[i] = spec.velocity_weight;
-        }
-        let qm = DMatrix::from_diagonal(&q);
-        Cost {
-            q: qm.clone(),
-            r: DMatrix::identity(3, 3) * spec.force_weight,
-            qn: qm,
-            x_des,
-        }
+        out.truncate(MAX_CANDIDATES);
+        out
     }
 
     /// Makes one plan.
     pub fn plan(&mut self, input: &PlanInput<'_>, budget: Budget) -> Result<PlanResult, PlanError> {
+        self.plan_inner(input, budget, None)
+    }
+
+    /// C3+ from the current state only, its cost pulled toward an EE `goal` with `weight`
+    /// (1/m²), the mode machine bypassed: the bench's scripted baseline, which tracks a
+    /// hand-written carrot. Never used by the planner itself.
+    pub fn track(
+        &mut self,
+        input: &PlanInput<'_>,
+        budget: Budget,
+        goal: [f64; 3],
+        weight: f64,
+    ) -> Result<PlanResult, PlanError> {
+        self.plan_inner(input, budget, Some((goal, weight)))
+    }
+
+    fn plan_inner(
+        &mut self,
+        input: &PlanInput<'_>,
+        budget: Budget,
+        goal: Option<([f64; 3], f64)>,
+    ) -> Result<PlanResult, PlanError> {
         let start = Instant::now();
-        let state = self.model_state(input)?;
-        let goal = self.phases.update(&View {
-            time: input.time,
-            vertices: input.vertices,
-            ee: input.ee,
+        let state = self.model.observe(input).inspect_err(|_| {
+            self.counters.model_failures += 1;
+        })?;
+        let candidates = if goal.is_some() {
+            vec![Candidate {
+                position: input.ee,
+                velocity: input.ee_velocity,
+                kind: CandidateKind::Current,
+            }]
+        } else {
+            self.candidates(input)
+        };
+        let n = self.model.world().vertices();
+        let states = candidates
+            .iter()
+            .map(|c| {
+                let mut s = state.clone();
+                s.q[3 * n..3 * n + 3].copy_from_slice(&c.position);
+                s.v[3 * n..3 * n + 3].copy_from_slice(&c.velocity);
+                s
+            })
+            .collect();
+        let cycle = Arc::new(Cycle {
+            world: self.model.world().clone(),
+            states,
+            cost: self.cost.clone(),
+            settings: self.local.clone(),
+            deadline: match budget {
+                Budget::Iterations => None,
+                Budget::Wall(d) => Some(start + d),
+            },
+            goal,
         });
-        let phase = self.phases.step().code();
-        let world = &self.scene.world;
-        let contacts = select_contacts(world, &state.q, &state.v, &self.prune);
-        let stage = linearize(world, &state, &contacts).map_err(|e| {
-            self.counters.model_failures += 1;
-            PlanError::Model(e.to_string())
-        })?;
+        let plans = self.pool.solve_all(cycle);
+        self.cycle += 1;
+        let failed = plans.iter().filter(|p| p.is_err()).count();
+        self.counters.failed_candidates += failed as u64;
+        if failed == plans.len() {
+            let e = plans.into_iter().next().expect("one candidate").unwrap_err();
+            match e {
+                PlanError::Model(_) | PlanError::Lcs(_) => self.counters.model_failures += 1,
+                _ => self.counters.qp_failures += 1,
+            }
+            return Err(e);
+        }
+        let gains: Vec<Option<f64>> = plans.iter().map(|p| p.as_ref().ok().map(LocalPlan::gain)).collect();
+        let idle = plans
+            .iter()
+            .find_map(|p| p.as_ref().ok().map(|p| p.idle_cost))
+            .unwrap_or(0.0);
+        let top_z = input
+            .vertices
+            .chunks_exact(3)
+            .map(|p| p[2])
+            .fold(f64::MIN, f64::max);
+        let first_knot = input.time + input.latency;
+        let decision = if goal.is_some() {
+            crate::modes::Decision {
+                mode: plan_mode::C3,
+                reason: plan_reason::KEPT,
+                chosen: 0,
+                score_of_chosen: gains[0].unwrap_or(f64::NAN),
+            }
+        } else {
+            self.modes.decide(&Observation {
+                time: input.time,
+                first_knot,
+                ee: input.ee,
+                top_z,
+                task_error: self.cost.error(input.vertices),
+                task_holds: self.cost.holds(input.vertices),
+                candidates: &candidates,
+                gains: &gains,
+                idle_cost: idle,
+            })
+        };
         let p = &self.scene.spec.planner;
-        let horizon = p.horizon;
-        let lcs = Lcs::new(vec![stage; horizon], world.dt).map_err(|e| {
-            self.counters.model_failures += 1;
-            PlanError::Lcs(e.to_string())
-        })?;
-        let (nx, m, nu) = (lcs.nx(), lcs.nlambda(), lcs.nu());
-        let cost = self.cost(&state, goal, nx);
-        let keep_warm = self.last_contacts.as_ref() == Some(&contacts);
-        match self.c3.as_mut() {
-            Some(c3) => {
-                if keep_warm && c3.lcs.nlambda() == m {
-                    self.counters.warm_starts += 1;
-                }
-                c3.replace_lcs(lcs, keep_warm);
-                c3.cost = cost;
-            }
-            None => {
-                let (g, u) = admm_weights(nx, m, nu, p.admm_weight, p.projection_weight);
-                self.c3 = Some(C3Plus::new(
-                    lcs,
-                    cost,
-                    Bounds::default(),
-                    g,
-                    u,
-                    C3Settings {
-                        admm_iter: p.admm_iter,
-                        rho_scale: p.rho_scale,
-                        warm_start: true,
-                        qp: QpPath::Riccati,
-                        projection: Projection::C3Plus,
-                        scale_lcs: true,
-                    },
-                ));
-            }
-        }
-        let c3 = self.c3.as_mut().expect("set above");
-        // G and U are sized by m: rebuild them when the contact count changes.
-        let nz = nx + 2 * m + nu;
-        if c3.g.len() != nz {
-            (c3.g, c3.u_weight) = admm_weights(nx, m, nu, p.admm_weight, p.projection_weight);
-        }
-        self.last_contacts = Some(contacts.clone());
-        let x0 = pack(&state);
-        let deadline = match budget {
-            Budget::Iterations => None,
-            Budget::Wall(d) => Some(start + d),
-        };
-        let solution = c3.solve_until(&x0, deadline).map_err(|e| {
-            self.counters.qp_failures += 1;
-            PlanError::Qp(e.status)
-        })?;
-        let violation = c3.complementarity_violation(0, &solution.z[0]);
-        let n = world.vertices();
-        let nv = world.dofs();
-        let limit = p.force_limit;
-        let mut clipped = false;
-        let mut positions = Vec::with_capacity(horizon + 1);
-        let mut velocities = Vec::with_capacity(horizon + 1);
-        let mut forces = Vec::with_capacity(horizon + 1);
-        let mut contact_modes = Vec::with_capacity(horizon);
-        let mut plastic_modes = Vec::with_capacity(horizon);
-        let nc = contacts.len();
-        let nf = world.friction_directions;
-        let np = world.network.plastic_joints().len();
-        let gamma0 = nc * (nf + 2) + 2 * np;
-        let cost_of = |x: &DVector<f64>, w: &DMatrix<f64>| {
-            let e = x - &c3.cost.x_des;
-            (e.transpose() * w * &e)[(0, 0)]
-        };
-        let mut total_cost = 0.0;
-        for k in 0..=horizon {
-            let x = if k < horizon {
-                solution.z[k].rows(0, nx).clone_owned()
+        let dt = self.model.world().dt;
+        let horizon = self.local.horizon;
+        let base = plans[0].as_ref().ok();
+        let (mut positions, velocities, mut forces, contact_modes, plastic_modes, cost) =
+            if decision.mode == plan_mode::C3 {
+                let Some(lp) = base else {
+                    self.counters.qp_failures += 1;
+                    return Err(plans[0].clone().unwrap_err());
+                };
+                (
+                    lp.positions.clone(),
+                    lp.velocities.clone(),
+                    lp.forces.clone(),
+                    lp.contact_modes.clone(),
+                    lp.plastic_modes.clone(),
+                    lp.cost,
+                )
             } else {
-                solution.x_terminal.clone()
+                let hold = |_t: f64| (self.scene.ee_start, [0.0; 3]);
+                let (mut ps, mut vs) = (Vec::new(), Vec::new());
+                for k in 0..=horizon {
+                    let t = first_knot + k as f64 * dt;
+                    let (pk, vk) = match self.modes.mode() {
+                        Some(Mode::Reposition { path }) | Some(Mode::Retreat { path }) => path.at(t),
+                        _ => hold(t),
+                    };
+                    ps.push(pk);
+                    vs.push(vk);
+                }
+                (
+                    ps,
+                    vs,
+                    vec![[0.0; 3]; horizon + 1],
+                    vec![[0u64; MODE_WORDS]; horizon],
+                    vec![[0u64; MODE_WORDS]; horizon],
+                    base.map_or(0.0, |b| b.cost),
+                )
             };
-            total_cost += cost_of(&x, if k < horizon { &c3.cost.q } else { &c3.cost.qn });
-            positions.push([x[3 * n], x[3 * n + 1], x[3 * n + 2]]);
-            velocities.push([x[nv + 3 * n], x[nv + 3 * n + 1], x[nv + 3 * n + 2]]);
-            let uk = solution.z[k.min(horizon - 1)].rows(nx + m, nu);
-            let mut f = [uk[0], uk[1], uk[2]];
-            for fi in &mut f {
-                if fi.abs() > limit {
-                    *fi = fi.clamp(-limit, limit);
+        // The safety envelope.
+        let (lo, hi) = (self.space.workspace_min, self.space.workspace_max);
+        for pk in &mut positions {
+            for k in 0..3 {
+                pk[k] = pk[k].clamp(lo[k], hi[k]);
+            }
+        }
+        let mut clipped = false;
+        for f in &mut forces {
+            for fi in f.iter_mut() {
+                if fi.abs() > p.force_limit {
+                    *fi = fi.clamp(-p.force_limit, p.force_limit);
                     clipped = true;
                 }
             }
-            forces.push(f);
-            if k < horizon {
-                let z = &solution.z[k];
-                total_cost += (uk.transpose() * &c3.cost.r * uk)[(0, 0)];
-                let mut cm = [0u64; MODE_WORDS];
-                for c in 0..nc {
-                    if z[nx + nc * nf + c] > MODE_THRESHOLD {
-                        cm[c / 64] |= 1 << (c % 64);
-                    }
-                }
-                let mut pm = [0u64; MODE_WORDS];
-                for j in 0..np {
-                    if z[nx + gamma0 + j] > MODE_THRESHOLD {
-                        pm[j / 64] |= 1 << (j % 64);
-                    }
-                }
-                contact_modes.push(cm);
-                plastic_modes.push(pm);
-            }
         }
-        let finite = positions
-            .iter()
-            .chain(&velocities)
-            .chain(&forces)
-            .all(|v| v.iter().all(|x| x.is_finite()));
-        if !finite || !total_cost.is_finite() {
-            self.counters.qp_failures += 1;
-            return Err(PlanError::Qp("the plan is not finite".into()));
+        if decision.mode == plan_mode::C3 {
+            self.acted = true;
+            self.prediction = base.map(|b| b.terminal.clone()).unwrap_or_default();
+        } else {
+            self.prediction.clear();
         }
-        self.prediction.clear();
-        self.prediction
-            .extend(solution.x_terminal.rows(0, 3 * n).iter().copied());
-        let over = solution.stats.over_budget;
+        let phase = match decision.mode {
+            plan_mode::REPOSITION if !self.acted => plan_phase::APPROACH,
+            plan_mode::RETREAT => plan_phase::RETREAT,
+            plan_mode::DONE => plan_phase::DONE,
+            _ => plan_phase::ACT,
+        };
+        let over = plans.iter().any(|p| p.as_ref().is_ok_and(|p| p.over_budget));
         self.counters.plans += 1;
         self.counters.over_budget += u64::from(over);
         self.counters.clipped += u64::from(clipped);
-        Ok(PlanResult {
+        self.counters.modes[decision.mode as usize] += 1;
+        let target = self.modes.target().unwrap_or(input.ee);
+        let scores = self.modes.scores();
+        let candidate_costs = (0..candidates.len())
+            .map(|i| match scores.get(i) {
+                Some(s) if s.is_finite() => idle - s,
+                _ if goal.is_some() => plans[i].as_ref().map_or(f64::NAN, |p| p.rollout_cost),
+                _ => f64::NAN,
+            })
+            .collect();
+        let result = PlanResult {
             positions,
             velocities,
             forces,
-            dt: world.dt,
+            dt,
             contact_modes,
             plastic_modes,
-            contacts,
-            plastic_count: np,
-            cost: total_cost,
-            complementarity_violation: violation,
-            iterations: solution.stats.iterations,
+            contacts: base.map(|b| b.selection.contacts.clone()).unwrap_or_default(),
+            plastic_count: base.map_or(0, |b| b.plastic_joints.len()),
+            cost,
+            complementarity_violation: base.map_or(0.0, |b| b.violation),
+            iterations: base.map_or(0, |b| b.iterations),
             status: if over {
                 plan_status::OVER_BUDGET
             } else {
                 plan_status::SOLVED
             },
             phase,
-            goal,
+            mode: decision.mode,
+            mode_reason: decision.reason,
+            candidates: candidates.iter().map(|c| c.position).collect(),
+            candidate_costs,
+            chosen: decision.chosen,
+            target,
             clipped,
             solve_time: start.elapsed(),
-            nx,
-            m,
-        })
+            nx: base.map_or(0, |b| b.nx),
+            m: base.map_or(0, |b| b.m),
+        };
+        self.last_candidates = candidates;
+        self.last_plans = plans;
+        Ok(result)
     }
 }
 
-/// The ADMM penalty G (on λ and η only) and projection weights U over one stage's
-/// z = [x; λ; u; η].
-fn admm_weights(
-    nx: usize,
-    m: usize,
-    nu: usize,
-    admm_weight: f64,
-    projection_weight: f64,
-) -> (DVector<f64>, DVector<f64>) {
-    let nz = nx + 2 * m + nu;
-    let mut g = DVector::zeros(nz);
-    let mut u = DVector::from_element(nz, 1.0);
-    for j in 0..m {
-        g[nx + j] = admm_weight;
-        g[nx + m + nu + j] = admm_weight;
-        u[nx + m + nu + j] = projection_weight;
-    }
-    (g, u)
-}
-
-/// Writes a plan's knots, modes and statistics into a block (the header, the first knot's
-/// time and `solve_ns` are the caller's).
+/// Writes a plan's knots, modes, candidates and statistics into a block (the header, the
+/// first knot's time and `solve_ns` are the caller's).
 pub fn write_plan(r: &PlanResult, p: &mut Plan) {
     let knots = r.positions.len().min(MAX_HORIZON);
     p.knot_count = knots as u64;
@@ -528,4 +576,23 @@ pub fn write_plan(r: &PlanResult, p: &mut Plan) {
     p.iterations = r.iterations as u64;
     p.status = r.status;
     p.phase = r.phase;
+    p.mode = r.mode;
+    p.mode_reason = r.mode_reason;
+    // Candidates whose plan failed are left out (their cost is unknown).
+    let mut c = 0;
+    let mut chosen = 0;
+    for (i, (pos, cost)) in r.candidates.iter().zip(&r.candidate_costs).enumerate() {
+        if c == MAX_CANDIDATES || !cost.is_finite() {
+            continue;
+        }
+        if i == r.chosen {
+            chosen = c;
+        }
+        p.candidate_positions[3 * c..3 * c + 3].copy_from_slice(pos);
+        p.candidate_costs[c] = *cost;
+        c += 1;
+    }
+    p.candidate_count = c as u64;
+    p.chosen_candidate = chosen as u64;
+    p.target_position = r.target;
 }

@@ -1,57 +1,76 @@
-//! Which external contacts the planner's LCS models: **only those that can close within the
-//! horizon**. An EE–vertex pair is kept when its gap |p_ee − p_v| − r is below
-//! `ee_contact_margin` plus the distance the pair's closing speed covers in the horizon; a
-//! vertex–table pair when the vertex's height above the table is below
-//! `table_contact_margin` plus its downward speed times the horizon. With pruning off every
-//! pair is kept (n_c = 2N). The kept set travels in the plan (`contacts_kept`: bit i for the
-//! EE–vertex pair of vertex i, bit 64 + i for vertex i on the table) and in the log.
+//! What one candidate's LCS models: **the parts of the network the sphere can act on within
+//! the horizon**, in sets of fixed size, so every candidate of a scene has the same n_x and
+//! m and the solvers' workspaces are sized once.
+//!
+//! - EE–vertex contacts: the `ee_contacts` vertices nearest the sphere's surface;
+//! - vertex–table contacts: the `table_contacts` lowest vertices (by default the network's
+//!   bottom layer at rest, which carries the dough's weight);
+//! - plastic joints with their slip: the `plastic_joints` series (or hardening) joints whose
+//!   midpoints are nearest the sphere; the others are frozen as springs at their slip
+//!   ([`knead_model::Network::freeze_joints`]): far from the sphere they stay elastic.
+//!
+//! Each set is kept in index order, so its bits in the plan (`contacts_kept`: bit i for the
+//! EE–vertex pair of vertex i, bit 64 + i for vertex i on the table) mean the same whatever
+//! the distances. Whether the pruned contacts stay open is checked against the MPM truth
+//! (`tests/closed_loop.rs`).
 
 use knead_blocks::capacity::MAX_VERTICES;
 use knead_model::world::{ContactSet, World};
 
-/// Pruning parameters (from the scene's `[planner]`).
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Sizes of the modelled sets (from the scene's `[planner]`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct PruneSettings {
-    /// Prune at all.
-    pub enabled: bool,
-    /// EE–vertex gap margin (m).
-    pub ee_margin: f64,
-    /// Vertex height margin above the table (m).
-    pub table_margin: f64,
-    /// The horizon's duration (s).
-    pub horizon_s: f64,
+    /// EE–vertex contacts.
+    pub ee_contacts: usize,
+    /// Vertex–table contacts.
+    pub table_contacts: usize,
+    /// Series joints with a slip state.
+    pub plastic_joints: usize,
 }
 
-/// The contacts to model at positions `q` and velocities `v` (world layout).
-pub fn select_contacts(world: &World, q: &[f64], v: &[f64], s: &PruneSettings) -> ContactSet {
-    if !s.enabled {
-        return ContactSet::all(world);
-    }
+/// The modelled contacts and plastic joints of one candidate.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Selection {
+    /// Contacts.
+    pub contacts: ContactSet,
+    /// Joint indices (into the network's joints) kept with their slip, ascending.
+    pub plastic: Vec<usize>,
+}
+
+/// The `n` indices of `0..len` with the smallest `key`, ascending by index (ties by index).
+fn nearest(len: usize, n: usize, key: impl Fn(usize) -> f64) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..len).collect();
+    order.sort_by(|&a, &b| key(a).total_cmp(&key(b)).then(a.cmp(&b)));
+    order.truncate(n.min(len));
+    order.sort_unstable();
+    order
+}
+
+/// The selection for vertex positions `q` (world layout; the EE at `q[3N..3N+3]`).
+pub fn select(world: &World, q: &[f64], s: &PruneSettings) -> Selection {
     let n = world.vertices();
     let ee = [q[3 * n], q[3 * n + 1], q[3 * n + 2]];
-    let ee_v = [v[3 * n], v[3 * n + 1], v[3 * n + 2]];
-    let mut set = ContactSet::default();
-    for i in 0..n {
-        let d: [f64; 3] = std::array::from_fn(|k| ee[k] - q[3 * i + k]);
-        let dist = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-        let gap = dist - world.ee_radius;
-        // Closing speed: the relative velocity against the pair's normal (vertex → EE).
-        let closing = if dist > 1e-12 {
-            -(0..3)
-                .map(|k| (ee_v[k] - v[3 * i + k]) * d[k] / dist)
-                .sum::<f64>()
-        } else {
-            0.0
-        };
-        if gap < s.ee_margin + closing.max(0.0) * s.horizon_s {
-            set.ee_vertex.push(i);
-        }
-        let height = q[3 * i + 2] - world.table_height;
-        if height < s.table_margin + (-v[3 * i + 2]).max(0.0) * s.horizon_s {
-            set.table.push(i);
-        }
+    let dist = |p: [f64; 3]| {
+        let d: [f64; 3] = std::array::from_fn(|k| p[k] - ee[k]);
+        (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
+    };
+    let vertex = |i: usize| [q[3 * i], q[3 * i + 1], q[3 * i + 2]];
+    let ee_vertex = nearest(n, s.ee_contacts, |i| dist(vertex(i)));
+    let table = nearest(n, s.table_contacts, |i| q[3 * i + 2]);
+    let joints = &world.network.joints;
+    let slip: Vec<usize> = world.network.slip_joints();
+    let plastic = nearest(slip.len(), s.plastic_joints, |k| {
+        let j = &joints[slip[k]];
+        let (a, b) = (vertex(j.a), vertex(j.b));
+        dist(std::array::from_fn(|c| 0.5 * (a[c] + b[c])))
+    })
+    .into_iter()
+    .map(|k| slip[k])
+    .collect();
+    Selection {
+        contacts: ContactSet { ee_vertex, table },
+        plastic,
     }
-    set
 }
 
 /// The `contacts_kept` bit mask of a contact set.
@@ -65,4 +84,17 @@ pub fn kept_mask(set: &ContactSet) -> [u64; knead_blocks::capacity::MODE_WORDS] 
         put(MAX_VERTICES + i);
     }
     words
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nearest_keeps_index_order_and_breaks_ties_by_index() {
+        let key = [3.0, 1.0, 2.0, 1.0, 0.5];
+        assert_eq!(nearest(5, 3, |i| key[i]), vec![1, 3, 4]);
+        assert_eq!(nearest(5, 9, |i| key[i]), vec![0, 1, 2, 3, 4]);
+        assert_eq!(nearest(5, 0, |i| key[i]), Vec::<usize>::new());
+    }
 }

@@ -104,20 +104,17 @@ trait Tap {
     fn drain(&self, sink: &mut dyn FnMut(&[u8], u64));
 }
 
-struct TypedTap<B: Block>(Subscriber<B>);
+struct TypedTap<B: Block>(BlockKind, Subscriber<B>);
 
 impl<B: Block> Tap for TypedTap<B> {
     fn kind(&self) -> BlockKind {
-        BlockKind::ALL
-            .into_iter()
-            .find(|k| k.service() == B::SERVICE)
-            .expect("every block has a kind")
+        self.0
     }
     fn wakeable(&self) -> &dyn Wakeable {
-        &self.0
+        &self.1
     }
     fn drain(&self, sink: &mut dyn FnMut(&[u8], u64)) {
-        while let Ok(Some(sample)) = self.0.receive() {
+        while let Ok(Some(sample)) = self.1.receive() {
             sink(as_bytes::<B>(&sample), sample.recv_ns);
         }
     }
@@ -134,10 +131,11 @@ pub fn open_taps(node: &BusNode) -> Result<Taps, RecorderError> {
         with_block!(kind, B => {
             let sub = node
                 .subscriber::<B>()
+                .on_service(kind.service())
                 .every_sample()
                 .create()
                 .map_err(RecorderError::Open)?;
-            taps.push(Box::new(TypedTap(sub)));
+            taps.push(Box::new(TypedTap(kind, sub)));
         });
     }
     Ok(Taps(taps))

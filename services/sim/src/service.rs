@@ -7,7 +7,9 @@
 
 use std::time::{Duration, Instant};
 
-use knead_blocks::{DeformableState, Plan, PointCloud, RobotCommand, RobotState, SimTruth};
+use knead_blocks::{
+    DeformableState, Plan, PointCloud, RobotCommand, RobotState, SIM_PARTICLES_SERVICE, SimTruth,
+};
 use knead_bus::{BusNode, Publisher, Subscriber, clock::monotonic_ns};
 
 use crate::world::{PERIOD_S, SimWorld};
@@ -80,6 +82,8 @@ impl LoopStats {
 pub struct Ports {
     state: Publisher<RobotState>,
     cloud: Publisher<PointCloud>,
+    /// Every particle, every camera frame, in every camera mode: the truth tasks are judged on.
+    particles: Publisher<PointCloud>,
     truth: Publisher<SimTruth>,
     command: Subscriber<RobotCommand>,
     estimate: Subscriber<DeformableState>,
@@ -93,6 +97,11 @@ impl Ports {
         Ok(Self {
             state: node.publisher::<RobotState>().create().map_err(e)?,
             cloud: node.publisher::<PointCloud>().create().map_err(e)?,
+            particles: node
+                .publisher::<PointCloud>()
+                .on_service(SIM_PARTICLES_SERVICE)
+                .create()
+                .map_err(e)?,
             truth: node.publisher::<SimTruth>().create().map_err(e)?,
             command: node.subscriber::<RobotCommand>().create().map_err(e)?,
             estimate: node.subscriber::<DeformableState>().create().map_err(e)?,
@@ -258,6 +267,10 @@ fn publish_frame(ports: &mut Ports, world: &mut SimWorld) -> Result<u64, String>
         .cloud
         .publish(|c| world.fill_cloud(c, now))
         .map(|p| p.seq)
+        .map_err(|e| e.to_string())?;
+    ports
+        .particles
+        .publish(|c| world.fill_particles(c, now))
         .map_err(|e| e.to_string())?;
     ports
         .truth

@@ -57,9 +57,10 @@ pub enum SimError {
         /// Why.
         message: String,
     },
-    /// The block has more particles than a point cloud carries.
+    /// The block has more particles than a point cloud carries (`sim/particles` sends them
+    /// all, in every camera mode).
     #[error(
-        "{path}: mpm: {particles} particles exceed a point cloud's {MAX_POINTS}; use a coarser dx or a depth camera"
+        "{path}: mpm: {particles} particles exceed a point cloud's {MAX_POINTS} (sim/particles carries every particle); use a coarser mpm.dx"
     )]
     TooManyParticles {
         /// The scene file.
@@ -147,7 +148,7 @@ impl SimWorld {
         };
         let spacing = dx / m.particles_per_cell_axis as f64;
         let particles = Particles::block(lo, size, spacing, material.density);
-        if particles.len() > MAX_POINTS && !spec.camera.is_depth() {
+        if particles.len() > MAX_POINTS {
             return Err(SimError::TooManyParticles {
                 path,
                 particles: particles.len(),
@@ -201,13 +202,13 @@ impl SimWorld {
         } else {
             None
         };
-        let layout =
-            VertexLayout::new(&scene.world.network.vertices, MAX_VERTICES).map_err(|e| {
-                SimError::Layout {
-                    path: path.clone(),
-                    message: e.to_string(),
-                }
-            })?;
+        // The truth's extremes by the estimator's rule (ties within half a particle spacing).
+        let layout = VertexLayout::new(&scene.world.network.vertices, MAX_VERTICES)
+            .map_err(|e| SimError::Layout {
+                path: path.clone(),
+                message: e.to_string(),
+            })?
+            .with_tie(0.5 * spacing);
         let n = solver.particles().len();
         Ok(Self {
             camera_every: (spec.camera.period / PERIOD_S).round() as u64,
@@ -373,23 +374,26 @@ impl SimWorld {
                 c.noise_sigma = cam.settings().noise_sigma;
                 c.count = cam.render(&p.x, &p.active, &mut c.points) as u64;
             }
-            None => {
-                c.mode = cloud_mode::PARTICLES;
-                c.camera_pose = [0.0; 7];
-                c.noise_sigma = 0.0;
-                let mut n = 0;
-                for (x, _) in
-                    p.x.iter()
-                        .zip(&p.active)
-                        .filter(|(_, a)| **a)
-                        .take(MAX_POINTS)
-                {
-                    c.points[3 * n..3 * n + 3].copy_from_slice(x.as_slice());
-                    n += 1;
-                }
-                c.count = n as u64;
-            }
+            None => self.fill_particles(c, origin_ns),
         }
+    }
+
+    /// Fills a cloud with every active MPM particle (particle mode): `camera/points` in the
+    /// camera's particle mode, and `sim/particles` — the truth the task is judged on — in
+    /// every mode. [`SimWorld::new`] refused blocks with more particles than a cloud holds.
+    pub fn fill_particles(&self, c: &mut PointCloud, origin_ns: u64) {
+        c.header.scene_time_ns = self.scene_time_ns();
+        c.header.origin_stamp_ns = origin_ns;
+        c.mode = cloud_mode::PARTICLES;
+        c.camera_pose = [0.0; 7];
+        c.noise_sigma = 0.0;
+        let p = self.solver.particles();
+        let mut n = 0;
+        for (x, _) in p.x.iter().zip(&p.active).filter(|(_, a)| **a).take(MAX_POINTS) {
+            c.points[3 * n..3 * n + 3].copy_from_slice(x.as_slice());
+            n += 1;
+        }
+        c.count = n as u64;
     }
 
     /// The extreme points of all active particles (the truth the estimator is scored on).

@@ -3,7 +3,7 @@
 
 use core::fmt;
 
-use crate::capacity::{MAX_HORIZON, MAX_MODE_BITS, MAX_POINTS, MAX_VERTICES};
+use crate::capacity::{MAX_CANDIDATES, MAX_HORIZON, MAX_MODE_BITS, MAX_POINTS, MAX_VERTICES};
 use crate::header::Header;
 use crate::perception::{DeformableState, PointCloud};
 use crate::plan::Plan;
@@ -242,7 +242,17 @@ impl Block for Plan {
         non_negative(&self.damping, "damping")?;
         finite(&[self.cost, self.complementarity_violation], "cost")?;
         at_most(self.status, 2, "status")?;
-        at_most(self.phase, 3, "phase")
+        at_most(self.phase, 3, "phase")?;
+        at_most(self.mode, 3, "mode")?;
+        at_most(self.mode_reason, crate::plan::plan_reason::MAX as usize, "mode_reason")?;
+        at_most(self.candidate_count, MAX_CANDIDATES, "candidate_count")?;
+        let c = self.candidate_count as usize;
+        finite(&self.candidate_positions[..3 * c], "candidate_positions")?;
+        finite(&self.candidate_costs[..c], "candidate_costs")?;
+        if c > 0 {
+            at_most(self.chosen_candidate, c - 1, "chosen_candidate")?;
+        }
+        finite(&self.target_position, "target_position")
     }
 }
 

@@ -21,5 +21,9 @@ pub const MAX_MODE_BITS: usize = 512;
 /// `u64` words per mode bit set.
 pub const MODE_WORDS: usize = MAX_MODE_BITS / 64;
 
+/// Candidate EE positions a [`Plan`](crate::Plan) reports: the current one, the reposition
+/// target and the samples of one planning cycle.
+pub const MAX_CANDIDATES: usize = 16;
+
 /// Joints of a 7-DoF arm (Franka FR3 / Panda).
 pub const ARM_JOINTS: usize = 7;

@@ -21,7 +21,14 @@ pub enum BlockKind {
     BridgeStatus,
     /// [`SimTruth`](crate::SimTruth) on `sim/truth`.
     SimTruth,
+    /// [`PointCloud`](crate::PointCloud) on `sim/particles`: every MPM particle of every
+    /// camera frame, in every camera mode — the truth tasks are judged on. The same block
+    /// type as `camera/points`, on a service of its own.
+    SimParticles,
 }
+
+/// The service of [`BlockKind::SimParticles`].
+pub const SIM_PARTICLES_SERVICE: &str = "sim/particles";
 
 /// Runs `$body` with the type alias `$B` bound to the block type of `$kind`.
 ///
@@ -62,13 +69,17 @@ macro_rules! with_block {
                 type $B = $crate::SimTruth;
                 $body
             }
+            $crate::BlockKind::SimParticles => {
+                type $B = $crate::PointCloud;
+                $body
+            }
         }
     };
 }
 
 impl BlockKind {
     /// Every block type, in a fixed order.
-    pub const ALL: [BlockKind; 7] = [
+    pub const ALL: [BlockKind; 8] = [
         BlockKind::RobotState,
         BlockKind::RobotCommand,
         BlockKind::PointCloud,
@@ -76,6 +87,7 @@ impl BlockKind {
         BlockKind::Plan,
         BlockKind::BridgeStatus,
         BlockKind::SimTruth,
+        BlockKind::SimParticles,
     ];
 
     /// Layout descriptor.
@@ -83,9 +95,13 @@ impl BlockKind {
         with_block!(self, B => B::info())
     }
 
-    /// Service name below the namespace.
+    /// Service name below the namespace (a block type's own `SERVICE`, except for kinds that
+    /// carry a type on a service of their own).
     pub fn service(self) -> &'static str {
-        with_block!(self, B => B::SERVICE)
+        match self {
+            BlockKind::SimParticles => SIM_PARTICLES_SERVICE,
+            _ => with_block!(self, B => B::SERVICE),
+        }
     }
 
     /// QoS.
@@ -108,7 +124,8 @@ impl BlockKind {
         BlockKind::ALL.into_iter().find(|k| k.topic() == topic)
     }
 
-    /// The kind whose MCAP schema name is `name` (`knead_msgs/msg/<Type>`).
+    /// The first kind whose MCAP schema name is `name` (`knead_msgs/msg/<Type>`; a type on
+    /// two services, as PointCloud is, gives its own service's kind: tell them by topic).
     pub fn from_schema_name(name: &str) -> Option<BlockKind> {
         BlockKind::ALL
             .into_iter()

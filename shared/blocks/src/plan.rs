@@ -1,7 +1,7 @@
 //! The planner's output: an EE trajectory with forces and predicted modes.
 
 use crate::__private::ZeroCopySend;
-use crate::capacity::{MAX_HORIZON, MODE_WORDS};
+use crate::capacity::{MAX_CANDIDATES, MAX_HORIZON, MODE_WORDS};
 use crate::header::Header;
 use crate::message;
 
@@ -25,6 +25,55 @@ pub mod plan_phase {
     pub const RETREAT: u64 = 2;
     /// Task done, holding clear of the dough.
     pub const DONE: u64 = 3;
+}
+
+/// `Plan::mode`: what the knots do, as the sampling planner chose.
+pub mod plan_mode {
+    /// Act from where the EE is: the knots are C3+'s plan from the current state.
+    pub const C3: u64 = 0;
+    /// Move to a better candidate, clear of the dough (up, across, down): no C3+ knots.
+    pub const REPOSITION: u64 = 1;
+    /// Leave the dough: the estimate says the task holds.
+    pub const RETREAT: u64 = 2;
+    /// Hold clear of the dough: done.
+    pub const DONE: u64 = 3;
+}
+
+/// `Plan::mode_reason`: why the planner is in its mode.
+pub mod plan_reason {
+    /// Unchanged since the last plan.
+    pub const KEPT: u64 = 0;
+    /// The first approach from above.
+    pub const FIRST_APPROACH: u64 = 1;
+    /// A sample's predicted gain beat the current one's by the hysteresis.
+    pub const BETTER_SAMPLE: u64 = 2;
+    /// Acting made no progress on the estimate over the stall window.
+    pub const STALL: u64 = 3;
+    /// The repositioning move arrived.
+    pub const ARRIVED: u64 = 4;
+    /// The estimate says the task holds.
+    pub const TASK_HOLDS: u64 = 5;
+    /// Done, but the estimate says the task no longer holds.
+    pub const TASK_LOST: u64 = 6;
+    /// At the retreat point.
+    pub const RETREATED: u64 = 7;
+    /// The largest code.
+    pub const MAX: u64 = 7;
+
+    /// The code's name (JSON, logs, `/scene`).
+    pub fn name(code: u64) -> &'static str {
+        match code {
+            KEPT => "kept",
+            FIRST_APPROACH => "first_approach",
+            BETTER_SAMPLE => "better_sample",
+            STALL => "stall",
+            ARRIVED => "arrived",
+            TASK_HOLDS => "task_holds",
+            TASK_LOST => "task_lost",
+            RETREATED => "retreated",
+            _ => "unknown",
+        }
+    }
 }
 
 message! {
@@ -70,5 +119,21 @@ message! {
         pub status: u64,
         /// plan_phase::* constant.
         pub phase: u64,
+        /// plan_mode::* constant.
+        pub mode: u64,
+        /// plan_reason::* constant: why the planner entered `mode` (KEPT while it stays).
+        pub mode_reason: u64,
+        /// Candidates of this cycle (0: the current EE position, then the reposition target
+        /// if any, then the samples).
+        pub candidate_count: u64,
+        /// Their EE positions (m), x y z interleaved.
+        pub candidate_positions: [f64; 3 * MAX_CANDIDATES],
+        /// Their compared costs: C3+'s predicted task cost from the candidate plus the
+        /// travel to it (lower is better).
+        pub candidate_costs: [f64; MAX_CANDIDATES],
+        /// The candidate the plan acts from or moves to.
+        pub chosen_candidate: u64,
+        /// Where a repositioning move ends (m); the EE position otherwise.
+        pub target_position: [f64; 3],
     }
 }

@@ -42,14 +42,16 @@ pub fn ctypes_module() -> String {
         }
     }
     out.push_str(
-        "# Block type -> (service below the `knead/` namespace, layout hash, MCAP topic,\n\
-         # deepest subscriber buffer the service allows).\nBLOCKS = {\n",
+        "# Every block service, in BlockKind::ALL order: (block type, service below the `knead/`\n\
+         # namespace, layout hash, MCAP topic, deepest subscriber buffer the service allows).\n\
+         # A type may travel on more than one service (PointCloud: camera/points, sim/particles).\n\
+         BLOCKS = [\n",
     );
     for kind in BlockKind::ALL {
         let info = kind.info();
         let _ = writeln!(
             out,
-            "    {}: (\"{}\", 0x{:016x}, \"{}\", {}),",
+            "    ({}, \"{}\", 0x{:016x}, \"{}\", {}),",
             info.name,
             kind.service(),
             info.layout_hash(),
@@ -57,7 +59,7 @@ pub fn ctypes_module() -> String {
             kind.qos().buffer
         );
     }
-    out.push_str("}\n");
+    out.push_str("]\n");
     out
 }
 

@@ -26,14 +26,24 @@ pub struct Published {
 /// Builder for a [`Publisher`].
 pub struct PublisherBuilder<'n, B: Block> {
     node: &'n BusNode,
+    service: &'static str,
     notify: bool,
     _block: PhantomData<B>,
 }
 
 impl<'n, B: Block> PublisherBuilder<'n, B> {
+    /// The service to open below `knead/` (default `B::SERVICE`): a block type can travel on
+    /// more than one service, as the point cloud does on `camera/points` and
+    /// `sim/particles` ([`knead_blocks::BlockKind::service`]).
+    pub fn on_service(mut self, service: &'static str) -> Self {
+        self.service = service;
+        self
+    }
+
     pub(crate) fn new(node: &'n BusNode) -> Self {
         PublisherBuilder {
             node,
+            service: B::SERVICE,
             notify: true,
             _block: PhantomData,
         }
@@ -48,7 +58,7 @@ impl<'n, B: Block> PublisherBuilder<'n, B> {
 
     /// Opens (or creates) the service and creates the publisher.
     pub fn create(self) -> Result<Publisher<B>, OpenError> {
-        let service = BlockService::<B>::open(self.node)?;
+        let service = BlockService::<B>::open(self.node, self.service)?;
         let port = service
             .data
             .publisher_builder()

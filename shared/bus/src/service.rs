@@ -61,8 +61,9 @@ pub fn with_qos<B: Block>(
 }
 
 impl<B: Block> BlockService<B> {
-    pub(crate) fn open(node: &BusNode) -> Result<Self, OpenError> {
-        let name = service_name(B::SERVICE);
+    /// Opens `knead/<service>` (normally `B::SERVICE`) for block type `B`.
+    pub(crate) fn open(node: &BusNode, service: &str) -> Result<Self, OpenError> {
+        let name = service_name(service);
         let service_name =
             ServiceName::new(&name).map_err(|_| OpenError::InvalidName(name.clone()))?;
         let ours = layout_hash_text::<B>();

@@ -31,14 +31,24 @@ impl<B: Block> Deref for Received<B> {
 /// Builder for a [`Subscriber`].
 pub struct SubscriberBuilder<'n, B: Block> {
     node: &'n BusNode,
+    service: &'static str,
     buffer: usize,
     _block: PhantomData<B>,
 }
 
 impl<'n, B: Block> SubscriberBuilder<'n, B> {
+    /// The service to open below `knead/` (default `B::SERVICE`): a block type can travel on
+    /// more than one service, as the point cloud does on `camera/points` and
+    /// `sim/particles` ([`knead_blocks::BlockKind::service`]).
+    pub fn on_service(mut self, service: &'static str) -> Self {
+        self.service = service;
+        self
+    }
+
     pub(crate) fn new(node: &'n BusNode) -> Self {
         SubscriberBuilder {
             node,
+            service: B::SERVICE,
             buffer: 1,
             _block: PhantomData,
         }
@@ -60,7 +70,7 @@ impl<'n, B: Block> SubscriberBuilder<'n, B> {
 
     /// Opens (or creates) the service and creates the subscriber and its listener.
     pub fn create(self) -> Result<Subscriber<B>, OpenError> {
-        let service = BlockService::<B>::open(self.node)?;
+        let service = BlockService::<B>::open(self.node, self.service)?;
         let port = service
             .data
             .subscriber_builder()

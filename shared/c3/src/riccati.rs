@@ -24,7 +24,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use crate::gemm::gemm;
+use crate::gemm::{Kernel, gemm};
 use crate::lcs::{Lcs, Stage};
 use crate::qp::{Cost, QpError, QpSolution};
 
@@ -71,6 +71,8 @@ pub struct RiccatiWorkspace {
     /// `basis[i] = Some((a, α))` × B̃'s row a, or zero. In the model λ and u act only through
     /// the velocity rows (the position rows are Δt times them) and the slips, so r < n_x.
     basis: Vec<Option<(usize, f64)>>,
+    /// Per distinct row of B̃: the column of its largest entry (the ratio test's pivot).
+    pivot: Vec<usize>,
     r: usize,
     bc: DMatrix<f64>,
     bct: DMatrix<f64>,
@@ -133,6 +135,7 @@ impl RiccatiWorkspace {
             products_g: DVector::zeros(n + 2 * m + p),
             products_stage: None,
             basis: vec![None; n],
+            pivot: vec![0; n],
             r: 0,
             bc: z(n, nv),
             bct: z(nv, n),
@@ -194,9 +197,7 @@ impl RiccatiWorkspace {
             }
             for a in 0..self.r {
                 let b = self.bc.row(a);
-                let jmax = (0..nv)
-                    .max_by(|&x, &y| b[x].abs().total_cmp(&b[y].abs()))
-                    .expect("nv > 0");
+                let jmax = self.pivot[a];
                 let alpha = row[jmax] / b[jmax];
                 if (0..nv).all(|j| (row[j] - alpha * b[j]).abs() <= 1e-13 * size) {
                     self.basis[i] = Some((a, alpha));
@@ -205,10 +206,15 @@ impl RiccatiWorkspace {
             }
             if self.basis[i].is_none() {
                 let a = self.r;
+                let mut jmax = 0;
                 for j in 0..nv {
                     self.bc[(a, j)] = row[j];
                     self.bct[(j, a)] = row[j];
+                    if row[j].abs() > row[jmax].abs() {
+                        jmax = j;
+                    }
                 }
+                self.pivot[a] = jmax;
                 self.basis[i] = Some((a, 1.0));
                 self.r += 1;
             }
@@ -551,8 +557,34 @@ fn symmetrise(a: &mut DMatrix<f64>) {
 
 /// Lower Cholesky factor of the symmetric `a` in place (left-looking, column updates on
 /// contiguous columns; the strict upper triangle is left as it was). False when `a` is not
-/// positive definite (numerically).
+/// positive definite (numerically). Its column updates are axpys: compiled for the vector
+/// unit the GEMM kernels use (runtime dispatch, as [`crate::gemm`] does).
 fn cholesky_in_place(a: &mut DMatrix<f64>) -> bool {
+    match Kernel::detect() {
+        // SAFETY: `detect` returns a variant only when the CPU has its instruction set.
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Avx512 => unsafe { cholesky_avx512(a) },
+        // SAFETY: as above.
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Avx2 => unsafe { cholesky_avx2(a) },
+        Kernel::Portable => cholesky_body(a),
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn cholesky_avx512(a: &mut DMatrix<f64>) -> bool {
+    cholesky_body(a)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn cholesky_avx2(a: &mut DMatrix<f64>) -> bool {
+    cholesky_body(a)
+}
+
+#[inline(always)]
+fn cholesky_body(a: &mut DMatrix<f64>) -> bool {
     let n = a.nrows();
     let data = a.as_mut_slice();
     for j in 0..n {
@@ -583,8 +615,34 @@ fn cholesky_in_place(a: &mut DMatrix<f64>) -> bool {
 /// Overwrites Z (r × nv, column-major) with Z (L Lᵀ)⁻¹: L the lower Cholesky factor in the
 /// lower triangle of `l`, `ut` its transpose (for the GEMM of the forward block update).
 /// Blocked: a block of columns is updated by all finished columns in one GEMM; only the
-/// triangle inside a block is substituted column by column.
+/// triangle inside a block is substituted column by column (axpys, dispatched as in
+/// [`cholesky_in_place`]).
 fn cholesky_solve_right(l: &DMatrix<f64>, ut: &DMatrix<f64>, z: &mut DMatrix<f64>) {
+    match Kernel::detect() {
+        // SAFETY: `detect` returns a variant only when the CPU has its instruction set.
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Avx512 => unsafe { solve_right_avx512(l, ut, z) },
+        // SAFETY: as above.
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Avx2 => unsafe { solve_right_avx2(l, ut, z) },
+        Kernel::Portable => solve_right_body(l, ut, z),
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn solve_right_avx512(l: &DMatrix<f64>, ut: &DMatrix<f64>, z: &mut DMatrix<f64>) {
+    solve_right_body(l, ut, z)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn solve_right_avx2(l: &DMatrix<f64>, ut: &DMatrix<f64>, z: &mut DMatrix<f64>) {
+    solve_right_body(l, ut, z)
+}
+
+#[inline(always)]
+fn solve_right_body(l: &DMatrix<f64>, ut: &DMatrix<f64>, z: &mut DMatrix<f64>) {
     const BLOCK: usize = 16;
     let nv = l.nrows();
     let r = z.nrows();

@@ -44,6 +44,17 @@ impl BlockScan {
 /// Calls `on_sample` for every block sample of `path`, in file order.
 pub fn read_blocks(
     path: &Path,
+    on_sample: impl FnMut(BlockSample<'_>),
+) -> Result<BlockScan, ReadError> {
+    read_blocks_with_metadata(path, |_| {}, on_sample)
+}
+
+/// [`read_blocks`], calling `on_metadata` with the `knead` metadata record when it comes (a
+/// knead recorder writes it before the first sample, so a reader that needs the scene can
+/// interpret every sample as it streams by).
+pub fn read_blocks_with_metadata(
+    path: &Path,
+    mut on_metadata: impl FnMut(&BTreeMap<String, String>),
     mut on_sample: impl FnMut(BlockSample<'_>),
 ) -> Result<BlockScan, ReadError> {
     let mut schemas: BTreeMap<u16, String> = BTreeMap::new();
@@ -73,6 +84,7 @@ pub fn read_blocks(
             }
         }
         Record::Metadata(m) if m.name == crate::META_NAME => {
+            on_metadata(&m.metadata);
             metadata = m.metadata.clone();
         }
         _ => {}

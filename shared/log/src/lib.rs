@@ -19,7 +19,7 @@ pub mod scene;
 pub mod stream_writer;
 pub mod writer;
 
-pub use blocks::{BlockSample, BlockScan, read_blocks};
+pub use blocks::{BlockSample, BlockScan, read_blocks, read_blocks_with_metadata};
 pub use cdr::CdrWriter;
 pub use check::{LogReport, TopicReport, check};
 pub use error::{ReadError, WriteError};

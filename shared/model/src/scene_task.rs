@@ -1,17 +1,18 @@
 //! The scene's `[task]` and `[planner]` sections: what the planner is asked to do, how it is
-//! scored, and how it plans (period, horizon, ADMM, pruning, budget).
+//! scored, and how it plans (period, horizon, ADMM, sampling, model reduction, budget).
 //!
 //! ```toml
 //! [task]
 //! kind = "flatten"            # or "push"
-//! target_height = 0.025       # flatten: mean height of the top extreme points (m)
+//! target_height = 0.025       # flatten: height of the top surface (m above the table)
 //! # target = [0.04, 0.0]      # push: the centroid's target on the table (m)
-//! tolerance = 0.003           # success: |error| ≤ tolerance on the MPM truth (m)
+//! tolerance = 0.003           # flatten: p90 ≤ target + tol, max ≤ target + 2·tol (m)
 //!
 //! [planner]
-//! period = 0.02               # s of scene time between plans (one per camera frame)
-//! horizon = 10                # knots of the model's dt
+//! period = 0.05               # s of scene time between plans
+//! horizon = 3                 # knots of the model's dt (dynamics.dt)
 //! admm_iter = 3
+//! samples = 4                 # EE positions tried besides the current one, each cycle
 //! ```
 //!
 //! Defaults are documented on each field. A target the stack cannot reach (below the table,
@@ -24,7 +25,7 @@ use crate::scene::{Check, SceneError, SceneSpec};
 /// Which task.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TaskKind {
-    /// Bring the top face down to a height; the set must stay after the EE retreats.
+    /// Bring the top surface down to a height; the set must stay after the EE retreats.
     Flatten,
     /// Slide the block's centroid to a point on the table.
     Push,
@@ -46,65 +47,38 @@ impl TaskKind {
 pub struct TaskSpec {
     /// "flatten" or "push".
     pub kind: String,
-    /// Flatten: target height of the top face (m above the table's frame origin).
+    /// Flatten: target height of the top surface (m above the table's frame origin).
     #[serde(default)]
     pub target_height: Option<f64>,
     /// Push: target of the centroid on the table, [x, y] (m).
     #[serde(default)]
     pub target: Option<[f64; 2]>,
-    /// Success tolerance on the task error (m); default 3 mm for flatten, 5 mm for push.
+    /// Success tolerance (m); default 3 mm for flatten, 5 mm for push. The judge's flatten
+    /// condition: column p90 ≤ target + tolerance and max ≤ target + 2·tolerance; push:
+    /// centroid within tolerance of the target.
     #[serde(default)]
     pub tolerance: Option<f64>,
-    /// Cost weight on the task coordinates of the vertices (1/m²); default 400.
+    /// Cost weight on the task coordinates of the vertices (1/m²): flatten, every top
+    /// vertex's height toward the target; push, every vertex's x, y toward its place with
+    /// the centroid at the target. Default 400.
     #[serde(default = "d_vertex_weight")]
     pub vertex_weight: f64,
-    /// Cost weight on the EE position against the phase's goal (1/m²); default 2000.
-    #[serde(default = "d_ee_weight")]
-    pub ee_weight: f64,
     /// Cost weight on velocities (s²/m²); default 1.
     #[serde(default = "d_velocity_weight")]
     pub velocity_weight: f64,
     /// Cost weight R on the EE force (1/N²); default 0.01.
     #[serde(default = "d_force_weight")]
     pub force_weight: f64,
-    /// Flatten: how far below the target the sphere presses, for the elastic spring-back (m);
-    /// default 0 (the dough at E 8 kPa springs back well under a millimetre).
-    #[serde(default)]
-    pub press_depth: f64,
-    /// Flatten: press the top face's centre once before the vertices; default true.
-    #[serde(default = "d_true")]
-    pub press_centre: bool,
-    /// Clearance above the dough for moves between presses (m); default 15 mm.
-    #[serde(default = "d_clearance")]
-    pub clearance: f64,
-    /// Scene time the EE dwells at the bottom of a press before lifting (s); default 0.3.
-    #[serde(default = "d_dwell")]
-    pub dwell: f64,
-    /// Speed of the phase goal along its path (m/s); default 0.1.
-    #[serde(default = "d_goal_speed")]
-    pub goal_speed: f64,
 }
 
 fn d_vertex_weight() -> f64 {
     400.0
-}
-fn d_ee_weight() -> f64 {
-    2000.0
 }
 fn d_velocity_weight() -> f64 {
     1.0
 }
 fn d_force_weight() -> f64 {
     0.01
-}
-fn d_clearance() -> f64 {
-    0.015
-}
-fn d_dwell() -> f64 {
-    0.3
-}
-fn d_goal_speed() -> f64 {
-    0.1
 }
 
 /// A validated task.
@@ -126,10 +100,11 @@ pub struct Task {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlannerSpec {
-    /// Scene time between plans (s); default 0.02 (50 Hz).
+    /// Scene time between plans (s); default 0.05 (20 Hz).
     #[serde(default = "d_period")]
     pub period: f64,
-    /// Knots of the horizon, each `dynamics.dt` apart; default 10.
+    /// Knots of the horizon, each `dynamics.dt` apart; default 3 (with dt 0.1 s: 0.3 s,
+    /// long enough to plan a descent into contact and a press).
     #[serde(default = "d_horizon")]
     pub horizon: usize,
     /// ADMM iterations per solve; default 3.
@@ -144,24 +119,67 @@ pub struct PlannerSpec {
     /// Projection weight U on η relative to λ; default 1.
     #[serde(default = "d_one")]
     pub projection_weight: f64,
-    /// Wall-clock budget of one solve (s); over it the best iterate is published, flagged.
-    /// Under `--lockstep` the budget is `admm_iter` and this is the latency charged to the
-    /// first knot instead of the measured one (so runs are deterministic). Default 0.015.
+    /// Wall-clock budget of one planning cycle (s); over it the best iterates are
+    /// published, flagged. Under `--lockstep` the budget is `admm_iter` and this is the
+    /// latency charged to the first knot instead of the measured one (so runs are
+    /// deterministic). Default 0.05.
     #[serde(default = "d_budget")]
     pub budget: f64,
-    /// Prune contacts to those that can close within the horizon; default true.
-    #[serde(default = "d_true")]
-    pub prune: bool,
-    /// An EE–vertex pair is kept when its gap is below this (m); default 10 mm.
-    #[serde(default = "d_ee_margin")]
-    pub ee_contact_margin: f64,
-    /// A vertex–table pair is kept when the vertex is below table + this (m); default 8 mm.
-    #[serde(default = "d_table_margin")]
-    pub table_contact_margin: f64,
-    /// Include the plastic slips of series/hardening joints as states; default true.
-    /// Off, the joints' slips are frozen at the estimate's return-map value.
-    #[serde(default = "d_true")]
-    pub series_slips: bool,
+    /// EE positions sampled each cycle besides the current one (and, while repositioning,
+    /// the current target), each solved by C3+; 0 plans from the current position only.
+    /// Default 4.
+    #[serde(default = "d_samples")]
+    pub samples: usize,
+    /// Threads solving the candidates (the planner's own included); default 2.
+    #[serde(default = "d_threads")]
+    pub threads: usize,
+    /// Seed of the sample draw (each cycle's draw depends only on it and the cycle count,
+    /// so a replay draws the same samples); default 1.
+    #[serde(default = "d_seed")]
+    pub seed: u64,
+    /// Carry the dough's velocities as states (else the dough starts every model step at
+    /// rest: a quasi-static network, half the state); default false.
+    #[serde(default)]
+    pub dough_inertia: bool,
+    /// EE–vertex contacts modelled: the vertices nearest the sphere; default 4.
+    #[serde(default = "d_ee_contacts")]
+    pub ee_contacts: usize,
+    /// Vertex–table contacts modelled: the lowest vertices; default: the network's bottom
+    /// layer at rest.
+    #[serde(default)]
+    pub table_contacts: Option<usize>,
+    /// Plastic (series) joints modelled with their slip: those nearest the sphere; the
+    /// others are frozen as springs at their slip. Default 16.
+    #[serde(default = "d_plastic_joints")]
+    pub plastic_joints: usize,
+    /// Gap between the sphere and the dough at a sampled EE position (m); default 2 mm.
+    #[serde(default = "d_sample_gap")]
+    pub sample_gap: f64,
+    /// Speed of a repositioning move (m/s); default 0.15.
+    #[serde(default = "d_reposition_speed")]
+    pub reposition_speed: f64,
+    /// Clearance above the dough's highest vertex for repositioning moves (m); default 15 mm.
+    #[serde(default = "d_clearance")]
+    pub clearance: f64,
+    /// Hysteresis: a candidate replaces the current plan only when its predicted gain beats
+    /// the current one's by this fraction; default 0.5.
+    #[serde(default = "d_hysteresis")]
+    pub hysteresis: f64,
+    /// Cost of travel to a sample, per metre of the repositioning path, in the units of the
+    /// predicted gain; default 0.5.
+    #[serde(default = "d_travel_cost")]
+    pub travel_cost: f64,
+    /// Stall detector: acting for this long (s) without the estimated task error falling by
+    /// `stall_progress` (a fraction) forces a reposition; defaults 1.5 s and 0.05.
+    #[serde(default = "d_stall_window")]
+    pub stall_window: f64,
+    /// See `stall_window`.
+    #[serde(default = "d_stall_progress")]
+    pub stall_progress: f64,
+    /// The estimate must say the task holds for this long (s) before the EE retreats;
+    /// default 0.5.
+    #[serde(default = "d_hold_time")]
+    pub hold_time: f64,
     /// Largest planned EE force per axis (N); larger values are clipped and flagged.
     #[serde(default = "d_force_limit")]
     pub force_limit: f64,
@@ -172,10 +190,10 @@ pub struct PlannerSpec {
 }
 
 fn d_period() -> f64 {
-    0.02
+    0.05
 }
 fn d_horizon() -> usize {
-    10
+    3
 }
 fn d_admm() -> usize {
     3
@@ -187,16 +205,46 @@ fn d_one() -> f64 {
     1.0
 }
 fn d_budget() -> f64 {
+    0.05
+}
+fn d_samples() -> usize {
+    4
+}
+fn d_threads() -> usize {
+    2
+}
+fn d_seed() -> u64 {
+    1
+}
+fn d_ee_contacts() -> usize {
+    4
+}
+fn d_plastic_joints() -> usize {
+    16
+}
+fn d_sample_gap() -> f64 {
+    0.002
+}
+fn d_reposition_speed() -> f64 {
+    0.15
+}
+fn d_clearance() -> f64 {
     0.015
 }
-fn d_true() -> bool {
-    true
+fn d_hysteresis() -> f64 {
+    0.5
 }
-fn d_ee_margin() -> f64 {
-    0.01
+fn d_travel_cost() -> f64 {
+    0.5
 }
-fn d_table_margin() -> f64 {
-    0.008
+fn d_stall_window() -> f64 {
+    1.5
+}
+fn d_stall_progress() -> f64 {
+    0.05
+}
+fn d_hold_time() -> f64 {
+    0.5
 }
 fn d_force_limit() -> f64 {
     20.0
@@ -215,15 +263,33 @@ impl Default for PlannerSpec {
             admm_weight: d_one(),
             projection_weight: d_one(),
             budget: d_budget(),
-            prune: true,
-            ee_contact_margin: d_ee_margin(),
-            table_contact_margin: d_table_margin(),
-            series_slips: true,
+            samples: d_samples(),
+            threads: d_threads(),
+            seed: d_seed(),
+            dough_inertia: false,
+            ee_contacts: d_ee_contacts(),
+            table_contacts: None,
+            plastic_joints: d_plastic_joints(),
+            sample_gap: d_sample_gap(),
+            reposition_speed: d_reposition_speed(),
+            clearance: d_clearance(),
+            hysteresis: d_hysteresis(),
+            travel_cost: d_travel_cost(),
+            stall_window: d_stall_window(),
+            stall_progress: d_stall_progress(),
+            hold_time: d_hold_time(),
             force_limit: d_force_limit(),
             stale_estimate: d_stale(),
         }
     }
 }
+
+/// Most candidates a plan block reports (the current position, the reposition target and
+/// the samples).
+pub const MAX_PLAN_CANDIDATES: usize = 16;
+
+/// Most planner threads.
+pub const MAX_PLANNER_THREADS: usize = 16;
 
 /// Largest horizon a plan block carries.
 pub const MAX_PLAN_HORIZON: usize = 31;
@@ -253,8 +319,56 @@ pub(crate) fn validate(spec: &SceneSpec, check: &Check<'_>) -> Result<Option<Tas
     check.positive("planner.admm_weight", p.admm_weight)?;
     check.positive("planner.projection_weight", p.projection_weight)?;
     check.positive("planner.budget", p.budget)?;
-    check.non_negative("planner.ee_contact_margin", p.ee_contact_margin)?;
-    check.non_negative("planner.table_contact_margin", p.table_contact_margin)?;
+    if p.samples + 2 > MAX_PLAN_CANDIDATES {
+        return Err(check.field(
+            "planner.samples",
+            format!(
+                "expected at most {} samples (a plan carries {MAX_PLAN_CANDIDATES} candidates: the current position, the reposition target and the samples), got {}",
+                MAX_PLAN_CANDIDATES - 2,
+                p.samples
+            ),
+        ));
+    }
+    if !(1..=MAX_PLANNER_THREADS).contains(&p.threads) {
+        return Err(check.field(
+            "planner.threads",
+            format!("expected 1 ..= {MAX_PLANNER_THREADS}, got {}", p.threads),
+        ));
+    }
+    let n = spec_vertices(spec);
+    if !(1..=n.max(1)).contains(&p.ee_contacts) {
+        return Err(check.field(
+            "planner.ee_contacts",
+            format!("expected 1 ..= {n} (the network's vertices), got {}", p.ee_contacts),
+        ));
+    }
+    if let Some(t) = p.table_contacts
+        && t > n
+    {
+        return Err(check.field(
+            "planner.table_contacts",
+            format!("expected 0 ..= {n} (the network's vertices), got {t}"),
+        ));
+    }
+    if p.plastic_joints > 512 {
+        return Err(check.field(
+            "planner.plastic_joints",
+            format!("expected at most 512 (a plan's mode bits), got {}", p.plastic_joints),
+        ));
+    }
+    check.non_negative("planner.sample_gap", p.sample_gap)?;
+    check.positive("planner.reposition_speed", p.reposition_speed)?;
+    check.non_negative("planner.clearance", p.clearance)?;
+    check.non_negative("planner.hysteresis", p.hysteresis)?;
+    check.non_negative("planner.travel_cost", p.travel_cost)?;
+    check.positive("planner.stall_window", p.stall_window)?;
+    if !(p.stall_progress.is_finite() && (0.0..1.0).contains(&p.stall_progress)) {
+        return Err(check.field(
+            "planner.stall_progress",
+            format!("expected a fraction in [0, 1), got {}", p.stall_progress),
+        ));
+    }
+    check.non_negative("planner.hold_time", p.hold_time)?;
     check.positive("planner.force_limit", p.force_limit)?;
     check.positive("planner.stale_estimate", p.stale_estimate)?;
     let Some(t) = &spec.task else {
@@ -262,16 +376,11 @@ pub(crate) fn validate(spec: &SceneSpec, check: &Check<'_>) -> Result<Option<Tas
     };
     for (name, v) in [
         ("task.vertex_weight", t.vertex_weight),
-        ("task.ee_weight", t.ee_weight),
         ("task.velocity_weight", t.velocity_weight),
-        ("task.press_depth", t.press_depth),
-        ("task.clearance", t.clearance),
-        ("task.dwell", t.dwell),
     ] {
         check.non_negative(name, v)?;
     }
     check.positive("task.force_weight", t.force_weight)?;
-    check.positive("task.goal_speed", t.goal_speed)?;
     let table = spec.table.height;
     let radius = spec.end_effector.radius;
     let ws_min = spec.bridge.workspace_min;
@@ -292,7 +401,7 @@ pub(crate) fn validate(spec: &SceneSpec, check: &Check<'_>) -> Result<Option<Tas
                     ),
                 ));
             }
-            let press_centre = h + radius - t.press_depth;
+            let press_centre = h + radius;
             if press_centre < ws_min[2] || press_centre > ws_max[2] {
                 return Err(check.field(
                     "task.target_height",
@@ -356,5 +465,18 @@ pub(crate) fn validate(spec: &SceneSpec, check: &Check<'_>) -> Result<Option<Tas
             "task.kind",
             format!("expected \"flatten\" or \"push\", got `{other}`"),
         )),
+    }
+}
+
+/// Vertices of the scene's network as its `[network]` section asks (0 when it cannot tell;
+/// the network builder reports that).
+fn spec_vertices(spec: &SceneSpec) -> usize {
+    let net = &spec.network;
+    match net.shape.as_str() {
+        "lattice" => net
+            .vertices_per_axis
+            .map(|c| c.counts().iter().product())
+            .unwrap_or(0),
+        _ => net.vertices.as_ref().map_or(0, Vec::len),
     }
 }

@@ -48,18 +48,36 @@ pub fn extreme_points(
     for o in out.iter_mut() {
         *o = Vector3::zeros();
     }
-    for (i, &c) in cells.iter().enumerate() {
-        let c = c as usize;
-        let p = point(points, i);
-        count[c] += 1;
-        let d = &layout.directions[c];
-        if d.norm_squared() == 0.0 {
-            out[c] += p;
-        } else {
-            let s = d.dot(&p);
-            if s > best[c] {
-                best[c] = s;
-                out[c] = p;
+    if let Assignment::Lattice(_) = layout.assignment {
+        lattice_extremes(layout, points, cells, out, &mut count);
+    } else {
+        // The furthest extent per cell, then the mean of the points within `tie` of it.
+        for (i, &c) in cells.iter().enumerate() {
+            let c = c as usize;
+            count[c] += 1;
+            let d = &layout.directions[c];
+            if d.norm_squared() == 0.0 {
+                out[c] += point(points, i);
+            } else {
+                best[c] = best[c].max(d.dot(&point(points, i)));
+            }
+        }
+        let mut tied = [0usize; crate::MAX_LAYOUT_VERTICES];
+        for (i, &c) in cells.iter().enumerate() {
+            let c = c as usize;
+            let d = &layout.directions[c];
+            if d.norm_squared() == 0.0 {
+                continue;
+            }
+            let p = point(points, i);
+            if d.dot(&p) >= best[c] - layout.tie {
+                out[c] += p;
+                tied[c] += 1;
+            }
+        }
+        for c in 0..m {
+            if tied[c] > 0 {
+                out[c] /= tied[c] as f64;
             }
         }
     }
@@ -68,11 +86,76 @@ pub fn extreme_points(
         if count[v] == 0 {
             out[v] = lo + layout.normalised[v].component_mul(&span);
             empty += 1;
-        } else if layout.directions[v].norm_squared() == 0.0 {
+        } else if layout.directions[v].norm_squared() == 0.0
+            && !matches!(layout.assignment, Assignment::Lattice(_))
+        {
             out[v] /= count[v] as f64;
         }
     }
     empty
+}
+
+/// The lattice rule, axis by axis (see [`crate::layout`]): along an axis the rest direction
+/// points out on, the tie-mean of the cell's extreme coordinate; along the others, the
+/// cell's mean. Fills `count` with the points per cell; a cell without points is left to the
+/// caller.
+fn lattice_extremes(
+    layout: &VertexLayout,
+    points: &[f64],
+    cells: &[u16],
+    out: &mut [Vector3<f64>],
+    count: &mut [usize],
+) {
+    const M: usize = crate::MAX_LAYOUT_VERTICES;
+    let sign = |c: usize, a: usize| {
+        let d = layout.directions[c][a];
+        if d > 1e-9 {
+            1.0
+        } else if d < -1e-9 {
+            -1.0
+        } else {
+            0.0
+        }
+    };
+    let mut mean = [[0.0f64; 3]; M];
+    let mut best = [[f64::NEG_INFINITY; 3]; M];
+    for (i, &c) in cells.iter().enumerate() {
+        let c = c as usize;
+        count[c] += 1;
+        for a in 0..3 {
+            let x = points[3 * i + a];
+            mean[c][a] += x;
+            let s = sign(c, a);
+            if s != 0.0 {
+                best[c][a] = best[c][a].max(s * x);
+            }
+        }
+    }
+    let mut tied_sum = [[0.0f64; 3]; M];
+    let mut tied = [[0usize; 3]; M];
+    for (i, &c) in cells.iter().enumerate() {
+        let c = c as usize;
+        for a in 0..3 {
+            let s = sign(c, a);
+            let x = points[3 * i + a];
+            if s != 0.0 && s * x >= best[c][a] - layout.tie {
+                tied_sum[c][a] += x;
+                tied[c][a] += 1;
+            }
+        }
+    }
+    for c in 0..layout.len() {
+        if count[c] == 0 {
+            continue;
+        }
+        for a in 0..3 {
+            out[c][a] = if tied[c][a] > 0 {
+                tied_sum[c][a] / tied[c][a] as f64
+            } else {
+                mean[c][a] / count[c] as f64
+            };
+        }
+    }
 }
 
 /// Bounds of an interleaved point slice.

@@ -2,13 +2,24 @@
 //!
 //! * **Box corners** (the paper's 8-vertex body, Fig. 3): vertex i is the extreme of *all*
 //!   points in its direction d_i ∈ {±1}³, the sign of its rest offset from the centroid.
-//! * **Lattices** (n × n × n, n ≥ 3) and any other network: the generalisation. Points and rest
-//!   vertices are both normalised to the unit box by their own bounding boxes; each point
-//!   belongs to the vertex nearest in that normalised space (its Voronoi cell; for a lattice the
-//!   nearest lattice site, found by rounding); vertex i is the extreme of its cell's points along
-//!   its normalised rest direction from the centroid, or, for a vertex at the centroid (the
-//!   middle of a 3 × 3 × 3 lattice), the mean of its cell. On a box-shaped body this puts every
-//!   vertex on the surface at its rest site and every corner where the 8-vertex rule puts it.
+//! * **Lattices** (n_x × n_y × n_z, at least one count ≥ 3) and any other network: the
+//!   generalisation. Points and rest vertices are both normalised to the unit box by their own
+//!   bounding boxes; each point belongs to the vertex nearest in that normalised space (its
+//!   Voronoi cell; for a lattice the nearest lattice site, found by rounding); vertex i is the
+//!   extreme of its cell's points along its normalised rest direction from the centroid, or,
+//!   for a vertex at the centroid (the middle of a 3 × 3 × 3 lattice), the mean of its cell.
+//!   On a box-shaped body this puts every vertex on the surface at its rest site and every
+//!   corner where the 8-vertex rule puts it.
+//!
+//!   A vertex in the middle of a face or an edge has no single extreme particle: a whole
+//!   layer of particles lies at nearly the same extent (a flat top), and the first of them
+//!   would jump across the cell from frame to frame. So extremes are **means of the points
+//!   within `tie` of the furthest** (half a particle spacing: the outermost layer), and a
+//!   *lattice* vertex takes them axis by axis: along each axis its rest direction points
+//!   out on, the cell's extent that way (the tie-mean of the points' coordinate); along the
+//!   others, the cell's centroid. A top vertex is then its cell's top surface height over
+//!   the cell's middle, a bottom vertex sits on the table, and a corner is where its cell's
+//!   extents meet — also when the dough bulges and its corners round off.
 
 use nalgebra::Vector3;
 
@@ -17,8 +28,8 @@ use nalgebra::Vector3;
 pub enum Assignment {
     /// 8 vertices at the corners of their bounding box: global extremes.
     Corners,
-    /// A full n³ lattice (vertex index i + n(j + n k)): cell by rounding.
-    Lattice(usize),
+    /// A full n_x × n_y × n_z lattice (vertex index i + n_x(j + n_y k)): cell by rounding.
+    Lattice([usize; 3]),
     /// Any other vertex set: nearest normalised rest vertex.
     Voronoi,
 }
@@ -34,6 +45,9 @@ pub struct VertexLayout {
     pub directions: Vec<Vector3<f64>>,
     /// The assignment rule.
     pub assignment: Assignment,
+    /// Points within this distance (m) of a cell's furthest along its direction make its
+    /// extreme (their mean); 0 takes the furthest point alone. Not used by the corner rule.
+    pub tie: f64,
 }
 
 /// A vertex set that has no extreme-point layout.
@@ -92,18 +106,11 @@ impl VertexLayout {
             && normalised
                 .iter()
                 .all(|u| u.iter().all(|c| near(*c, 0.0) || near(*c, 1.0)));
-        let n = (normalised.len() as f64).cbrt().round() as usize;
-        let lattice = n >= 3
-            && n * n * n == normalised.len()
-            && normalised.iter().enumerate().all(|(idx, u)| {
-                let (i, j, k) = (idx % n, (idx / n) % n, idx / (n * n));
-                let s = (n - 1) as f64;
-                near(u[0], i as f64 / s) && near(u[1], j as f64 / s) && near(u[2], k as f64 / s)
-            });
+        let lattice = lattice_counts(&normalised);
         let assignment = if corners {
             Assignment::Corners
-        } else if lattice {
-            Assignment::Lattice(n)
+        } else if let Some(counts) = lattice {
+            Assignment::Lattice(counts)
         } else {
             Assignment::Voronoi
         };
@@ -112,7 +119,14 @@ impl VertexLayout {
             normalised,
             directions,
             assignment,
+            tie: 0.0,
         })
+    }
+
+    /// This layout with extremes averaged over the points within `tie` (m) of the furthest.
+    pub fn with_tie(mut self, tie: f64) -> Self {
+        self.tie = tie.max(0.0);
+        self
     }
 
     /// Number of vertices.
@@ -135,10 +149,12 @@ impl VertexLayout {
                         .total_cmp(&(self.normalised[b] - u).norm_squared())
                 })
                 .unwrap_or(0),
-            Assignment::Lattice(n) => {
-                let s = (n - 1) as f64;
-                let q = |c: f64| ((c * s).round().clamp(0.0, s)) as usize;
-                q(u[0]) + n * (q(u[1]) + n * q(u[2]))
+            Assignment::Lattice([nx, ny, nz]) => {
+                let q = |c: f64, n: usize| {
+                    let s = (n - 1) as f64;
+                    ((c * s).round().clamp(0.0, s)) as usize
+                };
+                q(u[0], nx) + nx * (q(u[1], ny) + ny * q(u[2], nz))
             }
             Assignment::Voronoi => (0..self.normalised.len())
                 .min_by(|&a, &b| {
@@ -149,6 +165,30 @@ impl VertexLayout {
                 .unwrap_or(0),
         }
     }
+}
+
+/// The per-axis counts when the normalised vertices are a full lattice (index i + n_x(j +
+/// n_y k), at least one count ≥ 3: the 2 × 2 × 2 box is the corner rule's).
+fn lattice_counts(normalised: &[Vector3<f64>]) -> Option<[usize; 3]> {
+    let near = |a: f64, b: f64| (a - b).abs() < 1e-9;
+    let mut counts = [0usize; 3];
+    for (axis, count) in counts.iter_mut().enumerate() {
+        let mut values: Vec<f64> = normalised.iter().map(|u| u[axis]).collect();
+        values.sort_by(f64::total_cmp);
+        values.dedup_by(|a, b| near(*a, *b));
+        *count = values.len();
+    }
+    let [nx, ny, nz] = counts;
+    if counts.iter().any(|&c| c < 2) || counts.iter().all(|&c| c == 2) || nx * ny * nz != normalised.len() {
+        return None;
+    }
+    let on_grid = normalised.iter().enumerate().all(|(idx, u)| {
+        let (i, j, k) = (idx % nx, (idx / nx) % ny, idx / (nx * ny));
+        near(u[0], i as f64 / (nx - 1) as f64)
+            && near(u[1], j as f64 / (ny - 1) as f64)
+            && near(u[2], k as f64 / (nz - 1) as f64)
+    });
+    on_grid.then_some(counts)
 }
 
 /// Component-wise bounds of a set of vectors.

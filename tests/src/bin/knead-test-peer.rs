@@ -49,7 +49,11 @@ fn publishers(node: &BusNode) -> Vec<Box<dyn PatternPublisher>> {
         .into_iter()
         .map(|kind| {
             with_block!(kind, B => {
-                let p = node.publisher::<B>().create().expect("publisher");
+                let p = node
+                    .publisher::<B>()
+                    .on_service(kind.service())
+                    .create()
+                    .expect("publisher");
                 Box::new((kind, p)) as Box<dyn PatternPublisher>
             })
         })

@@ -159,9 +159,16 @@ pub fn mpm_curve(scene: &Scene, depth: f64) -> Result<Curve, String> {
     Ok(curve_of(&samples))
 }
 
+/// The model's step for the press: the scene's `dynamics.dt` (the planner's, up to 0.1 s)
+/// is too coarse for the press's explicit 2000 N/m impedance (ω Δt must stay well under 2);
+/// stiffness and yield factors do not depend on the step.
+const PRESS_DT: f64 = 0.01;
+
 /// The network model's curve of `scene` (its factors already applied).
 pub fn model_curve(scene: &Scene, depth: f64) -> Result<Curve, String> {
-    let world = &scene.world;
+    let mut fine = scene.world.clone();
+    fine.dt = fine.dt.min(PRESS_DT);
+    let world = &fine;
     let n = world.vertices();
     let mut stepper = Stepper::new();
     let contacts = ContactSet::all(world);

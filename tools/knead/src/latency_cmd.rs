@@ -43,6 +43,7 @@ fn stage(kind: BlockKind) -> &'static str {
         BlockKind::Plan => "planner",
         BlockKind::BridgeStatus => "bridge_status",
         BlockKind::SimTruth => "sim_truth",
+        BlockKind::SimParticles => "sim_particles",
     }
 }
 

@@ -4,6 +4,9 @@ mod bench;
 mod c3_cmd;
 mod closed_loop;
 mod fig2_cmd;
+mod judge_cmd;
+mod judge_plot;
+mod judge_task;
 mod identify_cmd;
 mod latency_cmd;
 mod launch;
@@ -90,6 +93,11 @@ enum Command {
     Model {
         #[command(subcommand)]
         command: ModelCommand,
+    },
+    /// Tasks: `knead task judge RUN.mcap` judges a recorded run on the simulator's truth.
+    Task {
+        #[command(subcommand)]
+        command: judge_cmd::TaskCommand,
     },
     /// Block schemas and generated bindings.
     Blocks {
@@ -224,6 +232,7 @@ fn main() -> ExitCode {
             command: ModelCommand::Identify(args),
         } => identify_cmd::run(args).map(|_| ExitCode::SUCCESS),
         Command::Fig2(args) => fig2_cmd::run(args).map(|_| ExitCode::SUCCESS),
+        Command::Task { command } => judge_cmd::run(command),
         Command::Lcp {
             command:
                 LcpCommand::Solve {

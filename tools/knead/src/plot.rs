@@ -14,7 +14,7 @@ const FONT_PATHS: [&str; 3] = [
 ];
 
 /// Registers the font once; an error names where it was looked for.
-fn ensure_font() -> Result<(), String> {
+pub fn ensure_font() -> Result<(), String> {
     static FONT: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
     FONT.get_or_init(|| {
         for p in FONT_PATHS {
@@ -128,7 +128,7 @@ fn bounds<'a>(points: impl Iterator<Item = &'a (f64, f64)>) -> (f64, f64, f64, f
     (x0, x1, y0, y1)
 }
 
-const COLOURS: [RGBColor; 6] = [
+pub const COLOURS: [RGBColor; 6] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),

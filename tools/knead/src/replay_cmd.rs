@@ -132,7 +132,7 @@ pub fn run(args: ReplayArgs) -> Result<(), CliError> {
         (0..BlockKind::ALL.len()).map(|_| None).collect();
     let watch: Option<Box<dyn Watch>> = match lockstep {
         Some((k, _)) => Some(
-            with_block!(k, B => Box::new(node.subscriber::<B>().every_sample().create().map_err(|e| CliError::input(e.to_string()))?) as Box<dyn Watch>),
+            with_block!(k, B => Box::new(node.subscriber::<B>().on_service(k.service()).every_sample().create().map_err(|e| CliError::input(e.to_string()))?) as Box<dyn Watch>),
         ),
         None => None,
     };
@@ -165,7 +165,7 @@ pub fn run(args: ReplayArgs) -> Result<(), CliError> {
             }
             let slot = &mut publishers[s.kind as usize];
             if slot.is_none() {
-                match with_block!(s.kind, B => node.publisher::<B>().create().map(|p| Box::new(p) as Box<dyn Republish>)) {
+                match with_block!(s.kind, B => node.publisher::<B>().on_service(s.kind.service()).create().map(|p| Box::new(p) as Box<dyn Republish>)) {
                     Ok(p) => *slot = Some(p),
                     Err(e) => {
                         failure = Some(e.to_string());

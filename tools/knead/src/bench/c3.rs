@@ -257,8 +257,10 @@ fn miqp_cases(cases: &mut Map<String, Value>) -> Result<Value, String> {
     }))
 }
 
-/// The real LCS of the default flatten scene: the 8-vertex network at rest, the EE just above
-/// a top corner, contacts pruned as the planner prunes them, the same stage at every knot.
+/// The real LCS of the default flatten scene as the planner builds it for one candidate:
+/// the network re-based at rest, the EE just above the highest top vertex, the modelled
+/// contacts and plastic joints selected and the rest frozen, the state layout and the
+/// task's cost of the scene, the same stage at every knot.
 fn flatten_scene_cases(solves: usize, cases: &mut Map<String, Value>) -> Result<(), String> {
     let scene = knead_model::load_scene(&super::mpm::default_scene()).map_err(|e| e.to_string())?;
     let world = &scene.world;
@@ -271,32 +273,20 @@ fn flatten_scene_cases(solves: usize, cases: &mut Map<String, Value>) -> Result<
         .expect("vertices");
     let v = world.network.vertices[top];
     let state = world.rest_state([v[0], v[1], v[2] + world.ee_radius + 0.002]);
+    let planner = knead_planner::Planner::new(&scene).map_err(|e| e.to_string())?;
+    let settings = planner_settings(&scene);
+    let built = knead_planner::local::candidate_lcs(&knead_planner::local::Job {
+        world,
+        state: &state,
+        cost: planner.task_cost(),
+        settings: &settings,
+        deadline: None,
+        goal: None,
+    })
+    .map_err(|e| e.to_string())?;
     let p = &scene.spec.planner;
-    let prune = knead_planner::PruneSettings {
-        enabled: p.prune,
-        ee_margin: p.ee_contact_margin,
-        table_margin: p.table_contact_margin,
-        horizon_s: p.horizon as f64 * world.dt,
-    };
-    let contacts = knead_planner::select_contacts(world, &state.q, &state.v, &prune);
-    let stage = knead_model::lcs::linearize(world, &state, &contacts).map_err(|e| e.to_string())?;
-    let lcs = Lcs::new(vec![stage; p.horizon], world.dt).map_err(|e| e.to_string())?;
+    let (lcs, cost, x0) = (built.lcs, built.cost, built.x0);
     let (nx, m, nu) = (lcs.nx(), lcs.nlambda(), lcs.nu());
-    let mut q = DVector::zeros(nx);
-    for i in 0..3 * n + 3 {
-        q[i] = 400.0;
-    }
-    for i in world.dofs()..2 * world.dofs() {
-        q[i] = 1.0;
-    }
-    let qm = DMatrix::from_diagonal(&q);
-    let x0 = knead_model::lcs::pack(&state);
-    let cost = Cost {
-        q: qm.clone(),
-        r: DMatrix::identity(nu, nu) * 0.01,
-        qn: qm,
-        x_des: x0.clone(),
-    };
     let horizon = lcs.horizon();
     let problem = Problem {
         lcs,
@@ -533,4 +523,25 @@ fn gemm_versus_matrixmultiply() -> Value {
         );
     }
     Value::Object(out)
+}
+
+/// The planner's per-candidate settings of a scene.
+fn planner_settings(scene: &knead_model::Scene) -> knead_planner::LocalSettings {
+    let p = &scene.spec.planner;
+    let net = &scene.world.network;
+    let zmin = net.vertices.iter().map(|v| v[2]).fold(f64::MAX, f64::min);
+    let bottom = net.vertices.iter().filter(|v| v[2] <= zmin + 1e-9).count();
+    knead_planner::LocalSettings {
+        horizon: p.horizon,
+        admm_iter: p.admm_iter,
+        rho_scale: p.rho_scale,
+        admm_weight: p.admm_weight,
+        projection_weight: p.projection_weight,
+        prune: knead_planner::PruneSettings {
+            ee_contacts: p.ee_contacts,
+            table_contacts: p.table_contacts.unwrap_or(bottom),
+            plastic_joints: p.plastic_joints,
+        },
+        dough_inertia: p.dough_inertia,
+    }
 }

@@ -1,30 +1,31 @@
-//! `knead bench closed-loop`: the in-process closed loop ([`crate::closed_loop`]) over
-//! configurations — speed (planner solve time) against error (the task error on the MPM
-//! truth at the end, and the LCS model's one-horizon prediction error of the vertices
-//! against the truth's extreme points). One factor at a time around the default (8
-//! vertices, pruning on, admm_iter 3, N 10, parameters from the formulas); `--full` runs
-//! every combination. The 27-vertex network plans at ~4 Hz on this machine, so its cases
-//! run `--large-seconds` of scene time (its task error is then that of an unfinished run).
+//! `knead bench closed-loop`: the in-process closed loop ([`crate::closed_loop`]) over the
+//! ablations, on one scene: (i) sampling-based C3+ (the planner as configured), (ii) C3+
+//! without sampling, (iii) the earlier scripted press sequence with C3+ tracking its carrot,
+//! (iv) that carrot under impedance with no C3+, (v) open-loop rasters (grid presses and
+//! sweeps; a straight push). Per case the judge's verdict and metrics on the MPM truth,
+//! time to reach, peak contact force, planning cycle time p50 / p99 and the model's
+//! one-horizon prediction error.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use serde_json::{Value, json};
+
 use crate::CliError;
-use crate::closed_loop::{LoopOptions, LoopReport};
+use crate::closed_loop::{LoopOptions, LoopReport, Strategy};
 
 /// Options.
 pub struct Options {
     pub scene: Option<PathBuf>,
     pub seconds: f64,
-    pub large_seconds: f64,
-    pub full: bool,
+    pub strategies: Vec<String>,
     pub progress: f64,
     pub png: Option<PathBuf>,
     pub json: bool,
 }
 
-/// Percentile of unsorted samples (NaN when there are none: a case without plans).
-fn percentile(v: &[f64], p: f64) -> f64 {
+/// Percentile of unsorted samples (NaN when there are none).
+pub fn percentile(v: &[f64], p: f64) -> f64 {
     if v.is_empty() {
         return f64::NAN;
     }
@@ -33,253 +34,149 @@ fn percentile(v: &[f64], p: f64) -> f64 {
     crate::stats::percentile(&s, p)
 }
 
-/// One configuration.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Case {
-    per_axis: usize,
-    prune: bool,
-    admm_iter: usize,
-    horizon: usize,
-    identified: bool,
-}
-
-impl Case {
-    fn name(&self) -> String {
-        format!(
-            "v{}_{}_admm{}_N{}_{}",
-            self.per_axis.pow(3),
-            if self.prune { "pruned" } else { "full" },
-            self.admm_iter,
-            self.horizon,
-            if self.identified {
-                "identified"
-            } else {
-                "formula"
-            }
-        )
-    }
-}
-
-const DEFAULT: Case = Case {
-    per_axis: 2,
-    prune: true,
-    admm_iter: 3,
-    horizon: 10,
-    identified: false,
-};
-
-fn cases(full: bool) -> Vec<Case> {
-    if full {
-        let mut v = Vec::new();
-        for per_axis in [2, 3] {
-            for prune in [true, false] {
-                for admm_iter in [3, 10] {
-                    for horizon in [5, 10] {
-                        for identified in [false, true] {
-                            v.push(Case {
-                                per_axis,
-                                prune,
-                                admm_iter,
-                                horizon,
-                                identified,
-                            });
-                        }
-                    }
-                }
-            }
-        }
-        return v;
-    }
-    vec![
-        DEFAULT,
-        Case {
-            prune: false,
-            ..DEFAULT
-        },
-        Case {
-            admm_iter: 10,
-            ..DEFAULT
-        },
-        Case {
-            horizon: 5,
-            ..DEFAULT
-        },
-        Case {
-            identified: true,
-            ..DEFAULT
-        },
-        Case {
-            per_axis: 3,
-            ..DEFAULT
-        },
-    ]
-}
-
-fn summarise(r: &LoopReport) -> serde_json::Value {
-    serde_json::json!({
-        "solve_median_us": percentile(&r.solve_us, 0.5),
+/// The judge's verdict and the run's figures as JSON.
+pub fn summarise(r: &LoopReport) -> Value {
+    let v = &r.verdict;
+    let metrics = match (v.end.flatten, v.end.push) {
+        (Some(f), _) => json!({
+            "p50_mm": f.p50 * 1e3,
+            "p90_mm": f.p90 * 1e3,
+            "max_mm": f.max * 1e3,
+            "footprint_cm2": f.footprint * 1e4,
+            "particles": f.particles,
+        }),
+        (_, Some(p)) => json!({
+            "centroid_error_mm": p.error * 1e3,
+            "yaw_deg": p.yaw.to_degrees(),
+            "yaw_change_deg": v.start.push.map(|s| (p.yaw - s.yaw).to_degrees()),
+            "particles": p.particles,
+        }),
+        _ => Value::Null,
+    };
+    json!({
+        "task": v.task,
+        "reached": v.reached,
+        "reached_at_s": v.reached_at_s,
+        "first_held_s": v.first_held_s,
+        "lost_particles": v.lost_particles,
+        "metrics": metrics,
+        "peak_force_n": r.peak_force,
+        "solve_p50_us": percentile(&r.solve_us, 0.5),
         "solve_p99_us": percentile(&r.solve_us, 0.99),
-        "task_error_mm": r.final_error * 1e3,
-        "prediction_error_mm": percentile(&r.prediction_error, 0.5) * 1e3,
-        "done": r.done,
-        "done_at_s": r.done_at,
-        "top_surface_mm": r.top_surface * 1e3,
-        "nx": r.nx,
-        "max_m": r.max_m,
         "plans": r.solve_us.len(),
-        "failed": r.failed,
+        "failed_plans": r.failed,
+        "over_budget": r.over_budget,
+        "prediction_error_mm": percentile(&r.prediction_error, 0.5) * 1e3,
+        "nx": r.nx,
+        "m": r.m,
+        "done_at_s": r.done_at,
+        "modes": {"c3": r.modes[0], "reposition": r.modes[1], "retreat": r.modes[2], "done": r.modes[3]},
         "wall_s": r.wall_s,
     })
 }
 
-fn run_one(
-    scene: &knead_model::Scene,
-    o: &Options,
-    seconds: f64,
-    prune: Option<bool>,
-) -> Result<LoopReport, CliError> {
-    crate::closed_loop::run(
-        scene,
-        &LoopOptions {
-            seconds,
-            threads: None,
-            prune,
-            progress: o.progress,
-        },
-    )
-    .map_err(CliError::input)
+/// The strategies for `scene`, by name.
+pub fn strategies(scene: &knead_model::Scene) -> Vec<(String, Strategy)> {
+    let mut v = vec![
+        ("sampling_c3plus".to_string(), Strategy::Sampling),
+        ("c3plus_no_sampling".to_string(), Strategy::NoSampling),
+        ("scripted_presses".to_string(), Strategy::Scripted),
+        ("impedance_only".to_string(), Strategy::Impedance),
+    ];
+    for (name, path) in super::raster::baselines(scene) {
+        v.push((name.to_string(), Strategy::Raster(path)));
+    }
+    v
 }
 
 pub fn run(o: &Options) -> Result<ExitCode, CliError> {
-    for (name, v) in [
-        ("--seconds", o.seconds),
-        ("--large-seconds", o.large_seconds),
-    ] {
-        if !(v.is_finite() && v > 0.0 && v <= 3600.0) {
-            return Err(CliError::input(format!(
-                "{name}: expected seconds in (0, 3600], got {v}"
-            )));
-        }
+    if !(o.seconds.is_finite() && o.seconds > 0.0 && o.seconds <= 3600.0) {
+        return Err(CliError::input(format!(
+            "--seconds: expected seconds in (0, 3600], got {}",
+            o.seconds
+        )));
     }
-    if let Some(path) = &o.scene {
-        // One scene, as given.
-        let scene = knead_model::load_scene(path).map_err(|e| CliError::input(e.to_string()))?;
-        let r = run_one(&scene, o, o.seconds, None)?;
-        if let Some(png) = &o.png {
-            let fig: Vec<(f64, f64)> = r.trace.iter().map(|t| (t[0], t[1] * 1e3)).collect();
-            let ee: Vec<(f64, f64)> = r.trace.iter().map(|t| (t[0], t[2] * 1e3)).collect();
-            crate::plot::overlay(
-                png,
-                &path.display().to_string(),
-                "scene time (s)",
-                "mm",
-                &[
-                    crate::plot::Series {
-                        label: "task figure (truth)",
-                        points: &fig,
-                    },
-                    crate::plot::Series {
-                        label: "EE z",
-                        points: &ee,
-                    },
-                ],
-            )
-            .map_err(CliError::input)?;
-        }
-        let v = summarise(&r);
-        if o.json {
-            println!("{}", serde_json::to_string_pretty(&v).expect("JSON"));
-        } else {
-            println!("{v}");
-        }
-        return Ok(ExitCode::SUCCESS);
-    }
-    let base_path = super::mpm::default_scene();
-    let base = std::fs::read_to_string(&base_path)
-        .map_err(|e| CliError::input(format!("{}: {e}", base_path.display())))?;
-    let all = cases(o.full);
-    let identified = if all.iter().any(|c| c.identified) {
-        let scene =
-            knead_model::load_scene(&base_path).map_err(|e| CliError::input(e.to_string()))?;
-        let (ks, ys, before, after, _, _) =
-            crate::identify_cmd::identify(&scene, 0.01).map_err(CliError::input)?;
-        eprintln!(
-            "identified: stiffness_scale {ks:.3}, yield_scale {ys:.3} (loss {before:.3} -> {after:.3})"
-        );
-        Some((ks, ys))
+    let path = o.scene.clone().unwrap_or_else(super::mpm::default_scene);
+    let scene = knead_model::load_scene(&path).map_err(|e| CliError::input(e.to_string()))?;
+    let all = strategies(&scene);
+    let chosen: Vec<(String, Strategy)> = if o.strategies.is_empty() {
+        all
     } else {
-        None
+        let mut v = Vec::new();
+        for name in &o.strategies {
+            let s = all.iter().find(|(n, _)| n == name).ok_or_else(|| {
+                CliError::input(format!(
+                    "--strategy: expected one of {}, got `{name}`",
+                    all.iter().map(|(n, _)| n.as_str()).collect::<Vec<_>>().join(", ")
+                ))
+            })?;
+            v.push(s.clone());
+        }
+        v
     };
     let mut out = serde_json::Map::new();
     let mut points = Vec::new();
     if !o.json {
         println!(
-            "{:<34} {:>5} {:>5} {:>12} {:>12} {:>14} {:>16} {:>6}",
-            "case", "n_x", "m", "median µs", "p99 µs", "task err mm", "prediction mm", "done"
+            "{:<20} {:>7} {:>9} {:>8} {:>8} {:>8} {:>8} {:>10} {:>10} {:>8}",
+            "case", "reached", "at s", "p50 mm", "p90 mm", "max mm", "peak N", "cycle p50", "cycle p99", "pred mm"
         );
     }
-    for case in all {
-        let mut text = crate::scene_text::set_key(
-            &base,
-            "network",
-            "vertices_per_axis",
-            &case.per_axis.to_string(),
-        );
-        text =
-            crate::scene_text::set_key(&text, "planner", "admm_iter", &case.admm_iter.to_string());
-        text = crate::scene_text::set_key(&text, "planner", "horizon", &case.horizon.to_string());
-        if case.identified
-            && let Some((ks, ys)) = identified
-        {
-            text = crate::scene_text::set_key(
-                &text,
-                "network",
-                "stiffness_scale",
-                &format!("{ks:.6}"),
-            );
-            text = crate::scene_text::set_key(&text, "network", "yield_scale", &format!("{ys:.6}"));
-        }
-        let scene = knead_model::parse_scene(&text, &base_path)
-            .map_err(|e| CliError::input(e.to_string()))?;
-        let seconds = if case.per_axis > 2 {
-            o.large_seconds
-        } else {
-            o.seconds
-        };
-        let r = run_one(&scene, o, seconds, Some(case.prune))?;
+    for (name, strategy) in chosen {
+        let r = crate::closed_loop::run(
+            &scene,
+            &LoopOptions {
+                seconds: o.seconds,
+                threads: None,
+                strategy,
+                progress: o.progress,
+            },
+        )
+        .map_err(CliError::input)?;
         let v = summarise(&r);
         if !o.json {
+            let m = &v["metrics"];
+            let f = |k: &str| m[k].as_f64().unwrap_or(f64::NAN);
+            let (a, b, c) = if m.get("p90_mm").is_some() {
+                (f("p50_mm"), f("p90_mm"), f("max_mm"))
+            } else {
+                (f64::NAN, f("centroid_error_mm"), f("yaw_deg"))
+            };
             println!(
-                "{:<34} {:>5} {:>5} {:>12.0} {:>12.0} {:>14.2} {:>16.2} {:>6}",
-                case.name(),
-                r.nx,
-                r.max_m,
-                v["solve_median_us"].as_f64().unwrap_or(f64::NAN),
+                "{:<20} {:>7} {:>9} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>10.0} {:>10.0} {:>8.2}",
+                name,
+                if r.verdict.reached { "yes" } else { "no" },
+                r.verdict.reached_at_s.map_or("—".to_string(), |t| format!("{t:.2}")),
+                a,
+                b,
+                c,
+                r.peak_force,
+                v["solve_p50_us"].as_f64().unwrap_or(f64::NAN),
                 v["solve_p99_us"].as_f64().unwrap_or(f64::NAN),
-                r.final_error * 1e3,
                 v["prediction_error_mm"].as_f64().unwrap_or(f64::NAN),
-                if r.done { "yes" } else { "no" }
             );
         }
+        let end = r.verdict.end;
+        let figure = end.flatten.map_or_else(|| end.push.map_or(f64::NAN, |p| p.error), |f| f.p90);
         points.push((
-            case.name(),
-            v["solve_median_us"].as_f64().unwrap_or(f64::NAN) * 1e-3,
-            (r.final_error * 1e3).abs(),
+            name.clone(),
+            r.verdict.reached_at_s.or(r.verdict.first_held_s).unwrap_or(o.seconds),
+            figure * 1e3,
         ));
-        out.insert(case.name(), v);
+        out.insert(name, v);
     }
     if let Some(png) = &o.png {
         crate::plot::labelled_points(
             png,
-            "closed loop: planner solve time against task error (flatten, MPM truth)",
-            "median solve (ms)",
-            "|task error| (mm)",
+            "closed loop: time to reach against the final surface p90 (lower left is better)",
+            "time to reach, or the run's length if never (s)",
+            "final p90 (mm), judged on the MPM truth",
             &points,
         )
         .map_err(CliError::input)?;
     }
     if o.json {
-        let v = serde_json::json!({ "cases": out, "seconds": o.seconds, "large_seconds": o.large_seconds });
+        let v = json!({ "scene": path.display().to_string(), "seconds": o.seconds, "cases": out });
         println!("{}", serde_json::to_string_pretty(&v).expect("JSON"));
     }
     Ok(ExitCode::SUCCESS)

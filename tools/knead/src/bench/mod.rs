@@ -3,7 +3,7 @@
 mod bridge;
 mod bus;
 mod c3;
-mod closed_loop;
+pub mod closed_loop;
 mod estimator;
 mod fuzz;
 mod latency;
@@ -11,7 +11,10 @@ mod lcp;
 mod load;
 mod mpm;
 mod peer;
+mod planner;
 mod ports;
+mod raster;
+pub mod scripted;
 mod soak;
 
 use std::path::PathBuf;
@@ -154,28 +157,39 @@ pub enum BenchCommand {
     /// solve time against task error and the model's prediction error, over network size,
     /// pruning, admm_iter, horizon and identified parameters.
     ClosedLoop {
-        /// Run only this scene once (with --progress to watch it; --png: its trace) instead
-        /// of the sweep.
+        /// The scene (default: shared/scenes/flatten.toml).
         #[arg(long)]
         scene: Option<PathBuf>,
         /// Scene seconds per case.
-        #[arg(long, default_value_t = 20.0)]
+        #[arg(long, default_value_t = 60.0)]
         seconds: f64,
-        /// Scene seconds of the 27-vertex cases (they plan at a few Hz).
-        #[arg(long, default_value_t = 2.0)]
-        large_seconds: f64,
-        /// Every combination instead of one factor at a time.
-        #[arg(long)]
-        full: bool,
+        /// Run only these strategies (repeatable): sampling_c3plus, c3plus_no_sampling,
+        /// scripted_presses, impedance_only, raster_grid, raster_sweeps (flatten) or
+        /// raster_push (push).
+        #[arg(long = "strategy")]
+        strategies: Vec<String>,
         /// Print progress every this many scene seconds.
         #[arg(long, default_value_t = 0.0)]
         progress: f64,
-        /// Draw the Pareto front (solve time against task error) into this PNG.
+        /// Draw time to reach against the final p90 into this PNG.
         #[arg(long)]
         png: Option<PathBuf>,
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
+    },
+    /// The planner's cycle alone on the scene's settled dough: cycle time over every
+    /// candidate (p50, p99) and the LCS sizes.
+    Planner {
+        /// The scene (default: shared/scenes/flatten.toml).
+        #[arg(long)]
+        scene: Option<PathBuf>,
+        /// Cycles to time.
+        #[arg(long, default_value_t = 40)]
+        cycles: usize,
+        /// Override the scene's planner.samples.
+        #[arg(long)]
+        samples: Option<usize>,
     },
     /// (internal) the receiving process of `bench bus`.
     #[command(hide = true)]
@@ -298,20 +312,35 @@ pub fn run(command: BenchCommand) -> Result<ExitCode, CliError> {
         BenchCommand::ClosedLoop {
             scene,
             seconds,
-            large_seconds,
-            full,
+            strategies,
             progress,
             png,
             json,
         } => closed_loop::run(&closed_loop::Options {
             scene,
             seconds,
-            large_seconds,
-            full,
+            strategies,
             progress,
             png,
             json,
         }),
+        BenchCommand::Planner {
+            scene,
+            cycles,
+            samples,
+        } => {
+            if cycles == 0 || cycles > 100_000 {
+                return Err(CliError::input(format!(
+                    "--cycles must be in 1..=100000, got {cycles}"
+                )));
+            }
+            let path = scene.unwrap_or_else(mpm::default_scene);
+            let scene =
+                knead_model::load_scene(&path).map_err(|e| CliError::input(e.to_string()))?;
+            let report = planner::run(&scene, cycles, samples).map_err(CliError::input)?;
+            println!("{}", serde_json::to_string_pretty(&report).expect("JSON"));
+            Ok(ExitCode::SUCCESS)
+        }
         BenchCommand::Soak { minutes, json } => {
             if !(minutes.is_finite() && minutes > 0.0 && minutes <= 1440.0) {
                 return Err(CliError::input(format!(

@@ -61,7 +61,7 @@ pub fn wrapped_senders(node: &BusNode, notify: bool) -> Result<Vec<Box<dyn KindS
     let mut out: Vec<Box<dyn KindSender>> = Vec::new();
     for kind in BlockKind::ALL {
         with_block!(kind, B => {
-            let p = node.publisher::<B>().notify(notify).create().map_err(|e| e.to_string())?;
+            let p = node.publisher::<B>().on_service(kind.service()).notify(notify).create().map_err(|e| e.to_string())?;
             out.push(Box::new(Wrapped(p)));
         });
     }
@@ -73,7 +73,7 @@ pub fn wrapped_receivers(node: &BusNode) -> Result<Vec<Box<dyn KindReceiver>>, S
     let mut out: Vec<Box<dyn KindReceiver>> = Vec::new();
     for kind in BlockKind::ALL {
         with_block!(kind, B => {
-            let s = node.subscriber::<B>().every_sample().create().map_err(|e| e.to_string())?;
+            let s = node.subscriber::<B>().on_service(kind.service()).every_sample().create().map_err(|e| e.to_string())?;
             out.push(Box::new(WrappedSub(s)));
         });
     }
@@ -91,8 +91,9 @@ pub fn attach_all<'a>(wait: &mut WaitLoop<'a>, receivers: &'a [Box<dyn KindRecei
 
 fn bare_service<B: Block>(
     node: &Node<ipc::Service>,
+    service: &str,
 ) -> Result<PortFactory<ipc::Service, B, ()>, String> {
-    let name = format!("knead-bench-bare/{}", B::SERVICE);
+    let name = format!("knead-bench-bare/{service}");
     let name = ServiceName::new(&name).map_err(|e| format!("{e:?}"))?;
     knead_bus::with_qos(node.service_builder(&name).publish_subscribe::<B>())
         .open_or_create()
@@ -144,7 +145,7 @@ pub fn bare_senders(node: &Node<ipc::Service>) -> Result<Vec<Box<dyn KindSender>
     let mut out: Vec<Box<dyn KindSender>> = Vec::new();
     for kind in BlockKind::ALL {
         with_block!(kind, B => {
-            let service = bare_service::<B>(node)?;
+            let service = bare_service::<B>(node, kind.service())?;
             let port = service.publisher_builder().create().map_err(|e| format!("{e:?}"))?;
             out.push(Box::new(Bare { port, seq: 0, _service: service }));
         });
@@ -157,7 +158,7 @@ pub fn bare_receivers(node: &Node<ipc::Service>) -> Result<Vec<Box<dyn KindRecei
     let mut out: Vec<Box<dyn KindReceiver>> = Vec::new();
     for kind in BlockKind::ALL {
         with_block!(kind, B => {
-            let service = bare_service::<B>(node)?;
+            let service = bare_service::<B>(node, kind.service())?;
             let port = service
                 .subscriber_builder()
                 .buffer_size(B::QOS.buffer)

@@ -1,13 +1,12 @@
 //! The run report of `summary.json`, computed from the run's MCAP after the set has stopped
-//! (so it judges what was recorded, not what a process believed): the task result on
-//! `sim/truth`, the planner's solve times and missed budgets from `plan`, lost samples from
-//! the header sequence numbers, the `knead latency` object, and the sim's real-time factor.
+//! (so it judges what was recorded, not what a process believed): the task result by
+//! `knead task judge` on the simulator's particles in the log ([`crate::judge_cmd`]), the
+//! planner's cycle times, modes and missed budgets from `plan`, lost samples from the header
+//! sequence numbers, the `knead latency` object, and the sim's real-time factor.
 //!
-//! Task result: for flatten the error is the final mean height of the top extreme points
-//! minus the target (the mean top-surface height, highest 10% of particles, beside it), and
-//! the plastic set is the top-extreme height lost between the first frame and the last
-//! (the EE has retreated by then when the task completed); for push the error is the
-//! centroid's distance to the target. `reached` means |error| ≤ tolerance at the end.
+//! The `task` object is the judge's (`task`, `reached`, `reached_at_s`, `metrics`, …); the
+//! mean height of the network's top extreme points stays beside it as a diagnostic of the
+//! network (`network_top_extreme_mm`), never as the result.
 
 use std::path::Path;
 
@@ -69,50 +68,35 @@ pub fn report(mcap: &Path, scene: Option<&Scene>) -> Result<Value, String> {
     let lost: u64 = log.topics.values().map(|t| t.gaps).sum();
     let mut latency = crate::latency_cmd::measure(mcap)?;
     let latency = crate::latency_cmd::to_json(&mut latency, 1000.0);
-    let task = match (
-        scene.and_then(|s| s.task.as_ref()),
-        &first_truth,
-        &last_truth,
-    ) {
-        (Some(task), Some(first), Some(last)) => {
-            let (error, extra) = match task.kind {
-                TaskKind::Flatten => (
-                    last.top_extreme_height - task.target_height,
+    let task = match scene.and_then(|s| s.task.as_ref()) {
+        Some(task) => {
+            let judged = crate::judge_cmd::judge_log(mcap, scene.map(|s| s.path.as_path()))?;
+            let verdict = judged
+                .judge
+                .verdict()
+                .ok_or_else(|| format!("{}: no particle frame to judge", mcap.display()))?;
+            let mut v = crate::judge_cmd::verdict_json(&verdict, judged.missing_frames);
+            if let Value::Object(m) = &mut v {
+                m.insert("tolerance_mm".into(), json!(task.tolerance * 1e3));
+                m.insert(
+                    "target".into(),
+                    match task.kind {
+                        TaskKind::Flatten => json!({"height_mm": task.target_height * 1e3}),
+                        TaskKind::Push => json!({"xy_mm": [task.target[0] * 1e3, task.target[1] * 1e3]}),
+                    },
+                );
+                m.insert("done_at_s".into(), json!(done_at));
+                m.insert(
+                    "network_top_extreme_mm".into(),
                     json!({
-                        "target_height_mm": task.target_height * 1e3,
-                        "top_extreme_height_mm": last.top_extreme_height * 1e3,
-                        "top_surface_height_mm": last.top_surface_height * 1e3,
-                        "start_top_extreme_height_mm": first.top_extreme_height * 1e3,
+                        "start": first_truth.as_ref().map(|t| t.top_extreme_height * 1e3),
+                        "end": last_truth.as_ref().map(|t| t.top_extreme_height * 1e3),
                     }),
-                ),
-                TaskKind::Push => {
-                    let (dx, dy) = (
-                        last.centroid[0] - task.target[0],
-                        last.centroid[1] - task.target[1],
-                    );
-                    (
-                        (dx * dx + dy * dy).sqrt(),
-                        json!({
-                            "target_mm": [task.target[0] * 1e3, task.target[1] * 1e3],
-                            "centroid_mm": [last.centroid[0] * 1e3, last.centroid[1] * 1e3],
-                            "start_centroid_mm": [first.centroid[0] * 1e3, first.centroid[1] * 1e3],
-                        }),
-                    )
-                }
-            };
-            let plastic_set = first.top_extreme_height - last.top_extreme_height;
-            json!({
-                "name": task.kind.name(),
-                "reached": error.abs() <= task.tolerance,
-                "final_error_mm": error * 1e3,
-                "tolerance_mm": task.tolerance * 1e3,
-                "plastic_set_mm": plastic_set * 1e3,
-                "done_at_s": done_at,
-                "ended_at_s": last.header.scene_time_ns as f64 * 1e-9,
-                "details": extra,
-            })
+                );
+            }
+            v
         }
-        _ => Value::Null,
+        None => Value::Null,
     };
     Ok(json!({
         "task": task,
@@ -141,24 +125,11 @@ pub fn report(mcap: &Path, scene: Option<&Scene>) -> Result<Value, String> {
 pub fn print(v: &Value) {
     let t = &v["task"];
     if !t.is_null() {
-        println!(
-            "\ntask {}: {} — final error {:+.2} mm (tolerance {:.1} mm), plastic set {:.2} mm{}",
-            t["name"].as_str().unwrap_or("?"),
-            if t["reached"].as_bool() == Some(true) {
-                "reached"
-            } else {
-                "NOT reached"
-            },
-            t["final_error_mm"].as_f64().unwrap_or(f64::NAN),
-            t["tolerance_mm"].as_f64().unwrap_or(f64::NAN),
-            t["plastic_set_mm"].as_f64().unwrap_or(f64::NAN),
-            match t["done_at_s"].as_f64() {
-                Some(d) => format!(", done (retreated) at {d:.2} s"),
-                None => ", never retreated (not done at the end)".to_string(),
-            }
-        );
-        if let Some(s) = t["details"]["top_surface_height_mm"].as_f64() {
-            println!("  top surface (highest 10% of particles): {s:.2} mm");
+        println!();
+        crate::judge_cmd::print(t);
+        match t["done_at_s"].as_f64() {
+            Some(d) => println!("  the planner retreated at {d:.2} s (its estimate said the task held)"),
+            None => println!("  the planner never retreated (its estimate never said the task held)"),
         }
     }
     let p = &v["planner"];

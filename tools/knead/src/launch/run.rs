@@ -208,7 +208,7 @@ fn ready(node: &BusNode, p: &ProcessSpec) -> bool {
             .into_iter()
             .find(|k| k.service() == s)
             .is_some_and(|kind| {
-                with_block!(kind, B => node.subscriber::<B>().create().map(|sub| sub.publisher_count() > 0).unwrap_or(false))
+                with_block!(kind, B => node.subscriber::<B>().on_service(kind.service()).create().map(|sub| sub.publisher_count() > 0).unwrap_or(false))
             })
     })
 }

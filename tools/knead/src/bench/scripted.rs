@@ -1,5 +1,7 @@
-//! The task's phase logic: where the EE should go next (the goal its cost pulls toward) and
-//! which phase the plan is in. C3+ chooses forces and contact modes; this chooses the goal.
+//! **A baseline, not the planner**: the scripted press sequence the planner used before it
+//! chose contacts itself, kept only for `knead bench closed-loop` to compare against. It
+//! decides where the EE goes (the goal a tracking C3+ cost pulls toward, or, for the
+//! impedance-only baseline, the knots themselves); C3+ then only chooses the forces.
 //!
 //! **Flatten** (press the top face down: its centre once, then vertex by vertex):
 //! 1. *approach*: first the top face's centre (`press_centre`, default on: no vertex sits
@@ -25,8 +27,129 @@
 //! Every goal moves toward its waypoint at `goal_speed` from the previous goal (a carrot),
 //! so C3+ never sees a step. Phase changes are returned as [`PhaseEvent`]s for the log.
 
-use knead_blocks::plan::plan_phase;
+use knead_blocks::capacity::MODE_WORDS;
+use knead_blocks::plan::{plan_mode, plan_phase, plan_reason, plan_status};
+use knead_model::Scene;
 use knead_model::scene_task::{Task, TaskKind};
+use knead_planner::PlanResult;
+
+/// The baseline's parameters (the defaults the earlier planner shipped with).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ScriptParams {
+    /// How far below the target the sphere presses (m).
+    pub press_depth: f64,
+    /// Press the top face's centre once first.
+    pub press_centre: bool,
+    /// Clearance above the dough for moves between presses (m).
+    pub clearance: f64,
+    /// Dwell at the bottom of a press (s).
+    pub dwell: f64,
+    /// Speed of the goal along its path (m/s).
+    pub goal_speed: f64,
+    /// Weight of the tracking cost on the EE position (1/m²).
+    pub ee_weight: f64,
+}
+
+/// What the earlier planner used.
+pub const SCRIPT_PARAMS: ScriptParams = ScriptParams {
+    press_depth: 0.0,
+    press_centre: true,
+    clearance: 0.015,
+    dwell: 0.3,
+    goal_speed: 0.1,
+    ee_weight: 2000.0,
+};
+
+/// The baseline for one scene.
+pub struct ScriptedPhases {
+    phases: Phases,
+}
+
+impl ScriptedPhases {
+    /// The phase machine of `scene`'s task (a scene without one gets a flatten to its
+    /// network's top).
+    pub fn for_scene(scene: &Scene) -> Self {
+        let net = &scene.world.network;
+        let zmax = net.vertices.iter().map(|v| v[2]).fold(f64::MIN, f64::max);
+        let top: Vec<usize> = (0..net.len())
+            .filter(|&i| net.vertices[i][2] >= zmax - 1e-9)
+            .collect();
+        let task = scene.task.clone().unwrap_or(Task {
+            kind: TaskKind::Flatten,
+            target_height: zmax,
+            target: [0.0; 2],
+            tolerance: 0.003,
+            spec: knead_model::scene_task::TaskSpec {
+                kind: "flatten".into(),
+                target_height: Some(zmax),
+                target: None,
+                tolerance: None,
+                vertex_weight: 400.0,
+                velocity_weight: 1.0,
+                force_weight: 0.01,
+            },
+        });
+        ScriptedPhases {
+            phases: Phases::new(
+                task,
+                SCRIPT_PARAMS,
+                scene.world.ee_radius,
+                scene.world.table_height,
+                scene.ee_start,
+                top,
+                net.len(),
+            ),
+        }
+    }
+
+    /// The goal for this estimate.
+    pub fn update(&mut self, time: f64, vertices: &[f64], ee: [f64; 3]) -> [f64; 3] {
+        self.phases.update(&View {
+            time,
+            vertices,
+            ee,
+        })
+    }
+
+    /// The tracking weight.
+    pub fn ee_weight(&self) -> f64 {
+        SCRIPT_PARAMS.ee_weight
+    }
+
+    /// The plan block's phase code.
+    pub fn phase_code(&self) -> u64 {
+        self.phases.step().code()
+    }
+
+    /// Impedance only: knots that hold the goal, no force, no C3+.
+    pub fn carrot_plan(&self, goal: [f64; 3], dt: f64, horizon: usize) -> PlanResult {
+        PlanResult {
+            positions: vec![goal; horizon + 1],
+            velocities: vec![[0.0; 3]; horizon + 1],
+            forces: vec![[0.0; 3]; horizon + 1],
+            dt,
+            contact_modes: vec![[0; MODE_WORDS]; horizon],
+            plastic_modes: vec![[0; MODE_WORDS]; horizon],
+            contacts: Default::default(),
+            plastic_count: 0,
+            cost: 0.0,
+            complementarity_violation: 0.0,
+            iterations: 0,
+            status: plan_status::SOLVED,
+            phase: self.phase_code(),
+            mode: plan_mode::C3,
+            mode_reason: plan_reason::KEPT,
+            candidates: Vec::new(),
+            candidate_costs: Vec::new(),
+            chosen: 0,
+            target: goal,
+            clipped: false,
+            solve_time: std::time::Duration::ZERO,
+            nx: 0,
+            m: 0,
+        }
+    }
+}
 
 /// The phase machine's state.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -119,6 +242,7 @@ pub struct View<'a> {
 #[derive(Debug, Clone)]
 pub struct Phases {
     task: Task,
+    params: ScriptParams,
     radius: f64,
     table: f64,
     home: [f64; 3],
@@ -142,6 +266,7 @@ impl Phases {
     /// The machine for `task`; `top` are the network's top vertices, `home` the EE start.
     pub fn new(
         task: Task,
+        params: ScriptParams,
         radius: f64,
         table: f64,
         home: [f64; 3],
@@ -150,6 +275,7 @@ impl Phases {
     ) -> Self {
         Phases {
             task,
+            params,
             radius,
             table,
             home,
@@ -217,7 +343,7 @@ impl Phases {
         };
         self.last_time = Some(view.time);
         let from = self.goal.unwrap_or(view.ee);
-        let step = self.task.spec.goal_speed * dt.max(1e-3);
+        let step = self.params.goal_speed * dt.max(1e-3);
         let d: [f64; 3] = std::array::from_fn(|k| waypoint[k] - from[k]);
         let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
         let goal = if len <= step {
@@ -268,7 +394,7 @@ impl Phases {
     }
 
     fn next_vertex(&self, view: &View<'_>) -> Option<usize> {
-        if self.task.spec.press_centre && !self.centre_pressed {
+        if self.params.press_centre && !self.centre_pressed {
             return Some(CENTRE);
         }
         let limit = self.task.target_height + 0.5 * self.task.tolerance;
@@ -287,9 +413,9 @@ impl Phases {
         let t = view.time;
         // The phase parameters, copied out (no clone of the spec per plan).
         let (clearance, press_depth, dwell) = (
-            self.task.spec.clearance,
-            self.task.spec.press_depth,
-            self.task.spec.dwell,
+            self.params.clearance,
+            self.params.press_depth,
+            self.params.dwell,
         );
         let high = self.task.target_height + self.radius + clearance;
         let above = self.top_height(view) + self.radius + clearance;
@@ -405,7 +531,7 @@ impl Phases {
 
     fn push(&mut self, view: &View<'_>) -> [f64; 3] {
         let t = view.time;
-        let clearance = self.task.spec.clearance;
+        let clearance = self.params.clearance;
         let c = Self::centroid(view);
         let target = self.task.target;
         let above = self.top_height(view) + self.radius + clearance;

@@ -1,0 +1,169 @@
+//! The candidate EE positions of one planning cycle (sampling-based C3+, after Venkatesh et
+//! al., RA-L 2025, and Push Anything, ICRA 2026): index 0 is the EE where it is; while
+//! repositioning, index 1 is the move's target; then `samples` new positions drawn from the
+//! network's surface:
+//!
+//! - **flatten**: over the top layer — its vertices and the midpoints of the joints between
+//!   them — the sphere `sample_gap` above the site, drawn with probability ∝ (height above
+//!   the target + 0.5 mm)², so the high parts of the dough are tried most;
+//! - **push**: around the block at mid-height (at least 2 mm above the table), the sphere
+//!   `sample_gap` off the vertices' extent, at angles within ±90° of straight behind the
+//!   block (seen from the target).
+//!
+//! A sample's EE velocity is zero (a repositioning move ends at rest); samples outside the
+//! bridge's workspace are dropped. The draw is a pure function of the seed, the cycle count
+//! and the estimate, so a replay draws the same samples.
+
+use knead_model::scene_task::TaskKind;
+
+use crate::task_cost::{TaskCost, centroid};
+
+/// What a candidate is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CandidateKind {
+    /// The EE's current state.
+    Current,
+    /// The current repositioning target.
+    Target,
+    /// A new sample.
+    Sample,
+}
+
+/// One candidate EE state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Candidate {
+    /// EE position (m).
+    pub position: [f64; 3],
+    /// EE velocity (m/s).
+    pub velocity: [f64; 3],
+    /// Which.
+    pub kind: CandidateKind,
+}
+
+/// Where samples may go.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SampleSpace {
+    /// Sphere radius (m).
+    pub radius: f64,
+    /// Gap between the sphere and the dough at a sample (m).
+    pub gap: f64,
+    /// Table height (m).
+    pub table: f64,
+    /// Workspace box of the EE centre (m).
+    pub workspace_min: [f64; 3],
+    /// See `workspace_min`.
+    pub workspace_max: [f64; 3],
+}
+
+/// A small, fast, seedable generator (SplitMix64): the draw must not depend on anything but
+/// its seed.
+#[derive(Debug, Clone)]
+pub struct SplitMix(u64);
+
+impl SplitMix {
+    /// A generator for `seed`.
+    pub fn new(seed: u64) -> Self {
+        SplitMix(seed)
+    }
+
+    /// The next 64 bits.
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in [0, 1).
+    pub fn uniform(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+    }
+}
+
+/// The sites of the top layer: each top vertex and the midpoint of each joint between two
+/// top vertices, as (position, height above target).
+fn flatten_sites(cost: &TaskCost, joints: &[(usize, usize)], vertices: &[f64]) -> Vec<[f64; 3]> {
+    let p = |i: usize| [vertices[3 * i], vertices[3 * i + 1], vertices[3 * i + 2]];
+    let mut sites: Vec<[f64; 3]> = cost.top.iter().map(|&i| p(i)).collect();
+    for &(a, b) in joints {
+        if cost.top.contains(&a) && cost.top.contains(&b) {
+            let (pa, pb) = (p(a), p(b));
+            sites.push(std::array::from_fn(|k| 0.5 * (pa[k] + pb[k])));
+        }
+    }
+    sites
+}
+
+/// `count` samples for the estimate's vertex positions (3 per vertex) in cycle `cycle`.
+pub fn draw_samples(
+    cost: &TaskCost,
+    joints: &[(usize, usize)],
+    vertices: &[f64],
+    space: &SampleSpace,
+    count: usize,
+    seed: u64,
+    cycle: u64,
+) -> Vec<Candidate> {
+    let mut rng = SplitMix::new(seed ^ cycle.wrapping_mul(0xA24B_AED4_963E_E407));
+    let inside = |p: &[f64; 3]| (0..3).all(|k| p[k] >= space.workspace_min[k] && p[k] <= space.workspace_max[k]);
+    let mut out = Vec::with_capacity(count);
+    match cost.kind {
+        TaskKind::Flatten => {
+            let sites = flatten_sites(cost, joints, vertices);
+            let mut weight: Vec<f64> = sites
+                .iter()
+                .map(|s| ((s[2] - cost.target_height).max(0.0) + 5e-4).powi(2))
+                .collect();
+            for _ in 0..count.min(sites.len()) {
+                let total: f64 = weight.iter().sum();
+                if total <= 0.0 {
+                    break;
+                }
+                let mut pick = rng.uniform() * total;
+                let mut chosen = weight.len() - 1;
+                for (i, w) in weight.iter().enumerate() {
+                    if pick < *w {
+                        chosen = i;
+                        break;
+                    }
+                    pick -= w;
+                }
+                weight[chosen] = 0.0;
+                let s = sites[chosen];
+                let position = [s[0], s[1], s[2] + space.radius + space.gap];
+                if inside(&position) {
+                    out.push(Candidate {
+                        position,
+                        velocity: [0.0; 3],
+                        kind: CandidateKind::Sample,
+                    });
+                }
+            }
+        }
+        TaskKind::Push => {
+            let c = centroid(vertices);
+            let top = vertices.chunks_exact(3).map(|p| p[2]).fold(f64::MIN, f64::max);
+            let z = (space.table + 0.5 * (top - space.table)).max(space.table + space.radius + 0.002);
+            let goal = (cost.target[1] - c[1]).atan2(cost.target[0] - c[0]);
+            for _ in 0..count {
+                let theta = goal + std::f64::consts::PI + (rng.uniform() - 0.5) * std::f64::consts::PI;
+                let d = [theta.cos(), theta.sin()];
+                let extent = vertices
+                    .chunks_exact(3)
+                    .map(|p| (p[0] - c[0]) * d[0] + (p[1] - c[1]) * d[1])
+                    .fold(0.0, f64::max);
+                let r = extent + space.radius + space.gap;
+                let position = [c[0] + r * d[0], c[1] + r * d[1], z];
+                if inside(&position) {
+                    out.push(Candidate {
+                        position,
+                        velocity: [0.0; 3],
+                        kind: CandidateKind::Sample,
+                    });
+                }
+            }
+        }
+    }
+    out
+}
