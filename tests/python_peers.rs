@@ -50,6 +50,6 @@ fn a_python_iceoryx2_subscriber_receives_every_block_from_rust() {
     assert!(status.success(), "python: {result} {err}");
     let counts: serde_json::Value = serde_json::from_str(&result).unwrap();
     for kind in knead_blocks::BlockKind::ALL {
-        assert_eq!(counts[kind.info().name], N, "{result}");
+        assert_eq!(counts[kind.service()], N, "{result}");
     }
 }

@@ -11,7 +11,7 @@ import time
 
 import iceoryx2 as iox2
 
-from knead_pattern import KINDS, mismatch
+from knead_pattern import mismatch
 import knead_blocks as kb
 
 
@@ -22,8 +22,7 @@ def main():
     config.global_cfg.prefix = iox2.FileName.new(prefix)
     node = iox2.NodeBuilder.new().config(config).create(iox2.ServiceType.Ipc)
     subscribers = []
-    for cls in KINDS:
-        service_name, _layout_hash, _topic, buffer = kb.BLOCKS[cls]
+    for cls, service_name, _layout_hash, _topic, buffer in kb.BLOCKS:
         name = iox2.ServiceName.new("knead/" + service_name)
         deadline = time.monotonic() + 20
         while True:  # the Rust publisher creates the services
@@ -34,13 +33,15 @@ def main():
                 if time.monotonic() > deadline:
                     raise
                 time.sleep(0.01)
-        subscribers.append((cls, service, service.subscriber_builder().buffer_size(buffer).create()))
+        subscribers.append(
+            (cls, service_name, service, service.subscriber_builder().buffer_size(buffer).create())
+        )
     print("ready", flush=True)
-    counts = {cls.__name__: 0 for cls in KINDS}
+    counts = {service_name: 0 for _, service_name, _, _, _ in kb.BLOCKS}
     errors = []
     deadline = time.monotonic() + 30
     while any(c < expected for c in counts.values()) and time.monotonic() < deadline:
-        for kind_index, (cls, _service, sub) in enumerate(subscribers):
+        for kind_index, (cls, service_name, _service, sub) in enumerate(subscribers):
             while True:
                 sample = sub.receive()
                 if sample is None:
@@ -48,8 +49,8 @@ def main():
                 block = sample.payload().contents
                 bad = mismatch(kind_index, cls, block)
                 if bad:
-                    errors.append(f"{cls.__name__}: {bad}")
-                counts[cls.__name__] += 1
+                    errors.append(f"{service_name} ({cls.__name__}): {bad}")
+                counts[service_name] += 1
                 sample.delete()
         time.sleep(0.001)
     print(json.dumps(counts), flush=True)

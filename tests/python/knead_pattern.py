@@ -7,8 +7,10 @@ import sys
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "..", "tools", "python"))
 import knead_blocks as kb  # noqa: E402
 
-KINDS = list(kb.BLOCKS.keys())  # BlockKind::ALL order
-BY_TOPIC = {entry[2]: (i, cls) for i, (cls, entry) in enumerate(kb.BLOCKS.items())}
+# BlockKind::ALL order: (block type, service, layout hash, MCAP topic, buffer). A type may
+# travel on two services (PointCloud: camera/points and sim/particles).
+KINDS = [entry[0] for entry in kb.BLOCKS]
+BY_TOPIC = {entry[3]: (i, entry[0]) for i, entry in enumerate(kb.BLOCKS)}
 SET_BY_BUS = {"header.seq", "header.stamp_ns"}
 
 

@@ -168,6 +168,13 @@ class Plan(ctypes.Structure):
         ("solve_ns", ctypes.c_uint64),
         ("status", ctypes.c_uint64),
         ("phase", ctypes.c_uint64),
+        ("mode", ctypes.c_uint64),
+        ("mode_reason", ctypes.c_uint64),
+        ("candidate_count", ctypes.c_uint64),
+        ("candidate_positions", ctypes.c_double * 48),
+        ("candidate_costs", ctypes.c_double * 16),
+        ("chosen_candidate", ctypes.c_uint64),
+        ("target_position", ctypes.c_double * 3),
     ]
 
     @staticmethod
@@ -175,7 +182,7 @@ class Plan(ctypes.Structure):
         return "knead_msgs/msg/Plan"
 
 
-assert ctypes.sizeof(Plan) == 6744
+assert ctypes.sizeof(Plan) == 7312
 
 class BridgeStatus(ctypes.Structure):
     """Per-tick report of the 1 kHz bridge loop."""
@@ -228,14 +235,16 @@ class SimTruth(ctypes.Structure):
 
 
 assert ctypes.sizeof(SimTruth) == 1752
-# Block type -> (service below the `knead/` namespace, layout hash, MCAP topic,
-# deepest subscriber buffer the service allows).
-BLOCKS = {
-    RobotState: ("robot/state", 0xce01ef1c63e52080, "/knead/robot/state", 2048),
-    RobotCommand: ("robot/command", 0x243d38a7cf3a4704, "/knead/robot/command", 2048),
-    PointCloud: ("camera/points", 0x5eb72560a591bbe1, "/knead/camera/points", 8),
-    DeformableState: ("estimate/deformable", 0x35bcb1ecde615cba, "/knead/estimate/deformable", 128),
-    Plan: ("plan", 0xffeda97658627873, "/knead/plan", 256),
-    BridgeStatus: ("bridge/status", 0xca63ab0ade467cb0, "/knead/bridge/status", 2048),
-    SimTruth: ("sim/truth", 0x8cb961fa91a1e962, "/knead/sim/truth", 128),
-}
+# Every block service, in BlockKind::ALL order: (block type, service below the `knead/`
+# namespace, layout hash, MCAP topic, deepest subscriber buffer the service allows).
+# A type may travel on more than one service (PointCloud: camera/points, sim/particles).
+BLOCKS = [
+    (RobotState, "robot/state", 0xce01ef1c63e52080, "/knead/robot/state", 2048),
+    (RobotCommand, "robot/command", 0x243d38a7cf3a4704, "/knead/robot/command", 2048),
+    (PointCloud, "camera/points", 0x5eb72560a591bbe1, "/knead/camera/points", 8),
+    (DeformableState, "estimate/deformable", 0x35bcb1ecde615cba, "/knead/estimate/deformable", 128),
+    (Plan, "plan", 0x58debf926b4e325e, "/knead/plan", 256),
+    (BridgeStatus, "bridge/status", 0xca63ab0ade467cb0, "/knead/bridge/status", 2048),
+    (SimTruth, "sim/truth", 0x8cb961fa91a1e962, "/knead/sim/truth", 128),
+    (PointCloud, "sim/particles", 0x5eb72560a591bbe1, "/knead/sim/particles", 8),
+]

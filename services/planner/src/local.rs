@@ -5,8 +5,8 @@
 //!
 //! The rollout is what the candidates are compared on: C3+'s own plan may still violate
 //! complementarity a little (three ADMM iterations), its rollout cannot. Its task cost over
-//! knots 1..N, against doing nothing (the rollout with no EE force, which also carries
-//! what the dough does by itself, e.g. settle under its weight), is the candidate's
+//! knots 1..N, against doing nothing (the rollout with no EE force from the EE at rest, which
+//! carries what the dough does by itself, e.g. settle under its weight), is the candidate's
 //! predicted **gain**. The knots are the rollout's too — positions and velocities the model
 //! reaches under the planned forces, contacts included — so, if the model is right, the
 //! bridge's impedance terms vanish and the robot applies exactly the planned force. Should
@@ -83,7 +83,7 @@ pub struct LocalPlan {
     pub selection: Selection,
     /// The network's joints in the LCP's plastic order (kept series joints, sliders, …).
     pub plastic_joints: Vec<usize>,
-    /// Task cost of the rollout over knots 1..N.
+    /// Task cost of the rollout over knots 1..N (Q_N at knot N).
     pub rollout_cost: f64,
     /// Task cost over knots 1..N of the rollout with no EE force: doing nothing.
     pub idle_cost: f64,
@@ -212,28 +212,36 @@ impl LocalSolver {
             velocities.push([ee_v(x, 0), ee_v(x, 1), ee_v(x, 2)]);
             let u = plan.z[k.min(horizon - 1)].rows(nx + m, nu);
             forces.push([u[0], u[1], u[2]]);
-            total += stage_cost(&cost, x);
+            total += stage_cost(&cost, x, k == horizon);
             if k > 0 {
-                rollout_cost += job.cost.task_part(&cost, x, n);
+                rollout_cost += job.cost.task_part(&cost, x, n, k == horizon);
             }
             if k < horizon {
                 total += (u.transpose() * &cost.r * u)[(0, 0)];
             }
         }
-        // Doing nothing: the same LCS rolled out with u = 0 (C3+'s own states where an LCP
-        // fails, as for the plan).
+        // Doing nothing: the same LCS rolled out with u = 0 from the EE at rest where it is
+        // (a coasting EE would "press" by its momentum and make every plan that brakes look
+        // worse than nothing). With C3+'s own states where an LCP fails, as for the plan.
         let mut idle_cost = 0.0;
         let zero = DVector::zeros(nu);
         let mut x = x0.clone();
+        for k in 0..3 {
+            if let Some(i) = layout.velocity(3 * n + k) {
+                x[i] = 0.0;
+            }
+        }
         for k in 0..horizon {
             x = match lcs.simulate(k, &x, &zero) {
                 Some((next, _)) => next,
                 None => {
-                    idle_cost = horizon as f64 * job.cost.task_part(&cost, &x0, n);
+                    idle_cost = (0..horizon)
+                        .map(|j| job.cost.task_part(&cost, &x0, n, j + 1 == horizon))
+                        .sum();
                     break;
                 }
             };
-            idle_cost += job.cost.task_part(&cost, &x, n);
+            idle_cost += job.cost.task_part(&cost, &x, n, k + 1 == horizon);
         }
         let nc = sel.contacts.len();
         let nf = world.friction_directions;
@@ -346,9 +354,10 @@ pub fn candidate_lcs(job: &Job<'_>) -> Result<CandidateLcs, PlanError> {
     })
 }
 
-fn stage_cost(cost: &Cost, x: &DVector<f64>) -> f64 {
+fn stage_cost(cost: &Cost, x: &DVector<f64>, terminal: bool) -> f64 {
+    let q = if terminal { &cost.qn } else { &cost.q };
     let e = x - &cost.x_des;
-    (0..e.len()).map(|i| cost.q[(i, i)] * e[i] * e[i]).sum()
+    (0..e.len()).map(|i| q[(i, i)] * e[i] * e[i]).sum()
 }
 
 /// The ADMM penalty G (on λ and η only) and projection weights U over one stage's

@@ -6,11 +6,11 @@
 //!
 //! - **C3** (act): follow C3+'s plan from where the EE is. Leave for a sample when its
 //!   score (predicted gain minus the travel cost) beats the current plan's by the
-//!   hysteresis: `score > (1 + h)·max(gain₀, 0) + ε`, ε = 2 % of doing nothing's cost; or
+//!   hysteresis: `score > (1 + h)·max(gain₀, 0) + ε`, ε = 0.1 % of doing nothing's cost; or
 //!   when acting has not cut the estimated task error by `stall_progress` over
 //!   `stall_window` (then samples within 1 cm of the EE are not eligible).
 //! - **Reposition**: a collision-free move to the chosen candidate — up to `clearance`
-//!   above the dough's highest vertex (plus the radius), across, down — at
+//!   above the highest vertex under the move (plus the radius), across, down — at
 //!   `reposition_speed`; C3 on arrival (the EE within 3 mm of the end, the move's time
 //!   run). A new sample replaces the target only by the same hysteresis against the
 //!   target's own score.
@@ -152,8 +152,8 @@ pub struct Observation<'a> {
     pub first_knot: f64,
     /// EE position.
     pub ee: [f64; 3],
-    /// The dough's highest vertex (m).
-    pub top_z: f64,
+    /// The estimated vertex positions (3 per vertex): moves clear the dough under them.
+    pub vertices: &'a [f64],
     /// Estimated task error.
     pub task_error: f64,
     /// The task holds on the estimate.
@@ -162,7 +162,7 @@ pub struct Observation<'a> {
     pub candidates: &'a [Candidate],
     /// Their predicted gains (None: the candidate's plan failed).
     pub gains: &'a [Option<f64>],
-    /// Doing nothing's cost (ε of the hysteresis is 2 % of it).
+    /// Doing nothing's cost (ε of the hysteresis is 0.1 % of it).
     pub idle_cost: f64,
 }
 
@@ -248,12 +248,32 @@ impl ModeMachine {
         &self.scores
     }
 
-    fn safe_z(&self, top_z: f64) -> f64 {
-        top_z + self.settings.radius + self.settings.clearance
+    /// The height a move from `from` to `to` must keep: `clearance` above the highest vertex
+    /// the sphere could pass over (within its radius plus the clearance of the move's line in
+    /// x, y), plus the radius.
+    fn safe_z(&self, vertices: &[f64], from: [f64; 3], to: [f64; 3]) -> f64 {
+        let reach = self.settings.radius + self.settings.clearance;
+        let (dx, dy) = (to[0] - from[0], to[1] - from[1]);
+        let l2 = dx * dx + dy * dy;
+        let highest = vertices
+            .chunks_exact(3)
+            .filter(|p| {
+                let t = if l2 > 0.0 {
+                    (((p[0] - from[0]) * dx + (p[1] - from[1]) * dy) / l2).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                let (cx, cy) = (from[0] + t * dx, from[1] + t * dy);
+                ((p[0] - cx).powi(2) + (p[1] - cy).powi(2)).sqrt() <= reach
+            })
+            .map(|p| p[2])
+            .fold(f64::MIN, f64::max);
+        highest + self.settings.radius + self.settings.clearance
     }
 
-    fn travel(&self, from: [f64; 3], to: [f64; 3], top_z: f64) -> f64 {
-        Path::over(from, to, self.safe_z(top_z), 1.0, 0.0).length() * self.settings.travel_cost
+    fn travel(&self, vertices: &[f64], from: [f64; 3], to: [f64; 3]) -> f64 {
+        Path::over(from, to, self.safe_z(vertices, from, to), 1.0, 0.0).length()
+            * self.settings.travel_cost
     }
 
     fn enter(&mut self, o: &Observation<'_>, mode: Mode, reason: u64, chosen: usize) {
@@ -275,7 +295,13 @@ impl ModeMachine {
     }
 
     fn move_to(&self, o: &Observation<'_>, to: [f64; 3]) -> Path {
-        Path::over(o.ee, to, self.safe_z(o.top_z), self.settings.speed, o.first_knot)
+        Path::over(
+            o.ee,
+            to,
+            self.safe_z(o.vertices, o.ee, to),
+            self.settings.speed,
+            o.first_knot,
+        )
     }
 
     /// Decides this cycle's mode.
@@ -290,7 +316,7 @@ impl ModeMachine {
                 None => f64::NAN,
                 Some(g) => match c.kind {
                     CandidateKind::Current => *g,
-                    _ => g - self.travel(o.ee, c.position, o.top_z),
+                    _ => g - self.travel(o.vertices, o.ee, c.position),
                 },
             })
             .collect();
@@ -303,7 +329,7 @@ impl ModeMachine {
         }
         let held = self.holds_since.is_some_and(|t| o.time - t >= s.hold_time);
         let lost = self.lost_since.is_some_and(|t| o.time - t >= s.hold_time);
-        let eps = 0.02 * o.idle_cost.max(0.0);
+        let eps = 1e-3 * o.idle_cost.max(0.0);
         let best = |exclude_near: Option<[f64; 3]>, scores: &[f64]| {
             (0..o.candidates.len())
                 .filter(|&i| o.candidates[i].kind == CandidateKind::Sample)
@@ -411,5 +437,158 @@ impl ModeMachine {
         };
         decision.mode = self.mode.as_ref().expect("set above").code();
         decision
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn settings() -> ModeSettings {
+        ModeSettings {
+            hysteresis: 2.0,
+            travel_cost: 0.05,
+            stall_window: 1.0,
+            stall_progress: 0.05,
+            hold_time: 0.5,
+            speed: 0.25,
+            clearance: 0.008,
+            radius: 0.02,
+            home: [0.0, 0.0, 0.08],
+        }
+    }
+
+    fn current(at: [f64; 3]) -> Candidate {
+        Candidate {
+            position: at,
+            velocity: [0.0; 3],
+            kind: CandidateKind::Current,
+        }
+    }
+
+    fn sample(at: [f64; 3]) -> Candidate {
+        Candidate {
+            kind: CandidateKind::Sample,
+            ..current(at)
+        }
+    }
+
+    const DOUGH: [f64; 6] = [0.0, 0.0, 0.037, 0.03, 0.0, 0.037];
+
+    fn observe<'a>(
+        t: f64,
+        ee: [f64; 3],
+        c: &'a [Candidate],
+        g: &'a [Option<f64>],
+        error: f64,
+        holds: bool,
+    ) -> Observation<'a> {
+        Observation {
+            time: t,
+            first_knot: t + 0.05,
+            ee,
+            vertices: &DOUGH,
+            task_error: error,
+            task_holds: holds,
+            candidates: c,
+            gains: g,
+            idle_cost: 1.0,
+        }
+    }
+
+    /// Drives the machine to act (C3) at `at`.
+    fn acting(at: [f64; 3]) -> ModeMachine {
+        let mut m = ModeMachine::new(settings());
+        let c = [current([0.0, 0.0, 0.08]), sample(at)];
+        m.decide(&observe(0.0, [0.0, 0.0, 0.08], &c, &[Some(0.0), Some(0.5)], 0.01, false));
+        let t = match m.mode() {
+            Some(Mode::Reposition { path }) => path.end_time(),
+            other => panic!("{other:?}"),
+        };
+        let target = Candidate {
+            kind: CandidateKind::Target,
+            ..current(at)
+        };
+        let d = m.decide(&observe(t, at, &[target], &[Some(0.5)], 0.01, false));
+        assert_eq!((d.mode, d.reason), (plan_mode::C3, plan_reason::ARRIVED));
+        m
+    }
+
+    #[test]
+    fn a_sample_must_beat_the_current_gain_by_the_hysteresis() {
+        let at = [0.0, 0.0, 0.059];
+        let mut m = acting(at);
+        let there = [0.03, 0.0, 0.059];
+        let c = [current(at), sample(there)];
+        // 2.5× the current gain: not enough (hysteresis 2: 3×).
+        let d = m.decide(&observe(10.0, at, &c, &[Some(0.2), Some(0.5)], 0.009, false));
+        assert_eq!((d.mode, d.reason), (plan_mode::C3, plan_reason::KEPT));
+        // 4×: move (clear of the dough: up, across, down).
+        let d = m.decide(&observe(10.05, at, &c, &[Some(0.2), Some(0.85)], 0.008, false));
+        assert_eq!((d.mode, d.reason, d.chosen), (plan_mode::REPOSITION, plan_reason::BETTER_SAMPLE, 1));
+        assert_eq!(m.target(), Some(there));
+    }
+
+    #[test]
+    fn no_progress_over_the_stall_window_forces_a_move_elsewhere() {
+        let at = [0.0, 0.0, 0.059];
+        let mut m = acting(at);
+        // A sample at the same place does not count; one elsewhere does, though its gain is
+        // below the hysteresis.
+        let c = [current(at), sample(at), sample([0.03, 0.0, 0.059])];
+        let g = [Some(0.3), Some(0.35), Some(0.31)];
+        let mut t = 10.0;
+        let mut last = None;
+        while t < 11.2 {
+            last = Some(m.decide(&observe(t, at, &c, &g, 0.01, false)));
+            if last.unwrap().mode != plan_mode::C3 {
+                break;
+            }
+            t += 0.05;
+        }
+        let d = last.unwrap();
+        assert_eq!((d.mode, d.reason, d.chosen), (plan_mode::REPOSITION, plan_reason::STALL, 2));
+        assert!(t >= 11.0 - 1e-9, "stalled after {:.2} s", t - 10.0);
+    }
+
+    #[test]
+    fn the_estimate_holding_retreats_then_done_then_lost_resumes() {
+        let at = [0.0, 0.0, 0.059];
+        let mut m = acting(at);
+        let c = [current(at), sample([0.03, 0.0, 0.059])];
+        let g = [Some(0.0), Some(0.0)];
+        let mut t = 10.0;
+        // Holds for less than hold_time: keeps acting.
+        let d = m.decide(&observe(t, at, &c, &g, 0.0, true));
+        assert_eq!(d.mode, plan_mode::C3);
+        t += 0.6;
+        let d = m.decide(&observe(t, at, &c, &g, 0.0, true));
+        assert_eq!((d.mode, d.reason), (plan_mode::RETREAT, plan_reason::TASK_HOLDS));
+        let end = match m.mode() {
+            Some(Mode::Retreat { path }) => path.end_time(),
+            other => panic!("{other:?}"),
+        };
+        let home = settings().home;
+        let d = m.decide(&observe(end, home, &[current(home)], &[Some(0.0)], 0.0, true));
+        assert_eq!((d.mode, d.reason), (plan_mode::DONE, plan_reason::RETREATED));
+        // The estimate stops holding, for hold_time: back to work.
+        let c = [current(home), sample([0.03, 0.0, 0.059])];
+        let d = m.decide(&observe(end + 0.1, home, &c, &[Some(0.0), Some(0.2)], 0.004, false));
+        assert_eq!(d.mode, plan_mode::DONE);
+        let d = m.decide(&observe(end + 0.7, home, &c, &[Some(0.0), Some(0.2)], 0.004, false));
+        assert_eq!((d.mode, d.reason), (plan_mode::REPOSITION, plan_reason::TASK_LOST));
+    }
+
+    #[test]
+    fn a_move_climbs_over_the_dough_under_it_only() {
+        let m = ModeMachine::new(settings());
+        // Across two vertices 37 mm high: clear them by the clearance plus the radius.
+        let z = m.safe_z(&DOUGH, [-0.01, 0.0, 0.06], [0.04, 0.0, 0.06]);
+        assert!((z - (0.037 + 0.02 + 0.008)).abs() < 1e-12);
+        // A move far from both needs no climb above the end points' own height.
+        let z = m.safe_z(&DOUGH, [0.0, 0.2, 0.06], [0.03, 0.2, 0.06]);
+        assert!(z < 0.0);
+        let p = Path::over([0.0, 0.2, 0.06], [0.03, 0.2, 0.06], z, 0.25, 0.0);
+        assert!((p.length() - 0.03).abs() < 1e-12);
     }
 }

@@ -290,19 +290,25 @@ impl Planner {
     }
 
     /// The candidates of this cycle.
+    /// The candidates of this cycle: what the mode machine can choose from. Acting (and
+    /// before the first cycle, and when done): the EE where it is, then the samples. Moving:
+    /// the move's target first (where the EE is matters only as the start of a move, and its
+    /// plan would not be followed), then the samples. Retreating: the EE alone.
     fn candidates(&self, input: &PlanInput<'_>) -> Vec<Candidate> {
-        let mut out = vec![Candidate {
+        let current = Candidate {
             position: input.ee,
             velocity: input.ee_velocity,
             kind: CandidateKind::Current,
-        }];
-        if let Some(t) = self.modes.target() {
-            out.push(Candidate {
+        };
+        let mut out = match (self.modes.mode(), self.modes.target()) {
+            (Some(Mode::Retreat { .. }), _) => return vec![current],
+            (_, Some(t)) => vec![Candidate {
                 position: t,
                 velocity: [0.0; 3],
                 kind: CandidateKind::Target,
-            });
-        }
+            }],
+            _ => vec![current],
+        };
         if self.samples > 0 {
             out.extend(draw_samples(
                 &self.cost,
@@ -329,6 +335,46 @@ impl Planner {
         }
         out.truncate(MAX_CANDIDATES);
         out
+    }
+
+    /// C3+ from each candidate of the model state `state`, on the pool.
+    fn solve_candidates(
+        &mut self,
+        state: &knead_model::State,
+        candidates: &[Candidate],
+        deadline: Option<Instant>,
+        goal: Option<([f64; 3], f64)>,
+    ) -> Vec<Result<LocalPlan, PlanError>> {
+        let n = self.model.world().vertices();
+        let states = candidates
+            .iter()
+            .map(|c| {
+                let mut s = state.clone();
+                s.q[3 * n..3 * n + 3].copy_from_slice(&c.position);
+                s.v[3 * n..3 * n + 3].copy_from_slice(&c.velocity);
+                s
+            })
+            .collect();
+        self.pool.solve_all(Arc::new(Cycle {
+            world: self.model.world().clone(),
+            states,
+            cost: self.cost.clone(),
+            settings: self.local.clone(),
+            deadline,
+            goal,
+        }))
+    }
+
+    /// Plans from given candidates without acting on them (no mode change): what a cycle
+    /// would compare, for inspection and tests. The estimate still re-bases the network and
+    /// advances the slips, as a cycle's does.
+    pub fn evaluate(
+        &mut self,
+        input: &PlanInput<'_>,
+        candidates: &[Candidate],
+    ) -> Result<Vec<Result<LocalPlan, PlanError>>, PlanError> {
+        let state = self.model.observe(input)?;
+        Ok(self.solve_candidates(&state, candidates, None, None))
     }
 
     /// Makes one plan.
@@ -368,28 +414,11 @@ impl Planner {
         } else {
             self.candidates(input)
         };
-        let n = self.model.world().vertices();
-        let states = candidates
-            .iter()
-            .map(|c| {
-                let mut s = state.clone();
-                s.q[3 * n..3 * n + 3].copy_from_slice(&c.position);
-                s.v[3 * n..3 * n + 3].copy_from_slice(&c.velocity);
-                s
-            })
-            .collect();
-        let cycle = Arc::new(Cycle {
-            world: self.model.world().clone(),
-            states,
-            cost: self.cost.clone(),
-            settings: self.local.clone(),
-            deadline: match budget {
-                Budget::Iterations => None,
-                Budget::Wall(d) => Some(start + d),
-            },
-            goal,
-        });
-        let plans = self.pool.solve_all(cycle);
+        let deadline = match budget {
+            Budget::Iterations => None,
+            Budget::Wall(d) => Some(start + d),
+        };
+        let plans = self.solve_candidates(&state, &candidates, deadline, goal);
         self.cycle += 1;
         let failed = plans.iter().filter(|p| p.is_err()).count();
         self.counters.failed_candidates += failed as u64;
@@ -406,11 +435,6 @@ impl Planner {
             .iter()
             .find_map(|p| p.as_ref().ok().map(|p| p.idle_cost))
             .unwrap_or(0.0);
-        let top_z = input
-            .vertices
-            .chunks_exact(3)
-            .map(|p| p[2])
-            .fold(f64::MIN, f64::max);
         let first_knot = input.time + input.latency;
         let decision = if goal.is_some() {
             crate::modes::Decision {
@@ -424,7 +448,7 @@ impl Planner {
                 time: input.time,
                 first_knot,
                 ee: input.ee,
-                top_z,
+                vertices: input.vertices,
                 task_error: self.cost.error(input.vertices),
                 task_holds: self.cost.holds(input.vertices),
                 candidates: &candidates,

@@ -87,6 +87,7 @@ mod tests {
                 rest_length: 1.0,
                 k2: 0.0,
             }],
+            surface: Vec::new(),
         }
     }
 

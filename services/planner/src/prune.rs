@@ -2,7 +2,11 @@
 //! the horizon**, in sets of fixed size, so every candidate of a scene has the same n_x and
 //! m and the solvers' workspaces are sized once.
 //!
-//! - EE–vertex contacts: the `ee_contacts` vertices nearest the sphere's surface;
+//! - EE contacts: the `ee_contacts` surface faces nearest the sphere's centre, each at its
+//!   point nearest the sphere (faces whose nearest points coincide, at a shared edge or
+//!   vertex, count once; faces turned away from the sphere are not candidates) — the sphere
+//!   presses the dough's surface, between vertices too; a network without faces (given by
+//!   its joints) uses its nearest vertices;
 //! - vertex–table contacts: the `table_contacts` lowest vertices (by default the network's
 //!   bottom layer at rest, which carries the dough's weight);
 //! - plastic joints with their slip: the `plastic_joints` series (or hardening) joints whose
@@ -10,8 +14,8 @@
 //!   ([`knead_model::Network::freeze_joints`]): far from the sphere they stay elastic.
 //!
 //! Each set is kept in index order, so its bits in the plan (`contacts_kept`: bit i for the
-//! EE–vertex pair of vertex i, bit 64 + i for vertex i on the table) mean the same whatever
-//! the distances. Whether the pruned contacts stay open is checked against the MPM truth
+//! EE–vertex pair of vertex i, bit 64 + i for vertex i on the table, bit 128 + f for the
+//! EE–face pair of face f) mean the same whatever the distances. Whether the pruned contacts stay open is checked against the MPM truth
 //! (`tests/closed_loop.rs`).
 
 use knead_blocks::capacity::MAX_VERTICES;
@@ -55,7 +59,12 @@ pub fn select(world: &World, q: &[f64], s: &PruneSettings) -> Selection {
         (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
     };
     let vertex = |i: usize| [q[3 * i], q[3 * i + 1], q[3 * i + 2]];
-    let ee_vertex = nearest(n, s.ee_contacts, |i| dist(vertex(i)));
+    let surface = &world.network.surface;
+    let (ee_vertex, ee_face) = if surface.is_empty() {
+        (nearest(n, s.ee_contacts, |i| dist(vertex(i))), Vec::new())
+    } else {
+        (Vec::new(), nearest_faces(world, q, ee, s.ee_contacts))
+    };
     let table = nearest(n, s.table_contacts, |i| q[3 * i + 2]);
     let joints = &world.network.joints;
     let slip: Vec<usize> = world.network.slip_joints();
@@ -68,7 +77,11 @@ pub fn select(world: &World, q: &[f64], s: &PruneSettings) -> Selection {
     .map(|k| slip[k])
     .collect();
     Selection {
-        contacts: ContactSet { ee_vertex, table },
+        contacts: ContactSet {
+            ee_vertex,
+            ee_face,
+            table,
+        },
         plastic,
     }
 }
@@ -83,7 +96,46 @@ pub fn kept_mask(set: &ContactSet) -> [u64; knead_blocks::capacity::MODE_WORDS] 
     for &i in &set.table {
         put(MAX_VERTICES + i);
     }
+    for &f in &set.ee_face {
+        if 2 * MAX_VERTICES + f < 64 * knead_blocks::capacity::MODE_WORDS {
+            put(2 * MAX_VERTICES + f);
+        }
+    }
     words
+}
+
+/// The `count` front-facing surface faces nearest `ee`, one per distinct nearest point,
+/// ascending by index.
+fn nearest_faces(world: &World, q: &[f64], ee: [f64; 3], count: usize) -> Vec<usize> {
+    use nalgebra::Vector3;
+    let v = |i: usize| Vector3::new(q[3 * i], q[3 * i + 1], q[3 * i + 2]);
+    let c = Vector3::from(ee);
+    let mut faces: Vec<(f64, usize, Vector3<f64>)> = world
+        .network
+        .surface
+        .iter()
+        .enumerate()
+        .filter_map(|(f, &[a, b, cc])| {
+            let (pa, pb, pc) = (v(a), v(b), v(cc));
+            let outward = (pb - pa).cross(&(pc - pa));
+            let w = knead_model::assembly::nearest_on_triangle(&c, &pa, &pb, &pc);
+            let point = pa * w[0] + pb * w[1] + pc * w[2];
+            ((c - point).dot(&outward) >= 0.0).then(|| ((point - c).norm(), f, point))
+        })
+        .collect();
+    faces.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+    let mut kept: Vec<(usize, Vector3<f64>)> = Vec::with_capacity(count);
+    for (_, f, point) in faces {
+        if kept.len() == count {
+            break;
+        }
+        if kept.iter().all(|(_, p)| (p - point).norm() > 1e-6) {
+            kept.push((f, point));
+        }
+    }
+    let mut out: Vec<usize> = kept.into_iter().map(|(f, _)| f).collect();
+    out.sort_unstable();
+    out
 }
 
 #[cfg(test)]

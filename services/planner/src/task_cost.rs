@@ -6,7 +6,8 @@
 //!   block's shape as it is now, moved).
 //!
 //! Both put `velocity_weight` on the velocities the state carries and R = `force_weight`·I
-//! on the EE force; Q_N = Q (the free dough is not stabilisable, so no DARE).
+//! on the EE force; Q_N = `terminal_weight`·Q (no DARE: the free dough is not
+//! stabilisable), since a plastic set outlasts the horizon.
 //!
 //! [`TaskCost::holds`] is the retreat condition on the *estimate*: flatten, every top
 //! vertex at or below target + tolerance (the top vertices are the highest points of their
@@ -38,6 +39,8 @@ pub struct TaskCost {
     pub velocity_weight: f64,
     /// Weight on the EE force (1/N²).
     pub force_weight: f64,
+    /// Q_N / Q.
+    pub terminal_weight: f64,
 }
 
 impl TaskCost {
@@ -59,6 +62,7 @@ impl TaskCost {
             vertex_weight: task.spec.vertex_weight,
             velocity_weight: task.spec.velocity_weight,
             force_weight: task.spec.force_weight,
+            terminal_weight: task.spec.terminal_weight,
         }
     }
 
@@ -106,18 +110,20 @@ impl TaskCost {
         }
         let qm = DMatrix::from_diagonal(&q);
         Cost {
-            q: qm.clone(),
+            qn: &qm * self.terminal_weight,
+            q: qm,
             r: DMatrix::identity(3, 3) * self.force_weight,
-            qn: qm,
             x_des,
         }
     }
 
-    /// The task part of a stage cost: (x − x_des)ᵀ Q (x − x_des) over the vertex
-    /// coordinates only (no EE, velocity or force terms), for comparing candidates.
-    pub fn task_part(&self, cost: &Cost, x: &DVector<f64>, vertices: usize) -> f64 {
+    /// The task part of a knot's cost: (x − x_des)ᵀ Q (x − x_des) over the vertex
+    /// coordinates only (no EE, velocity or force terms), with Q_N at the horizon's end, for
+    /// comparing candidates.
+    pub fn task_part(&self, cost: &Cost, x: &DVector<f64>, vertices: usize, terminal: bool) -> f64 {
+        let q = if terminal { &cost.qn } else { &cost.q };
         (0..3 * vertices)
-            .map(|i| cost.q[(i, i)] * (x[i] - cost.x_des[i]).powi(2))
+            .map(|i| q[(i, i)] * (x[i] - cost.x_des[i]).powi(2))
             .sum()
     }
 

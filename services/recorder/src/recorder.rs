@@ -305,6 +305,11 @@ struct SceneState {
     joints: Vec<(usize, usize)>,
     ee: Option<[f64; 3]>,
     plan_path: Vec<[f64; 3]>,
+    candidates: Vec<([f64; 3], f64)>,
+    chosen: Option<usize>,
+    /// The planner's mode and the reason it entered it (a plan says KEPT while it stays).
+    mode: String,
+    reason: u64,
     vertices: Vec<[f64; 3]>,
     buf: Vec<u8>,
     seq: u32,
@@ -318,6 +323,10 @@ impl SceneState {
             joints,
             ee: None,
             plan_path: Vec::new(),
+            candidates: Vec::new(),
+            chosen: None,
+            mode: String::new(),
+            reason: knead_blocks::plan::plan_reason::KEPT,
             vertices: Vec::new(),
             buf: Vec::new(),
             seq: 0,
@@ -346,6 +355,23 @@ impl SceneState {
                         .chunks_exact(3)
                         .map(|c| [c[0], c[1], c[2]]),
                 );
+                let c = (plan.candidate_count as usize).min(knead_blocks::capacity::MAX_CANDIDATES);
+                self.candidates.clear();
+                self.candidates.extend((0..c).map(|i| {
+                    let p = &plan.candidate_positions[3 * i..3 * i + 3];
+                    ([p[0], p[1], p[2]], plan.candidate_costs[i])
+                }));
+                self.chosen = (c > 0).then_some(plan.chosen_candidate as usize);
+                if plan.mode_reason != knead_blocks::plan::plan_reason::KEPT {
+                    self.reason = plan.mode_reason;
+                }
+                self.mode.clear();
+                let modes = ["c3", "reposition", "retreat", "done"];
+                self.mode.push_str(modes[(plan.mode as usize).min(3)]);
+                self.mode.push_str(" (");
+                self.mode
+                    .push_str(knead_blocks::plan::plan_reason::name(self.reason));
+                self.mode.push(')');
                 None
             }
             BlockKind::DeformableState => {
@@ -364,6 +390,9 @@ impl SceneState {
                     ee: self.ee,
                     ee_radius: self.ee_radius,
                     plan_path: &self.plan_path,
+                    candidates: &self.candidates,
+                    chosen: self.chosen,
+                    mode: &self.mode,
                 };
                 let unix_ns = (est.header.stamp_ns as i128 + self.offset_ns).max(0) as u64;
                 encode_scene_update(&mut self.buf, unix_ns, &frame);

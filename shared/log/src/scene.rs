@@ -1,6 +1,8 @@
 //! The `/scene` channel: a `foxglove_msgs/msg/SceneUpdate` per estimate, so a run opens in
 //! Foxglove's 3D panel showing the network's vertices (spheres), its joints (lines), the EE
-//! sphere and the planned EE path.
+//! sphere, the planned EE path, the planning cycle's candidate EE positions (spheres coloured
+//! from green, the cheapest, to red, the dearest; the chosen one larger) and the planner's
+//! mode and its reason (a text at the EE).
 
 use crate::cdr::CdrWriter;
 
@@ -106,6 +108,12 @@ pub struct SceneFrame<'a> {
     pub ee_radius: f64,
     /// Planned EE path (m).
     pub plan_path: &'a [[f64; 3]],
+    /// The cycle's candidate EE positions and their compared costs (lower is better).
+    pub candidates: &'a [([f64; 3], f64)],
+    /// The candidate the plan acts from or moves to.
+    pub chosen: Option<usize>,
+    /// The planner's mode and its reason, e.g. `reposition (better_sample)`.
+    pub mode: &'a str,
 }
 
 const VERTEX_COLOR: Rgba = [0.95, 0.8, 0.2, 1.0];
@@ -123,6 +131,12 @@ pub fn encode_scene_update(buf: &mut Vec<u8>, stamp_unix_ns: u64, frame: &SceneF
         entities += 1;
     }
     if frame.plan_path.len() >= 2 {
+        entities += 1;
+    }
+    if !frame.candidates.is_empty() {
+        entities += 1;
+    }
+    if !frame.mode.is_empty() && frame.ee.is_some() {
         entities += 1;
     }
     w.sequence(entities);
@@ -151,6 +165,7 @@ pub fn encode_scene_update(buf: &mut Vec<u8>, stamp_unix_ns: u64, frame: &SceneF
                 line(w, 2, &segments, 0.001, JOINT_COLOR);
             }
         },
+        no_texts,
     );
     if let Some(ee) = frame.ee {
         entity(
@@ -162,6 +177,7 @@ pub fn encode_scene_update(buf: &mut Vec<u8>, stamp_unix_ns: u64, frame: &SceneF
                 sphere(w, ee, 2.0 * frame.ee_radius, EE_COLOR);
             },
             |w| w.sequence(0),
+            no_texts,
         );
     }
     if frame.plan_path.len() >= 2 {
@@ -174,8 +190,53 @@ pub fn encode_scene_update(buf: &mut Vec<u8>, stamp_unix_ns: u64, frame: &SceneF
                 w.sequence(1);
                 line(w, 0, frame.plan_path, 0.002, PLAN_COLOR);
             },
+            no_texts,
         );
     }
+    if !frame.candidates.is_empty() {
+        let (lo, hi) = frame
+            .candidates
+            .iter()
+            .map(|c| c.1)
+            .fold((f64::MAX, f64::MIN), |(a, b), c| (a.min(c), b.max(c)));
+        entity(
+            &mut w,
+            stamp_unix_ns,
+            "candidates",
+            |w| {
+                w.sequence(frame.candidates.len());
+                for (i, (p, cost)) in frame.candidates.iter().enumerate() {
+                    let t = if hi > lo { (cost - lo) / (hi - lo) } else { 0.0 };
+                    let d = if Some(i) == frame.chosen { 0.008 } else { 0.005 };
+                    sphere(w, *p, d, [t, 1.0 - t, 0.2, 0.9]);
+                }
+            },
+            |w| w.sequence(0),
+            no_texts,
+        );
+    }
+    if let (false, Some(ee)) = (frame.mode.is_empty(), frame.ee) {
+        entity(
+            &mut w,
+            stamp_unix_ns,
+            "planner_mode",
+            |w| w.sequence(0),
+            |w| w.sequence(0),
+            |w| {
+                w.sequence(1);
+                identity_pose(w, [ee[0], ee[1], ee[2] + frame.ee_radius + 0.01]);
+                w.u8(1); // billboard
+                w.f64(14.0);
+                w.u8(1); // scale_invariant
+                color(w, [1.0, 1.0, 1.0, 1.0]);
+                w.string(frame.mode);
+            },
+        );
+    }
+}
+
+fn no_texts(w: &mut CdrWriter<'_>) {
+    w.sequence(0);
 }
 
 fn entity(
@@ -184,6 +245,7 @@ fn entity(
     id: &str,
     spheres: impl FnOnce(&mut CdrWriter<'_>),
     lines: impl FnOnce(&mut CdrWriter<'_>),
+    texts: impl FnOnce(&mut CdrWriter<'_>),
 ) {
     w.time(stamp);
     w.string(WORLD_FRAME);
@@ -198,7 +260,7 @@ fn entity(
     w.sequence(0); // cylinders
     lines(w);
     w.sequence(0); // triangles
-    w.sequence(0); // texts
+    texts(w);
     w.sequence(0); // models
 }
 

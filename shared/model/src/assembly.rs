@@ -5,7 +5,7 @@
 //!
 //! LCP unknowns, in the paper's order (eq. 6): λ_t (n_c·n_f), λ_n (n_c), ζ (n_c), σ (2 per
 //! plastic joint: +, −), γ (1 per plastic joint). Contacts are the EE–vertex pairs of the
-//! [`ContactSet`] first, then its vertex–table pairs.
+//! [`ContactSet`] first, then its EE–face pairs, then its vertex–table pairs.
 
 use nalgebra::{Cholesky, DMatrix, DVector, Dyn, Vector3};
 
@@ -17,8 +17,61 @@ use crate::world::{ContactSet, State, World};
 pub enum Contact {
     /// EE sphere against vertex i.
     EeVertex(usize),
+    /// EE sphere against surface face f (`Network::surface[f]`), at the face's point nearest
+    /// the sphere's centre: its barycentric weights spread the contact over the face's three
+    /// vertices (frozen, with the normal, at the linearisation point).
+    EeFace(usize),
     /// Vertex i against the table.
     Table(usize),
+}
+
+/// Barycentric weights of the point of triangle (a, b, c) nearest `p` (Ericson, Real-Time
+/// Collision Detection, 5.1.5).
+pub fn nearest_on_triangle(
+    p: &Vector3<f64>,
+    a: &Vector3<f64>,
+    b: &Vector3<f64>,
+    c: &Vector3<f64>,
+) -> [f64; 3] {
+    let ab = b - a;
+    let ac = c - a;
+    let ap = p - a;
+    let d1 = ab.dot(&ap);
+    let d2 = ac.dot(&ap);
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return [1.0, 0.0, 0.0];
+    }
+    let bp = p - b;
+    let d3 = ab.dot(&bp);
+    let d4 = ac.dot(&bp);
+    if d3 >= 0.0 && d4 <= d3 {
+        return [0.0, 1.0, 0.0];
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        let v = d1 / (d1 - d3);
+        return [1.0 - v, v, 0.0];
+    }
+    let cp = p - c;
+    let d5 = ab.dot(&cp);
+    let d6 = ac.dot(&cp);
+    if d6 >= 0.0 && d5 <= d6 {
+        return [0.0, 0.0, 1.0];
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        let w = d2 / (d2 - d6);
+        return [1.0 - w, 0.0, w];
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+        let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+        return [0.0, 1.0 - w, w];
+    }
+    let denom = 1.0 / (va + vb + vc);
+    let v = vb * denom;
+    let w = vc * denom;
+    [1.0 - v - w, v, w]
 }
 
 /// The assembled model at one state.
@@ -208,6 +261,7 @@ impl Assembly {
             .ee_vertex
             .iter()
             .map(|&i| Contact::EeVertex(i))
+            .chain(contacts.ee_face.iter().map(|&f| Contact::EeFace(f)))
             .chain(contacts.table.iter().map(|&i| Contact::Table(i)))
             .collect();
         let nc = contact_list.len();
@@ -218,15 +272,47 @@ impl Assembly {
         let mut mu = Vec::with_capacity(nc);
         let ee = vec3(q, n);
         for (c, contact) in contact_list.iter().enumerate() {
-            let (vertex, normal, gap, friction, ee_side) = match *contact {
+            // The dough side: up to three vertices with weights (a face's barycentric ones).
+            let (points, normal, gap, friction, ee_side) = match *contact {
                 Contact::EeVertex(i) => {
                     let d = vec3(q, i) - ee;
                     let dist = d.norm();
                     let normal = if dist > 1e-12 { d / dist } else { Vector3::z() };
-                    (i, normal, dist - world.ee_radius, world.ee_friction, true)
+                    (
+                        [(i, 1.0), (i, 0.0), (i, 0.0)],
+                        normal,
+                        dist - world.ee_radius,
+                        world.ee_friction,
+                        true,
+                    )
+                }
+                Contact::EeFace(f) => {
+                    let [a, b, cc] = net.surface[f];
+                    let (pa, pb, pc) = (vec3(q, a), vec3(q, b), vec3(q, cc));
+                    let w = nearest_on_triangle(&ee, &pa, &pb, &pc);
+                    let point = pa * w[0] + pb * w[1] + pc * w[2];
+                    let outward = (pb - pa).cross(&(pc - pa));
+                    let outward = if outward.norm() > 0.0 {
+                        outward.normalize()
+                    } else {
+                        Vector3::z()
+                    };
+                    let d = point - ee;
+                    let dist = d.norm();
+                    let normal = if dist > 1e-12 { d / dist } else { -outward };
+                    // A centre behind the face (inside the body) is a penetration.
+                    let behind = (ee - point).dot(&outward) < 0.0;
+                    let gap = if behind { -dist } else { dist } - world.ee_radius;
+                    (
+                        [(a, w[0]), (b, w[1]), (cc, w[2])],
+                        normal,
+                        gap,
+                        world.ee_friction,
+                        true,
+                    )
                 }
                 Contact::Table(i) => (
-                    i,
+                    [(i, 1.0), (i, 0.0), (i, 0.0)],
                     Vector3::z(),
                     q[3 * i + 2] - world.table_height,
                     world.table_friction,
@@ -237,7 +323,11 @@ impl Assembly {
             mu.push(friction);
             let mut put = |col: usize, dir: &Vector3<f64>| {
                 for k in 0..3 {
-                    g[(3 * vertex + k, col)] += dir[k];
+                    for &(vertex, weight) in &points {
+                        if weight != 0.0 {
+                            g[(3 * vertex + k, col)] += weight * dir[k];
+                        }
+                    }
                     if ee_side {
                         g[(3 * n + k, col)] -= dir[k];
                     }

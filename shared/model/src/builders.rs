@@ -110,6 +110,7 @@ pub fn from_tetrahedra(
             *edges.entry((a, b)).or_insert(0.0) += k[e];
         }
     }
+    let surface = boundary_faces(&vertices, tets);
     let joints = edges
         .into_iter()
         .map(|((a, b), k)| {
@@ -133,7 +134,42 @@ pub fn from_tetrahedra(
         vertices,
         masses,
         joints,
+        surface,
     })
+}
+
+/// The faces of exactly one tetrahedron, oriented counter-clockwise seen from outside (away
+/// from the tetrahedron's fourth vertex), in a fixed order.
+fn boundary_faces(vertices: &[[f64; 3]], tets: &[[usize; 4]]) -> Vec<[usize; 3]> {
+    let mut count: BTreeMap<[usize; 3], (usize, [usize; 3])> = BTreeMap::new();
+    for t in tets {
+        for skip in 0..4 {
+            let face: Vec<usize> = (0..4).filter(|&k| k != skip).map(|k| t[k]).collect();
+            let mut f = [face[0], face[1], face[2]];
+            // Orient away from the fourth vertex.
+            let p = |i: usize| vertices[i];
+            let (a, b, c, d) = (p(f[0]), p(f[1]), p(f[2]), p(t[skip]));
+            let u: [f64; 3] = std::array::from_fn(|k| b[k] - a[k]);
+            let v: [f64; 3] = std::array::from_fn(|k| c[k] - a[k]);
+            let w: [f64; 3] = std::array::from_fn(|k| d[k] - a[k]);
+            let n = [
+                u[1] * v[2] - u[2] * v[1],
+                u[2] * v[0] - u[0] * v[2],
+                u[0] * v[1] - u[1] * v[0],
+            ];
+            if n[0] * w[0] + n[1] * w[1] + n[2] * w[2] > 0.0 {
+                f.swap(1, 2);
+            }
+            let mut key = f;
+            key.sort_unstable();
+            count.entry(key).and_modify(|e| e.0 += 1).or_insert((1, f));
+        }
+    }
+    count
+        .into_values()
+        .filter(|(k, _)| *k == 1)
+        .map(|(_, f)| f)
+        .collect()
 }
 
 /// Distance between two points.

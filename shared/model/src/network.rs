@@ -100,6 +100,11 @@ pub struct Network {
     pub masses: Vec<f64>,
     /// Joints.
     pub joints: Vec<Joint>,
+    /// The body's boundary as triangles of vertex indices, counter-clockwise seen from
+    /// outside (faces of exactly one tetrahedron); empty for a network given by its joints,
+    /// which has no faces. The sphere can touch a face anywhere (an EE–face contact), not
+    /// only at the vertices: between vertices the dough is not empty space.
+    pub surface: Vec<[usize; 3]>,
 }
 
 impl Network {

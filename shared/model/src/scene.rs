@@ -624,5 +624,6 @@ fn explicit_joints(
         vertices: vertices.to_vec(),
         masses,
         joints: out,
+        surface: Vec::new(),
     })
 }

@@ -69,6 +69,11 @@ pub struct TaskSpec {
     /// Cost weight R on the EE force (1/N²); default 0.01.
     #[serde(default = "d_force_weight")]
     pub force_weight: f64,
+    /// Q_N = this × Q: the state at the horizon's end weighs as much as that many knots.
+    /// A plastic set outlasts the horizon, so where the dough ends up counts more than how
+    /// it gets there; default 10.
+    #[serde(default = "d_terminal_weight")]
+    pub terminal_weight: f64,
 }
 
 fn d_vertex_weight() -> f64 {
@@ -79,6 +84,9 @@ fn d_velocity_weight() -> f64 {
 }
 fn d_force_weight() -> f64 {
     0.01
+}
+fn d_terminal_weight() -> f64 {
+    10.0
 }
 
 /// A validated task.
@@ -166,7 +174,8 @@ pub struct PlannerSpec {
     #[serde(default = "d_hysteresis")]
     pub hysteresis: f64,
     /// Cost of travel to a sample, per metre of the repositioning path, in the units of the
-    /// predicted gain; default 0.5.
+    /// predicted gain; default 0.05 (a 6 cm move costs about a tenth of what pressing one
+    /// vertex of the default scene 12 mm down gains over the horizon).
     #[serde(default = "d_travel_cost")]
     pub travel_cost: f64,
     /// Stall detector: acting for this long (s) without the estimated task error falling by
@@ -235,7 +244,7 @@ fn d_hysteresis() -> f64 {
     0.5
 }
 fn d_travel_cost() -> f64 {
-    0.5
+    0.05
 }
 fn d_stall_window() -> f64 {
     1.5
@@ -377,6 +386,7 @@ pub(crate) fn validate(spec: &SceneSpec, check: &Check<'_>) -> Result<Option<Tas
     for (name, v) in [
         ("task.vertex_weight", t.vertex_weight),
         ("task.velocity_weight", t.velocity_weight),
+        ("task.terminal_weight", t.terminal_weight),
     ] {
         check.non_negative(name, v)?;
     }

@@ -83,6 +83,9 @@ impl World {
 pub struct ContactSet {
     /// Vertices paired with the EE sphere.
     pub ee_vertex: Vec<usize>,
+    /// Surface faces (indices into [`Network::surface`](crate::Network::surface)) paired
+    /// with the EE sphere: the contact is at the face's point nearest the sphere's centre.
+    pub ee_face: Vec<usize>,
     /// Vertices paired with the table.
     pub table: Vec<usize>,
 }
@@ -93,13 +96,14 @@ impl ContactSet {
         let n = world.vertices();
         ContactSet {
             ee_vertex: (0..n).collect(),
+            ee_face: Vec::new(),
             table: (0..n).collect(),
         }
     }
 
     /// Number of contacts.
     pub fn len(&self) -> usize {
-        self.ee_vertex.len() + self.table.len()
+        self.ee_vertex.len() + self.ee_face.len() + self.table.len()
     }
 
     /// True when no contact is modelled.

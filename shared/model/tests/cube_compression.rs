@@ -41,6 +41,7 @@ fn world() -> World {
 fn settle(world: &World, stepper: &mut Stepper, state: &mut State, f: f64) -> Option<f64> {
     let contacts = ContactSet {
         ee_vertex: vec![],
+        ee_face: vec![],
         table: vec![0, 1, 2, 3],
     };
     let top = [4usize, 5, 6, 7];
@@ -120,6 +121,7 @@ fn elastic_slope_first_yield_limit_load_and_permanent_set() {
     }
     let contacts = ContactSet {
         ee_vertex: vec![],
+        ee_face: vec![],
         table: vec![0, 1, 2, 3],
     };
     let height = |s: &State| {

@@ -137,6 +137,7 @@ fn exact_for_a_one_dimensional_chain_of_linear_springs() {
             vertices,
             masses: vec![0.1, 0.2, 0.15, 0.1],
             joints,
+            surface: Vec::new(),
         },
         ee_radius: 0.02,
         ee_mass: 1.0,

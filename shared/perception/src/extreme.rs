@@ -96,8 +96,8 @@ pub fn extreme_points(
 }
 
 /// The lattice rule, axis by axis (see [`crate::layout`]): along an axis the rest direction
-/// points out on, the tie-mean of the cell's extreme coordinate; along the others, the
-/// cell's mean. Fills `count` with the points per cell; a cell without points is left to the
+/// points out on, the tie-mean of the cell's extreme coordinate (z: the extreme itself);
+/// along the others, the cell's mean. Fills `count` with the points per cell; a cell without points is left to the
 /// caller.
 fn lattice_extremes(
     layout: &VertexLayout,
@@ -133,12 +133,14 @@ fn lattice_extremes(
     }
     let mut tied_sum = [[0.0f64; 3]; M];
     let mut tied = [[0usize; 3]; M];
+    // Heights are the extreme particle's own: a top vertex is its cell's highest point.
+    let tie = [layout.tie, layout.tie, 0.0];
     for (i, &c) in cells.iter().enumerate() {
         let c = c as usize;
         for a in 0..3 {
             let s = sign(c, a);
             let x = points[3 * i + a];
-            if s != 0.0 && s * x >= best[c][a] - layout.tie {
+            if s != 0.0 && s * x >= best[c][a] - tie[a] {
                 tied_sum[c][a] += x;
                 tied[c][a] += 1;
             }

@@ -16,8 +16,9 @@
 //!   would jump across the cell from frame to frame. So extremes are **means of the points
 //!   within `tie` of the furthest** (half a particle spacing: the outermost layer), and a
 //!   *lattice* vertex takes them axis by axis: along each axis its rest direction points
-//!   out on, the cell's extent that way (the tie-mean of the points' coordinate); along the
-//!   others, the cell's centroid. A top vertex is then its cell's top surface height over
+//!   out on, the cell's extent that way (the tie-mean of the points' coordinate in x and y;
+//!   in z the extreme point's own height); along the others, the cell's centroid. A top
+//!   vertex is then its cell's highest point (the surface a flatten task is judged on) over
 //!   the cell's middle, a bottom vertex sits on the table, and a corner is where its cell's
 //!   extents meet — also when the dough bulges and its corners round off.
 

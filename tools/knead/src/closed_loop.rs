@@ -75,6 +75,8 @@ pub struct LoopOptions {
 pub struct LoopReport {
     /// The judge's verdict on the truth.
     pub verdict: Verdict,
+    /// The judge, every frame in it (for its picture).
+    pub judge: Judge,
     /// Per camera frame: (time, p90 or centroid error, max or yaw, EE z, contact force z).
     pub trace: Vec<[f64; 5]>,
     /// Peak contact force magnitude on the EE (N).
@@ -253,6 +255,28 @@ pub fn run(scene: &Scene, options: &LoopOptions) -> Result<LoopReport, String> {
                 if r.phase == plan_phase::DONE && done_at.is_none() {
                     done_at = Some(input.time);
                 }
+                if std::env::var_os("KNEAD_SCORES").is_some() {
+                    let (c, plans) = planner.last_cycle();
+                    let line: Vec<String> = c
+                        .iter()
+                        .zip(plans)
+                        .zip(planner.modes().scores())
+                        .map(|((c, p), s)| match p {
+                            Ok(p) => format!(
+                                "[{:.0} {:.0} {:.0}] g {:.3} s {:.3}",
+                                c.position[0] * 1e3,
+                                c.position[1] * 1e3,
+                                c.position[2] * 1e3,
+                                p.gain(),
+                                s
+                            ),
+                            Err(e) => format!("failed {e}"),
+                        })
+                        .collect();
+                    eprintln!("SCORES t {:.2} mode {} idle {:.3}: {}", input.time, r.mode, plans[0].as_ref().map_or(0.0, |p| p.idle_cost), line.join(" | "));
+                    let k: Vec<String> = r.positions.iter().map(|p| format!("[{:.1} {:.1} {:.1}]", p[0]*1e3, p[1]*1e3, p[2]*1e3)).collect();
+                    eprintln!("KNOTS t {:.2} ee [{:.1} {:.1} {:.1}] force [{:.2} {:.2} {:.2}] knots {}", input.time, input.ee[0]*1e3, input.ee[1]*1e3, input.ee[2]*1e3, f[0], f[1], f[2], k.join(" "));
+                }
                 if std::env::var_os("KNEAD_DEBUG").is_some() && r.mode == 0 {
                     let (c, plans) = planner.last_cycle();
                     if let Ok(lp) = &plans[0] {
@@ -310,6 +334,7 @@ pub fn run(scene: &Scene, options: &LoopOptions) -> Result<LoopReport, String> {
         .ok_or_else(|| "the run had no camera frame to judge".to_string())?;
     Ok(LoopReport {
         verdict,
+        judge,
         trace,
         peak_force,
         solve_us,

@@ -171,13 +171,17 @@ pub fn model_curve(scene: &Scene, depth: f64) -> Result<Curve, String> {
     let world = &fine;
     let n = world.vertices();
     let mut stepper = Stepper::new();
-    let contacts = ContactSet::all(world);
     let far = [0.0, 0.0, 0.5];
     let mut state = world.rest_state(far);
-    // Settle under gravity for 1 s.
+    // Settle under gravity for 1 s (the EE far away: only the table).
+    let settle = ContactSet {
+        ee_vertex: Vec::new(),
+        ee_face: Vec::new(),
+        table: (0..n).collect(),
+    };
     for _ in 0..(1.0 / world.dt).round() as usize {
         state = stepper
-            .step(world, &state, &contacts, [0.0; 3])
+            .step(world, &state, &settle, [0.0; 3])
             .map_err(|e| e.to_string())?
             .0;
     }
@@ -185,6 +189,20 @@ pub fn model_curve(scene: &Scene, depth: f64) -> Result<Curve, String> {
         .map(|i| [state.q[3 * i], state.q[3 * i + 1], state.q[3 * i + 2]])
         .collect();
     let p = press_point(&vertices);
+    // The contacts the press can close: the sphere against the vertices nearest the press
+    // point, the bottom layer on the table (the full set makes every step's LCP 2–3 times
+    // larger for pairs that stay open).
+    let zmin = vertices.iter().map(|v| v[2]).fold(f64::MAX, f64::min);
+    let mut by_distance: Vec<usize> = (0..n).collect();
+    let d2 = |i: usize| (0..2).map(|k| (vertices[i][k] - p[k]).powi(2)).sum::<f64>();
+    by_distance.sort_by(|&a, &b| d2(a).total_cmp(&d2(b)));
+    let mut ee_vertex: Vec<usize> = by_distance.into_iter().take(4).collect();
+    ee_vertex.sort_unstable();
+    let contacts = ContactSet {
+        ee_vertex,
+        ee_face: Vec::new(),
+        table: (0..n).filter(|&i| vertices[i][2] <= zmin + 0.005).collect(),
+    };
     let r = world.ee_radius;
     let start = p[2] + r + 0.002;
     let travel = 0.002 + depth;

@@ -115,8 +115,9 @@ fn sim_run(
     let mut state = boxed_zeroed::<RobotState>();
     let mut command = boxed_zeroed::<RobotCommand>();
     let mut cloud = boxed_zeroed::<PointCloud>();
+    let mut particles = boxed_zeroed::<PointCloud>();
     let mut truth = boxed_zeroed::<SimTruth>();
-    let mut seqs = [0u64; 4];
+    let mut seqs = [0u64; 5];
     let ticks = (seconds / PERIOD_S).round() as u64;
     let start_height = {
         world.fill_truth(&mut truth);
@@ -184,6 +185,15 @@ fn sim_run(
                 BlockKind::PointCloud,
                 &mut *cloud,
                 &mut seqs[2],
+                now,
+            )
+            .map_err(write_err)?;
+            world.fill_particles(&mut particles, now);
+            record(
+                &mut writer,
+                BlockKind::SimParticles,
+                &mut *particles,
+                &mut seqs[4],
                 now,
             )
             .map_err(write_err)?;

@@ -21,6 +21,7 @@ pub struct Options {
     pub strategies: Vec<String>,
     pub progress: f64,
     pub png: Option<PathBuf>,
+    pub judge_png: Option<PathBuf>,
     pub json: bool,
 }
 
@@ -155,6 +156,11 @@ pub fn run(o: &Options) -> Result<ExitCode, CliError> {
                 v["solve_p99_us"].as_f64().unwrap_or(f64::NAN),
                 v["prediction_error_mm"].as_f64().unwrap_or(f64::NAN),
             );
+        }
+        if let Some(dir) = &o.judge_png {
+            let png = dir.join(format!("{name}.png"));
+            crate::judge_plot::draw(&png, &format!("{} — {name}", path.display()), &r.judge)
+                .map_err(CliError::input)?;
         }
         let end = r.verdict.end;
         let figure = end.flatten.map_or_else(|| end.push.map_or(f64::NAN, |p| p.error), |f| f.p90);

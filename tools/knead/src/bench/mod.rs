@@ -174,6 +174,10 @@ pub enum BenchCommand {
         /// Draw time to reach against the final p90 into this PNG.
         #[arg(long)]
         png: Option<PathBuf>,
+        /// Draw each case's judge picture (height maps, p90 / max over time) into this
+        /// folder as CASE.png.
+        #[arg(long)]
+        judge_png: Option<PathBuf>,
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
@@ -315,6 +319,7 @@ pub fn run(command: BenchCommand) -> Result<ExitCode, CliError> {
             strategies,
             progress,
             png,
+            judge_png,
             json,
         } => closed_loop::run(&closed_loop::Options {
             scene,
@@ -322,6 +327,7 @@ pub fn run(command: BenchCommand) -> Result<ExitCode, CliError> {
             strategies,
             progress,
             png,
+            judge_png,
             json,
         }),
         BenchCommand::Planner {

@@ -87,6 +87,7 @@ impl ScriptedPhases {
                 vertex_weight: 400.0,
                 velocity_weight: 1.0,
                 force_weight: 0.01,
+                terminal_weight: 1.0,
             },
         });
         ScriptedPhases {
