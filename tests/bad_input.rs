@@ -200,8 +200,10 @@ fn the_planner_refuses_and_counts_nan_and_stale_estimates() {
             false,
         );
     }
+    // One good estimate per planner period (the planner skips those in between).
+    let period_ns = (scene.spec.planner.period * 1e9).round() as i64;
     for k in 0..3 {
-        let t = 2_000_000_000 + 20_000_000 * k;
+        let t = 2_000_000_000 + period_ns * k;
         send(&mut estimates, &mut states, t, t, false);
     }
     let mut got = Vec::new();

@@ -197,10 +197,15 @@ fn estimator_vertices_equal_the_truth_on_particle_clouds() {
     );
     assert_eq!(truth.len(), 50);
     assert_eq!(est.len(), truth.len(), "one estimate per frame");
+    let vertices = knead_model::load_scene(std::path::Path::new(&scene()))
+        .unwrap()
+        .world
+        .network
+        .len();
     for (e, t) in est.iter().zip(&truth) {
         assert_eq!(e.header.scene_time_ns, t.header.scene_time_ns);
-        assert_eq!(e.vertex_count, 8);
-        let err = (0..24)
+        assert_eq!(e.vertex_count as usize, vertices);
+        let err = (0..3 * vertices)
             .map(|i| (e.positions[i] - t.extreme_points[i]).abs())
             .fold(0.0, f64::max);
         assert!(err < 1e-12, "particle extremes are exact: {err}");
@@ -277,5 +282,10 @@ fn sim_run_log_reads_back_with_the_python_mcap_reader() {
     // … and the reader agrees with knead's own summary.
     let deepest = summary["deepest_sphere_bottom_mm"].as_f64().unwrap();
     assert!(((ee_z_min - radius) * 1e3 - deepest).abs() < 1e-9);
-    assert_eq!(log["last_truth"].as_array().unwrap().len(), 8);
+    let vertices = knead_model::load_scene(std::path::Path::new(&scene()))
+        .unwrap()
+        .world
+        .network
+        .len();
+    assert_eq!(log["last_truth"].as_array().unwrap().len(), vertices);
 }

@@ -3,11 +3,12 @@
 //! repositioning, index 1 is the move's target; then `samples` new positions drawn from the
 //! network's surface:
 //!
-//! - **flatten**: over the top layer — its vertices and the midpoints of the joints between
-//!   them — the sphere `sample_gap` above the site, drawn with probability ∝ (height above
-//!   the target + 0.5 mm)², so the high parts of the dough are tried most;
+//! - **flatten**: over the top layer — its vertices, the midpoints of the joints between
+//!   them and the centroids of the surface faces among them — the sphere `sample_gap` above
+//!   the site, drawn with probability ∝ (height above the target + 0.5 mm)², so the high
+//!   parts of the dough are tried most;
 //! - **push**: around the block at mid-height (at least 2 mm above the table), the sphere
-//!   `sample_gap` off the vertices' extent, at angles within ±90° of straight behind the
+//!   `sample_gap` off the vertices' extent, at angles within ±30° of straight behind the
 //!   block (seen from the target).
 //!
 //! A sample's EE velocity is zero (a repositioning move ends at rest); samples outside the
@@ -81,24 +82,36 @@ impl SplitMix {
     }
 }
 
-/// The sites of the top layer: each top vertex and the midpoint of each joint between two
-/// top vertices, as (position, height above target).
-fn flatten_sites(cost: &TaskCost, joints: &[(usize, usize)], vertices: &[f64]) -> Vec<[f64; 3]> {
+/// The sites of the top layer: each top vertex, the midpoint of each joint between two top
+/// vertices and the centroid of each surface face of three top vertices.
+fn flatten_sites(
+    cost: &TaskCost,
+    joints: &[(usize, usize)],
+    faces: &[[usize; 3]],
+    vertices: &[f64],
+) -> Vec<[f64; 3]> {
     let p = |i: usize| [vertices[3 * i], vertices[3 * i + 1], vertices[3 * i + 2]];
+    let on_top = |i: &usize| cost.top.contains(i);
     let mut sites: Vec<[f64; 3]> = cost.top.iter().map(|&i| p(i)).collect();
     for &(a, b) in joints {
-        if cost.top.contains(&a) && cost.top.contains(&b) {
+        if on_top(&a) && on_top(&b) {
             let (pa, pb) = (p(a), p(b));
             sites.push(std::array::from_fn(|k| 0.5 * (pa[k] + pb[k])));
         }
+    }
+    for f in faces.iter().filter(|f| f.iter().all(on_top)) {
+        let (pa, pb, pc) = (p(f[0]), p(f[1]), p(f[2]));
+        sites.push(std::array::from_fn(|k| (pa[k] + pb[k] + pc[k]) / 3.0));
     }
     sites
 }
 
 /// `count` samples for the estimate's vertex positions (3 per vertex) in cycle `cycle`.
+#[allow(clippy::too_many_arguments)]
 pub fn draw_samples(
     cost: &TaskCost,
     joints: &[(usize, usize)],
+    faces: &[[usize; 3]],
     vertices: &[f64],
     space: &SampleSpace,
     count: usize,
@@ -106,11 +119,13 @@ pub fn draw_samples(
     cycle: u64,
 ) -> Vec<Candidate> {
     let mut rng = SplitMix::new(seed ^ cycle.wrapping_mul(0xA24B_AED4_963E_E407));
-    let inside = |p: &[f64; 3]| (0..3).all(|k| p[k] >= space.workspace_min[k] && p[k] <= space.workspace_max[k]);
+    let inside = |p: &[f64; 3]| {
+        (0..3).all(|k| p[k] >= space.workspace_min[k] && p[k] <= space.workspace_max[k])
+    };
     let mut out = Vec::with_capacity(count);
     match cost.kind {
         TaskKind::Flatten => {
-            let sites = flatten_sites(cost, joints, vertices);
+            let sites = flatten_sites(cost, joints, faces, vertices);
             let mut weight: Vec<f64> = sites
                 .iter()
                 .map(|s| ((s[2] - cost.target_height).max(0.0) + 5e-4).powi(2))
@@ -143,11 +158,17 @@ pub fn draw_samples(
         }
         TaskKind::Push => {
             let c = centroid(vertices);
-            let top = vertices.chunks_exact(3).map(|p| p[2]).fold(f64::MIN, f64::max);
-            let z = (space.table + 0.5 * (top - space.table)).max(space.table + space.radius + 0.002);
+            let top = vertices
+                .chunks_exact(3)
+                .map(|p| p[2])
+                .fold(f64::MIN, f64::max);
+            let z =
+                (space.table + 0.5 * (top - space.table)).max(space.table + space.radius + 0.002);
             let goal = (cost.target[1] - c[1]).atan2(cost.target[0] - c[0]);
             for _ in 0..count {
-                let theta = goal + std::f64::consts::PI + (rng.uniform() - 0.5) * std::f64::consts::PI;
+                let theta = goal
+                    + std::f64::consts::PI
+                    + (rng.uniform() - 0.5) * std::f64::consts::FRAC_PI_3;
                 let d = [theta.cos(), theta.sin()];
                 let extent = vertices
                     .chunks_exact(3)

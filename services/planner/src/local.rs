@@ -140,7 +140,9 @@ impl LocalSolver {
         } = candidate_lcs(job)?;
         let (nx, m, nu) = (lcs.nx(), lcs.nlambda(), lcs.nu());
         let c3 = match &mut self.c3 {
-            Some(c3) if c3.lcs.nx() == nx && c3.lcs.nlambda() == m && c3.lcs.horizon() == s.horizon => {
+            Some(c3)
+                if c3.lcs.nx() == nx && c3.lcs.nlambda() == m && c3.lcs.horizon() == s.horizon =>
+            {
                 c3.replace_lcs(lcs.clone(), false);
                 c3.cost = cost.clone();
                 c3
@@ -320,10 +322,10 @@ pub struct CandidateLcs {
 pub fn candidate_lcs(job: &Job<'_>) -> Result<CandidateLcs, PlanError> {
     let s = job.settings;
     let selection = select(job.world, &job.state.q, &s.prune);
-    let (network, slips) = job
-        .world
-        .network
-        .freeze_joints(|j| selection.plastic.binary_search(&j).is_ok(), &job.state.slip);
+    let (network, slips) = job.world.network.freeze_joints(
+        |j| selection.plastic.binary_search(&j).is_ok(),
+        &job.state.slip,
+    );
     let world = World {
         network,
         ..job.world.clone()
@@ -340,7 +342,8 @@ pub fn candidate_lcs(job: &Job<'_>) -> Result<CandidateLcs, PlanError> {
     };
     let stage = linearize_in(&world, &state, &selection.contacts, &layout)
         .map_err(|e| PlanError::Model(e.to_string()))?;
-    let lcs = Lcs::new(vec![stage; s.horizon], world.dt).map_err(|e| PlanError::Lcs(e.to_string()))?;
+    let lcs =
+        Lcs::new(vec![stage; s.horizon], world.dt).map_err(|e| PlanError::Lcs(e.to_string()))?;
     let cost = job.cost.cost(&layout, &world, &state, job.goal);
     let x0 = layout.pack(&state);
     Ok(CandidateLcs {

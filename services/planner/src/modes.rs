@@ -357,7 +357,12 @@ impl ModeMachine {
                     None => o.candidates[0].position,
                 };
                 let path = self.move_to(o, to);
-                self.enter(o, Mode::Reposition { path }, plan_reason::FIRST_APPROACH, chosen.unwrap_or(0));
+                self.enter(
+                    o,
+                    Mode::Reposition { path },
+                    plan_reason::FIRST_APPROACH,
+                    chosen.unwrap_or(0),
+                );
                 Decision {
                     mode: 0,
                     reason: plan_reason::FIRST_APPROACH,
@@ -381,38 +386,72 @@ impl ModeMachine {
                 if held {
                     let path = self.move_to(o, s.home);
                     self.enter(o, Mode::Retreat { path }, plan_reason::TASK_HOLDS, 0);
-                    Decision { mode: 0, reason: plan_reason::TASK_HOLDS, chosen: 0, score_of_chosen: current }
+                    Decision {
+                        mode: 0,
+                        reason: plan_reason::TASK_HOLDS,
+                        chosen: 0,
+                        score_of_chosen: current,
+                    }
                 } else if let Some(i) = best(None, &scores)
                     .filter(|&i| scores[i] > (1.0 + s.hysteresis) * current.max(0.0) + eps)
                 {
                     let path = self.move_to(o, o.candidates[i].position);
                     self.enter(o, Mode::Reposition { path }, plan_reason::BETTER_SAMPLE, i);
-                    Decision { mode: 0, reason: plan_reason::BETTER_SAMPLE, chosen: i, score_of_chosen: scores[i] }
+                    Decision {
+                        mode: 0,
+                        reason: plan_reason::BETTER_SAMPLE,
+                        chosen: i,
+                        score_of_chosen: scores[i],
+                    }
                 } else if stalled && let Some(i) = best(Some(o.ee), &scores) {
                     let path = self.move_to(o, o.candidates[i].position);
                     self.enter(o, Mode::Reposition { path }, plan_reason::STALL, i);
-                    Decision { mode: 0, reason: plan_reason::STALL, chosen: i, score_of_chosen: scores[i] }
+                    Decision {
+                        mode: 0,
+                        reason: plan_reason::STALL,
+                        chosen: i,
+                        score_of_chosen: scores[i],
+                    }
                 } else {
                     keep(0, current)
                 }
             }
             Some(Mode::Reposition { path }) => {
-                let target_index = o.candidates.iter().position(|c| c.kind == CandidateKind::Target);
+                let target_index = o
+                    .candidates
+                    .iter()
+                    .position(|c| c.kind == CandidateKind::Target);
                 let target_score = target_index.map_or(f64::NAN, |i| scores[i]);
                 if held {
                     let path = self.move_to(o, s.home);
                     self.enter(o, Mode::Retreat { path }, plan_reason::TASK_HOLDS, 0);
-                    Decision { mode: 0, reason: plan_reason::TASK_HOLDS, chosen: 0, score_of_chosen: scores[0] }
+                    Decision {
+                        mode: 0,
+                        reason: plan_reason::TASK_HOLDS,
+                        chosen: 0,
+                        score_of_chosen: scores[0],
+                    }
                 } else if o.first_knot >= path.end_time() && dist(o.ee, path.end()) <= 0.003 {
                     self.enter(o, Mode::C3, plan_reason::ARRIVED, 0);
-                    Decision { mode: 0, reason: plan_reason::ARRIVED, chosen: 0, score_of_chosen: scores[0] }
+                    Decision {
+                        mode: 0,
+                        reason: plan_reason::ARRIVED,
+                        chosen: 0,
+                        score_of_chosen: scores[0],
+                    }
                 } else if let Some(i) = best(None, &scores).filter(|&i| {
-                    scores[i] > (1.0 + s.hysteresis) * target_score.max(0.0) + eps || !target_score.is_finite()
+                    scores[i] > (1.0 + s.hysteresis) * target_score.max(0.0) + eps
+                        || !target_score.is_finite()
                 }) && target_index.is_some()
                 {
                     let path = self.move_to(o, o.candidates[i].position);
                     self.enter(o, Mode::Reposition { path }, plan_reason::BETTER_SAMPLE, i);
-                    Decision { mode: 0, reason: plan_reason::BETTER_SAMPLE, chosen: i, score_of_chosen: scores[i] }
+                    Decision {
+                        mode: 0,
+                        reason: plan_reason::BETTER_SAMPLE,
+                        chosen: i,
+                        score_of_chosen: scores[i],
+                    }
                 } else {
                     keep(target_index.unwrap_or(0), target_score)
                 }
@@ -420,7 +459,12 @@ impl ModeMachine {
             Some(Mode::Retreat { path }) => {
                 if o.first_knot >= path.end_time() && dist(o.ee, path.end()) <= 0.005 {
                     self.enter(o, Mode::Done, plan_reason::RETREATED, 0);
-                    Decision { mode: 0, reason: plan_reason::RETREATED, chosen: 0, score_of_chosen: scores[0] }
+                    Decision {
+                        mode: 0,
+                        reason: plan_reason::RETREATED,
+                        chosen: 0,
+                        score_of_chosen: scores[0],
+                    }
                 } else {
                     keep(0, scores[0])
                 }
@@ -429,7 +473,12 @@ impl ModeMachine {
                 if lost && let Some(i) = best(None, &scores) {
                     let path = self.move_to(o, o.candidates[i].position);
                     self.enter(o, Mode::Reposition { path }, plan_reason::TASK_LOST, i);
-                    Decision { mode: 0, reason: plan_reason::TASK_LOST, chosen: i, score_of_chosen: scores[i] }
+                    Decision {
+                        mode: 0,
+                        reason: plan_reason::TASK_LOST,
+                        chosen: i,
+                        score_of_chosen: scores[i],
+                    }
                 } else {
                     keep(0, scores[0])
                 }
@@ -500,7 +549,14 @@ mod tests {
     fn acting(at: [f64; 3]) -> ModeMachine {
         let mut m = ModeMachine::new(settings());
         let c = [current([0.0, 0.0, 0.08]), sample(at)];
-        m.decide(&observe(0.0, [0.0, 0.0, 0.08], &c, &[Some(0.0), Some(0.5)], 0.01, false));
+        m.decide(&observe(
+            0.0,
+            [0.0, 0.0, 0.08],
+            &c,
+            &[Some(0.0), Some(0.5)],
+            0.01,
+            false,
+        ));
         let t = match m.mode() {
             Some(Mode::Reposition { path }) => path.end_time(),
             other => panic!("{other:?}"),
@@ -521,11 +577,28 @@ mod tests {
         let there = [0.03, 0.0, 0.059];
         let c = [current(at), sample(there)];
         // 2.5× the current gain: not enough (hysteresis 2: 3×).
-        let d = m.decide(&observe(10.0, at, &c, &[Some(0.2), Some(0.5)], 0.009, false));
+        let d = m.decide(&observe(
+            10.0,
+            at,
+            &c,
+            &[Some(0.2), Some(0.5)],
+            0.009,
+            false,
+        ));
         assert_eq!((d.mode, d.reason), (plan_mode::C3, plan_reason::KEPT));
         // 4×: move (clear of the dough: up, across, down).
-        let d = m.decide(&observe(10.05, at, &c, &[Some(0.2), Some(0.85)], 0.008, false));
-        assert_eq!((d.mode, d.reason, d.chosen), (plan_mode::REPOSITION, plan_reason::BETTER_SAMPLE, 1));
+        let d = m.decide(&observe(
+            10.05,
+            at,
+            &c,
+            &[Some(0.2), Some(0.85)],
+            0.008,
+            false,
+        ));
+        assert_eq!(
+            (d.mode, d.reason, d.chosen),
+            (plan_mode::REPOSITION, plan_reason::BETTER_SAMPLE, 1)
+        );
         assert_eq!(m.target(), Some(there));
     }
 
@@ -547,7 +620,10 @@ mod tests {
             t += 0.05;
         }
         let d = last.unwrap();
-        assert_eq!((d.mode, d.reason, d.chosen), (plan_mode::REPOSITION, plan_reason::STALL, 2));
+        assert_eq!(
+            (d.mode, d.reason, d.chosen),
+            (plan_mode::REPOSITION, plan_reason::STALL, 2)
+        );
         assert!(t >= 11.0 - 1e-9, "stalled after {:.2} s", t - 10.0);
     }
 
@@ -563,20 +639,50 @@ mod tests {
         assert_eq!(d.mode, plan_mode::C3);
         t += 0.6;
         let d = m.decide(&observe(t, at, &c, &g, 0.0, true));
-        assert_eq!((d.mode, d.reason), (plan_mode::RETREAT, plan_reason::TASK_HOLDS));
+        assert_eq!(
+            (d.mode, d.reason),
+            (plan_mode::RETREAT, plan_reason::TASK_HOLDS)
+        );
         let end = match m.mode() {
             Some(Mode::Retreat { path }) => path.end_time(),
             other => panic!("{other:?}"),
         };
         let home = settings().home;
-        let d = m.decide(&observe(end, home, &[current(home)], &[Some(0.0)], 0.0, true));
-        assert_eq!((d.mode, d.reason), (plan_mode::DONE, plan_reason::RETREATED));
+        let d = m.decide(&observe(
+            end,
+            home,
+            &[current(home)],
+            &[Some(0.0)],
+            0.0,
+            true,
+        ));
+        assert_eq!(
+            (d.mode, d.reason),
+            (plan_mode::DONE, plan_reason::RETREATED)
+        );
         // The estimate stops holding, for hold_time: back to work.
         let c = [current(home), sample([0.03, 0.0, 0.059])];
-        let d = m.decide(&observe(end + 0.1, home, &c, &[Some(0.0), Some(0.2)], 0.004, false));
+        let d = m.decide(&observe(
+            end + 0.1,
+            home,
+            &c,
+            &[Some(0.0), Some(0.2)],
+            0.004,
+            false,
+        ));
         assert_eq!(d.mode, plan_mode::DONE);
-        let d = m.decide(&observe(end + 0.7, home, &c, &[Some(0.0), Some(0.2)], 0.004, false));
-        assert_eq!((d.mode, d.reason), (plan_mode::REPOSITION, plan_reason::TASK_LOST));
+        let d = m.decide(&observe(
+            end + 0.7,
+            home,
+            &c,
+            &[Some(0.0), Some(0.2)],
+            0.004,
+            false,
+        ));
+        assert_eq!(
+            (d.mode, d.reason),
+            (plan_mode::REPOSITION, plan_reason::TASK_LOST)
+        );
     }
 
     #[test]

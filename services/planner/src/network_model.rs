@@ -20,8 +20,8 @@
 
 use knead_model::{Network, State, World};
 
-use crate::plastic_state::PlasticState;
 use crate::planner::{PlanError, PlanInput};
+use crate::plastic_state::PlasticState;
 
 /// The re-based network and its plastic state.
 #[derive(Debug, Clone)]

@@ -182,7 +182,12 @@ impl Planner {
         let world = &scene.world;
         let p = &scene.spec.planner;
         let cost = TaskCost::new(&task, world);
-        let zmin = world.network.vertices.iter().map(|v| v[2]).fold(f64::MAX, f64::min);
+        let zmin = world
+            .network
+            .vertices
+            .iter()
+            .map(|v| v[2])
+            .fold(f64::MAX, f64::min);
         let bottom = world
             .network
             .vertices
@@ -313,6 +318,7 @@ impl Planner {
             out.extend(draw_samples(
                 &self.cost,
                 &self.joints,
+                &self.model.world().network.surface,
                 input.vertices,
                 &self.space,
                 self.samples,
@@ -423,14 +429,21 @@ impl Planner {
         let failed = plans.iter().filter(|p| p.is_err()).count();
         self.counters.failed_candidates += failed as u64;
         if failed == plans.len() {
-            let e = plans.into_iter().next().expect("one candidate").unwrap_err();
+            let e = plans
+                .into_iter()
+                .next()
+                .expect("one candidate")
+                .unwrap_err();
             match e {
                 PlanError::Model(_) | PlanError::Lcs(_) => self.counters.model_failures += 1,
                 _ => self.counters.qp_failures += 1,
             }
             return Err(e);
         }
-        let gains: Vec<Option<f64>> = plans.iter().map(|p| p.as_ref().ok().map(LocalPlan::gain)).collect();
+        let gains: Vec<Option<f64>> = plans
+            .iter()
+            .map(|p| p.as_ref().ok().map(LocalPlan::gain))
+            .collect();
         let idle = plans
             .iter()
             .find_map(|p| p.as_ref().ok().map(|p| p.idle_cost))
@@ -480,7 +493,9 @@ impl Planner {
                 for k in 0..=horizon {
                     let t = first_knot + k as f64 * dt;
                     let (pk, vk) = match self.modes.mode() {
-                        Some(Mode::Reposition { path }) | Some(Mode::Retreat { path }) => path.at(t),
+                        Some(Mode::Reposition { path }) | Some(Mode::Retreat { path }) => {
+                            path.at(t)
+                        }
                         _ => hold(t),
                     };
                     ps.push(pk);
@@ -523,7 +538,9 @@ impl Planner {
             plan_mode::DONE => plan_phase::DONE,
             _ => plan_phase::ACT,
         };
-        let over = plans.iter().any(|p| p.as_ref().is_ok_and(|p| p.over_budget));
+        let over = plans
+            .iter()
+            .any(|p| p.as_ref().is_ok_and(|p| p.over_budget));
         self.counters.plans += 1;
         self.counters.over_budget += u64::from(over);
         self.counters.clipped += u64::from(clipped);
@@ -544,7 +561,9 @@ impl Planner {
             dt,
             contact_modes,
             plastic_modes,
-            contacts: base.map(|b| b.selection.contacts.clone()).unwrap_or_default(),
+            contacts: base
+                .map(|b| b.selection.contacts.clone())
+                .unwrap_or_default(),
             plastic_count: base.map_or(0, |b| b.plastic_joints.len()),
             cost,
             complementarity_violation: base.map_or(0.0, |b| b.violation),

@@ -25,12 +25,16 @@ fn the_settled_estimate_carries_no_spurious_internal_force() {
         }
     }
     let mut model = NetworkModel::new(&scene.world);
-    model.observe(&input(&first, &zero, scene.ee_start)).unwrap();
+    model
+        .observe(&input(&first, &zero, scene.ee_start))
+        .unwrap();
     assert!(model.is_based());
     // Half a second later, at rest: the re-based network's joints carry ≤ 5 % of yield.
     dough.wait(500);
     let later = dough.estimate();
-    model.observe(&input(&later, &zero, scene.ee_start)).unwrap();
+    model
+        .observe(&input(&later, &zero, scene.ee_start))
+        .unwrap();
     let forces = model.joint_forces(&later);
     let net = &model.world().network;
     let worst = forces
@@ -38,8 +42,15 @@ fn the_settled_estimate_carries_no_spurious_internal_force() {
         .zip(&net.joints)
         .map(|(f, j)| f.abs() / j.yield_force)
         .fold(0.0, f64::max);
-    eprintln!("re-based: largest joint force {:.1} % of its yield force", 100.0 * worst);
-    assert!(worst <= 0.05, "a joint carries {:.1} % of its yield force", 100.0 * worst);
+    eprintln!(
+        "re-based: largest joint force {:.1} % of its yield force",
+        100.0 * worst
+    );
+    assert!(
+        worst <= 0.05,
+        "a joint carries {:.1} % of its yield force",
+        100.0 * worst
+    );
     // The nominal box (what the model was before): the same estimate compresses joints by
     // much of their yield force.
     let nominal = &scene.world.network;
@@ -52,7 +63,10 @@ fn the_settled_estimate_carries_no_spurious_internal_force() {
             (j.k * e).abs() / j.yield_force
         })
         .fold(0.0, f64::max);
-    eprintln!("nominal box: largest joint force {:.0} % of its yield force", 100.0 * worst_nominal);
+    eprintln!(
+        "nominal box: largest joint force {:.0} % of its yield force",
+        100.0 * worst_nominal
+    );
     assert!(worst_nominal > 0.5);
     // The table moved into the estimator's frame too: the lowest vertex sits on it.
     let lowest = later.chunks_exact(3).map(|p| p[2]).fold(f64::MAX, f64::min);

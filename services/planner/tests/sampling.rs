@@ -12,7 +12,14 @@ fn scene() -> knead_model::Scene {
 
 /// The network's rest vertices with top vertex `raised` 6 mm higher.
 fn raised_dough(scene: &knead_model::Scene, raised: usize) -> Vec<f64> {
-    let mut v: Vec<f64> = scene.world.network.vertices.iter().flatten().copied().collect();
+    let mut v: Vec<f64> = scene
+        .world
+        .network
+        .vertices
+        .iter()
+        .flatten()
+        .copied()
+        .collect();
     v[3 * raised + 2] += 0.006;
     v
 }
@@ -22,7 +29,9 @@ fn the_sample_over_the_raised_vertex_wins() {
     let scene = scene();
     let net = &scene.world.network;
     let zmax = net.vertices.iter().map(|v| v[2]).fold(f64::MIN, f64::max);
-    let top: Vec<usize> = (0..net.len()).filter(|&i| net.vertices[i][2] >= zmax - 1e-9).collect();
+    let top: Vec<usize> = (0..net.len())
+        .filter(|&i| net.vertices[i][2] >= zmax - 1e-9)
+        .collect();
     let (high, low) = (top[0], top[top.len() - 1]);
     // The raised dough is the first estimate, so the network is based on the flat one: a
     // settled, flat first estimate, then the raised one.
@@ -51,7 +60,10 @@ fn the_sample_over_the_raised_vertex_wins() {
     let candidates = [at(dough, low, 0.002), at(dough, high, 0.002)];
     let plans = planner.evaluate(&input(dough, zero), &candidates).unwrap();
     let gains: Vec<f64> = plans.iter().map(|p| p.as_ref().unwrap().gain()).collect();
-    eprintln!("gains: over a low vertex {:.4}, over the raised one {:.4}", gains[0], gains[1]);
+    eprintln!(
+        "gains: over a low vertex {:.4}, over the raised one {:.4}",
+        gains[0], gains[1]
+    );
     assert!(gains[1] > gains[0], "{gains:?}");
     // The mode machine, given these, goes to the raised vertex first.
     let p = &scene.spec.planner;

@@ -86,6 +86,8 @@ fn run(args: &Args) -> Result<(), String> {
         lockstep: args.lockstep,
         lockstep_timeout: Duration::from_millis(args.lockstep_timeout_ms),
         realtime: args.realtime,
+        planner_period_ns: (scene.spec.planner.period * 1e9).round() as i64,
+        half_frame_ns: (scene.spec.camera.period * 0.5e9).round() as i64,
     };
     knead_rt::SystemdNotifier::from_env().ready();
     let stats = run_loop(&node, &mut ports, &mut world, &options)?;

@@ -25,6 +25,12 @@ pub struct LoopOptions {
     pub lockstep_timeout: Duration,
     /// Pace scene time to the wall clock.
     pub realtime: bool,
+    /// The planner's period (ns of scene time): under lockstep a frame waits for a plan only
+    /// when the planner is due to plan from it (it plans one estimate per period, the first
+    /// at or after half a frame before its due time — the planner's own rule).
+    pub planner_period_ns: i64,
+    /// Half a camera period (ns).
+    pub half_frame_ns: i64,
 }
 
 /// What a run did.
@@ -161,6 +167,7 @@ pub fn run_loop(
     let end_tick = options.seconds.map(|s| (s / PERIOD_S).round() as u64);
     // The first state, at scene time 0.
     let mut state_seq = publish_state(ports, world)?;
+    let mut next_plan_ns: Option<i64> = None;
     let mut notifier = knead_rt::SystemdNotifier::from_env();
     loop {
         notifier.keep_alive();
@@ -204,7 +211,15 @@ pub fn run_loop(
             let cloud_seq = publish_frame(ports, world)?;
             stats.frames += 1;
             if options.lockstep {
-                lockstep_frame(node, ports, options, cloud_seq, &mut stats);
+                lockstep_frame(
+                    node,
+                    ports,
+                    options,
+                    cloud_seq,
+                    world.scene_time_ns(),
+                    &mut next_plan_ns,
+                    &mut stats,
+                );
             }
         }
         stats.ticks = world.tick();
@@ -282,13 +297,17 @@ fn publish_frame(ports: &mut Ports, world: &mut SimWorld) -> Result<u64, String>
     Ok(seq)
 }
 
-/// Under lockstep: waits for the estimate of cloud `cloud_seq` and a plan computed from it,
-/// each only while its producer exists.
+/// Under lockstep: waits for the estimate of cloud `cloud_seq` and, when the planner is due
+/// (`next_plan_ns`, advanced here), a plan computed from it, each only while its producer
+/// exists.
+#[allow(clippy::too_many_arguments)]
 fn lockstep_frame(
     node: &BusNode,
     ports: &mut Ports,
     options: &LoopOptions,
     cloud_seq: u64,
+    frame_ns: i64,
+    next_plan_ns: &mut Option<i64>,
     stats: &mut LoopStats,
 ) {
     if ports.estimate.publisher_count() == 0 {
@@ -319,6 +338,10 @@ fn lockstep_frame(
     if ports.plan.publisher_count() == 0 {
         return;
     }
+    if next_plan_ns.is_some_and(|n| frame_ns < n - options.half_frame_ns) {
+        return;
+    }
+    *next_plan_ns = Some(frame_ns + options.planner_period_ns);
     let mut planned = false;
     let ok = wait_for(node, options.lockstep_timeout, |check| {
         while let Ok(Some(p)) = ports.plan.receive() {

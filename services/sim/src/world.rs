@@ -389,7 +389,12 @@ impl SimWorld {
         c.noise_sigma = 0.0;
         let p = self.solver.particles();
         let mut n = 0;
-        for (x, _) in p.x.iter().zip(&p.active).filter(|(_, a)| **a).take(MAX_POINTS) {
+        for (x, _) in
+            p.x.iter()
+                .zip(&p.active)
+                .filter(|(_, a)| **a)
+                .take(MAX_POINTS)
+        {
             c.points[3 * n..3 * n + 3].copy_from_slice(x.as_slice());
             n += 1;
         }

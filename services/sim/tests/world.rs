@@ -57,7 +57,7 @@ fn blocks_validate_and_clouds_hold_the_dough() {
             );
             assert!(p[2] >= -tol && p[2] <= 0.04 + tol, "{p:?}");
         }
-        assert_eq!(truth.vertex_count, 8);
+        assert_eq!(truth.vertex_count as usize, s.world.network.len());
         assert_eq!(truth.particle_count, 2816);
         assert!((truth.top_extreme_height - 0.037).abs() < 0.002);
     }

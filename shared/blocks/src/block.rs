@@ -244,7 +244,11 @@ impl Block for Plan {
         at_most(self.status, 2, "status")?;
         at_most(self.phase, 3, "phase")?;
         at_most(self.mode, 3, "mode")?;
-        at_most(self.mode_reason, crate::plan::plan_reason::MAX as usize, "mode_reason")?;
+        at_most(
+            self.mode_reason,
+            crate::plan::plan_reason::MAX as usize,
+            "mode_reason",
+        )?;
         at_most(self.candidate_count, MAX_CANDIDATES, "candidate_count")?;
         let c = self.candidate_count as usize;
         finite(&self.candidate_positions[..3 * c], "candidate_positions")?;

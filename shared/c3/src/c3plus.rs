@@ -385,7 +385,11 @@ impl C3Plus {
                 zk.rows_mut(n + m + p, m).scale_mut(self.scale);
             }
         }
-        for v in stats.violation_z.iter_mut().chain(&mut stats.violation_delta) {
+        for v in stats
+            .violation_z
+            .iter_mut()
+            .chain(&mut stats.violation_delta)
+        {
             *v *= self.scale;
         }
         let x_terminal = self.last_qp.x_terminal.clone();

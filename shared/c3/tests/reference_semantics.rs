@@ -80,7 +80,12 @@ fn with_scaling_the_plan_does_not_depend_on_the_units_of_lambda() {
     for (za, zb) in pa.z.iter().zip(&pb.z) {
         // x and u agree; λ and η are returned in each problem's own units.
         for i in [0, 1, 3] {
-            assert!((za[i] - zb[i]).abs() < 1e-9, "z[{i}]: {} against {}", za[i], zb[i]);
+            assert!(
+                (za[i] - zb[i]).abs() < 1e-9,
+                "z[{i}]: {} against {}",
+                za[i],
+                zb[i]
+            );
         }
         assert!((za[2] - 250.0 * zb[2]).abs() < 1e-9 * (1.0 + za[2].abs()));
         assert!((za[4] - 250.0 * zb[4]).abs() < 1e-9 * (1.0 + za[4].abs()));
@@ -88,12 +93,11 @@ fn with_scaling_the_plan_does_not_depend_on_the_units_of_lambda() {
     // Without it the same change of units changes the plan.
     let qa = controller(a, false, false).solve(&x0()).unwrap();
     let qb = controller(b, false, false).solve(&x0()).unwrap();
-    let gap = qa
-        .z
-        .iter()
-        .zip(&qb.z)
-        .map(|(za, zb)| (za[3] - zb[3]).abs())
-        .fold(0.0, f64::max);
+    let gap =
+        qa.z.iter()
+            .zip(&qb.z)
+            .map(|(za, zb)| (za[3] - zb[3]).abs())
+            .fold(0.0, f64::max);
     assert!(gap > 1e-6, "the unscaled plans agree to {gap:e}");
 }
 

@@ -75,14 +75,10 @@ fn flatten_holds_only_when_p90_and_max_are_within_tolerance() {
     };
     let mut judge = Judge::new(task);
     // p90 27 mm, max 30 mm: holds.
-    let good = block(10, 10, |i, j| {
-        if (i, j) == (0, 0) { 0.030 } else { 0.027 }
-    });
+    let good = block(10, 10, |i, j| if (i, j) == (0, 0) { 0.030 } else { 0.027 });
     assert!(judge.push_frame(0.0, &good).holds);
     // max 31.5 mm > 25 + 2·3: does not hold, though p90 does.
-    let spike = block(10, 10, |i, j| {
-        if (i, j) == (0, 0) { 0.0315 } else { 0.027 }
-    });
+    let spike = block(10, 10, |i, j| if (i, j) == (0, 0) { 0.0315 } else { 0.027 });
     assert!(!judge.push_frame(0.02, &spike).holds);
     // p90 28.5 mm: does not hold.
     let high = block(10, 10, |i, _| if i < 2 { 0.0285 } else { 0.020 });

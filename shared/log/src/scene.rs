@@ -206,8 +206,16 @@ pub fn encode_scene_update(buf: &mut Vec<u8>, stamp_unix_ns: u64, frame: &SceneF
             |w| {
                 w.sequence(frame.candidates.len());
                 for (i, (p, cost)) in frame.candidates.iter().enumerate() {
-                    let t = if hi > lo { (cost - lo) / (hi - lo) } else { 0.0 };
-                    let d = if Some(i) == frame.chosen { 0.008 } else { 0.005 };
+                    let t = if hi > lo {
+                        (cost - lo) / (hi - lo)
+                    } else {
+                        0.0
+                    };
+                    let d = if Some(i) == frame.chosen {
+                        0.008
+                    } else {
+                        0.005
+                    };
                     sphere(w, *p, d, [t, 1.0 - t, 0.2, 0.9]);
                 }
             },

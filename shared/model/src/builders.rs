@@ -215,8 +215,8 @@ pub fn lattice(
     }
     let mut tets = Vec::new();
     let mut masses = vec![0.0; vertices.len()];
-    let cell_mass = material.density * size[0] * size[1] * size[2]
-        / ((nx - 1) * (ny - 1) * (nz - 1)) as f64;
+    let cell_mass =
+        material.density * size[0] * size[1] * size[2] / ((nx - 1) * (ny - 1) * (nz - 1)) as f64;
     for k in 0..nz - 1 {
         for j in 0..ny - 1 {
             for i in 0..nx - 1 {

@@ -110,9 +110,7 @@ pub fn reduce(full: &Lcs, layout: &StateLayout) -> Lcs {
     }
     let keep = layout.kept();
     let n = keep.len();
-    let pick_rows = |m: &DMatrix<f64>| {
-        DMatrix::from_fn(n, m.ncols(), |r, c| m[(keep[r], c)])
-    };
+    let pick_rows = |m: &DMatrix<f64>| DMatrix::from_fn(n, m.ncols(), |r, c| m[(keep[r], c)]);
     let a = DMatrix::from_fn(n, n, |r, c| full.a[(keep[r], keep[c])]);
     let e = DMatrix::from_fn(full.e.nrows(), n, |r, c| full.e[(r, keep[c])]);
     Lcs {

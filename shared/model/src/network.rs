@@ -147,7 +147,11 @@ impl Network {
     /// no elastic form and are always kept. `slips` holds one slip per slip joint
     /// ([`Network::slip_joints`]); returns the network and the slips of the joints kept, in
     /// the new network's slip order.
-    pub fn freeze_joints(&self, keep: impl Fn(usize) -> bool, slips: &[f64]) -> (Network, Vec<f64>) {
+    pub fn freeze_joints(
+        &self,
+        keep: impl Fn(usize) -> bool,
+        slips: &[f64],
+    ) -> (Network, Vec<f64>) {
         let mut out = self.clone();
         let mut kept = Vec::new();
         let mut slot = 0;

@@ -348,7 +348,10 @@ pub(crate) fn validate(spec: &SceneSpec, check: &Check<'_>) -> Result<Option<Tas
     if !(1..=n.max(1)).contains(&p.ee_contacts) {
         return Err(check.field(
             "planner.ee_contacts",
-            format!("expected 1 ..= {n} (the network's vertices), got {}", p.ee_contacts),
+            format!(
+                "expected 1 ..= {n} (the network's vertices), got {}",
+                p.ee_contacts
+            ),
         ));
     }
     if let Some(t) = p.table_contacts
@@ -362,7 +365,10 @@ pub(crate) fn validate(spec: &SceneSpec, check: &Check<'_>) -> Result<Option<Tas
     if p.plastic_joints > 512 {
         return Err(check.field(
             "planner.plastic_joints",
-            format!("expected at most 512 (a plan's mode bits), got {}", p.plastic_joints),
+            format!(
+                "expected at most 512 (a plan's mode bits), got {}",
+                p.plastic_joints
+            ),
         ));
     }
     check.non_negative("planner.sample_gap", p.sample_gap)?;

@@ -10,12 +10,24 @@ fn root() -> PathBuf {
 }
 
 #[test]
-fn the_default_scene_is_the_papers_cube() {
-    let scene = load_scene(&root().join("shared/scenes/flatten.toml")).unwrap();
-    assert_eq!(scene.world.network.len(), 8);
-    assert_eq!(scene.world.network.joints.len(), 18);
+fn the_default_scenes_model_what_they_need() {
     let mass = 1200.0 * 0.06 * 0.06 * 0.04;
-    assert!((scene.world.network.total_mass() - mass).abs() < 1e-12);
+    // Flatten: a 3 × 3 × 2 lattice, 9 vertices on top to express a flat top.
+    let flatten = load_scene(&root().join("shared/scenes/flatten.toml")).unwrap();
+    let net = &flatten.world.network;
+    assert_eq!(net.len(), 18);
+    let top = net
+        .vertices
+        .iter()
+        .filter(|v| (v[2] - 0.04).abs() < 1e-12)
+        .count();
+    assert_eq!(top, 9);
+    assert!((net.total_mass() - mass).abs() < 1e-12);
+    // Push: the paper's cube, 8 vertices and 18 joints.
+    let push = load_scene(&root().join("shared/scenes/push.toml")).unwrap();
+    assert_eq!(push.world.network.len(), 8);
+    assert_eq!(push.world.network.joints.len(), 18);
+    assert!((push.world.network.total_mass() - mass).abs() < 1e-12);
 }
 
 #[test]

@@ -180,7 +180,10 @@ fn lattice_counts(normalised: &[Vector3<f64>]) -> Option<[usize; 3]> {
         *count = values.len();
     }
     let [nx, ny, nz] = counts;
-    if counts.iter().any(|&c| c < 2) || counts.iter().all(|&c| c == 2) || nx * ny * nz != normalised.len() {
+    if counts.iter().any(|&c| c < 2)
+        || counts.iter().all(|&c| c == 2)
+        || nx * ny * nz != normalised.len()
+    {
         return None;
     }
     let on_grid = normalised.iter().enumerate().all(|(idx, u)| {

@@ -76,7 +76,10 @@ fn eight_vertex_extremes_are_the_planted_corners() {
 fn lattice_vertices_are_their_cells_extremes_and_the_centre_is_a_mean() {
     let rest = box_vertices(3, [0.0; 3], [0.06, 0.06, 0.04]);
     let layout = VertexLayout::new(&rest, 64).unwrap();
-    assert_eq!(layout.assignment, knead_perception::Assignment::Lattice([3; 3]));
+    assert_eq!(
+        layout.assignment,
+        knead_perception::Assignment::Lattice([3; 3])
+    );
     let pts = particles([0.0; 3], [0.06, 0.06, 0.04], 0.002);
     let mut out = vec![Vector3::zeros(); 27];
     assert_eq!(

@@ -255,39 +255,6 @@ pub fn run(scene: &Scene, options: &LoopOptions) -> Result<LoopReport, String> {
                 if r.phase == plan_phase::DONE && done_at.is_none() {
                     done_at = Some(input.time);
                 }
-                if std::env::var_os("KNEAD_SCORES").is_some() {
-                    let (c, plans) = planner.last_cycle();
-                    let line: Vec<String> = c
-                        .iter()
-                        .zip(plans)
-                        .zip(planner.modes().scores())
-                        .map(|((c, p), s)| match p {
-                            Ok(p) => format!(
-                                "[{:.0} {:.0} {:.0}] g {:.3} s {:.3}",
-                                c.position[0] * 1e3,
-                                c.position[1] * 1e3,
-                                c.position[2] * 1e3,
-                                p.gain(),
-                                s
-                            ),
-                            Err(e) => format!("failed {e}"),
-                        })
-                        .collect();
-                    eprintln!("SCORES t {:.2} mode {} idle {:.3}: {}", input.time, r.mode, plans[0].as_ref().map_or(0.0, |p| p.idle_cost), line.join(" | "));
-                    let k: Vec<String> = r.positions.iter().map(|p| format!("[{:.1} {:.1} {:.1}]", p[0]*1e3, p[1]*1e3, p[2]*1e3)).collect();
-                    eprintln!("KNOTS t {:.2} ee [{:.1} {:.1} {:.1}] force [{:.2} {:.2} {:.2}] knots {}", input.time, input.ee[0]*1e3, input.ee[1]*1e3, input.ee[2]*1e3, f[0], f[1], f[2], k.join(" "));
-                }
-                if std::env::var_os("KNEAD_DEBUG").is_some() && r.mode == 0 {
-                    let (c, plans) = planner.last_cycle();
-                    if let Ok(lp) = &plans[0] {
-                        eprintln!("DEBUG t {:.2} ee {:?} gain {:.4} idle {:.4} rollout_ok {}", input.time, c[0].position, lp.gain(), lp.idle_cost, lp.rollout_ok);
-                        for i in 0..nv {
-                            eprintln!("  v{i}: est [{:.1} {:.1} {:.1}] pred [{:.1} {:.1} {:.1}]", input.vertices[3*i]*1e3, input.vertices[3*i+1]*1e3, input.vertices[3*i+2]*1e3, lp.terminal[3*i]*1e3, lp.terminal[3*i+1]*1e3, lp.terminal[3*i+2]*1e3);
-                        }
-                        eprintln!("  ee knots {:?}", lp.positions);
-                        eprintln!("  forces {:?}", lp.forces);
-                    }
-                }
                 if matches!(options.strategy, Strategy::Sampling | Strategy::NoSampling)
                     && let Some(p) = planner.last_prediction()
                 {
@@ -312,20 +279,6 @@ pub fn run(scene: &Scene, options: &LoopOptions) -> Result<LoopReport, String> {
                 a * 1e3,
                 b * 1e3,
                 solve_us.last().copied().unwrap_or(0.0) * 1e-3
-            );
-        }
-    }
-    if std::env::var_os("KNEAD_DEBUG").is_some() {
-        for e in planner.modes().events() {
-            eprintln!(
-                "mode event t {:.2} mode {} reason {} chosen {} target [{:.1} {:.1} {:.1}]",
-                e.time,
-                e.mode,
-                knead_blocks::plan::plan_reason::name(e.reason),
-                e.chosen,
-                e.target[0] * 1e3,
-                e.target[1] * 1e3,
-                e.target[2] * 1e3
             );
         }
     }

@@ -75,9 +75,10 @@ pub fn judge_log(path: &Path, scene: Option<&Path>) -> Result<JudgedLog, String>
         let Some(text) = m.get("scene") else {
             return;
         };
-        let name = m
-            .get("scene_file")
-            .map_or_else(|| format!("{} (metadata: scene)", path.display()), |f| f.clone());
+        let name = m.get("scene_file").map_or_else(
+            || format!("{} (metadata: scene)", path.display()),
+            |f| f.clone(),
+        );
         match knead_model::parse_scene(text, Path::new(&name)) {
             Ok(s) => *scene.borrow_mut() = Some(s),
             Err(e) => {
@@ -212,7 +213,10 @@ pub fn print(v: &Value) {
     let m = &v["metrics"];
     let s = &v["start"];
     let reached = if v["reached"].as_bool() == Some(true) {
-        format!("reached at {:.2} s", v["reached_at_s"].as_f64().unwrap_or(f64::NAN))
+        format!(
+            "reached at {:.2} s",
+            v["reached_at_s"].as_f64().unwrap_or(f64::NAN)
+        )
     } else {
         "NOT reached".to_string()
     };

@@ -96,7 +96,10 @@ fn colour_bar<DB: DrawingBackend>(
     chart
         .draw_series((0..steps).map(|k| {
             let y = scale.0 + k as f64 * dy;
-            Rectangle::new([(0.0, y), (1.0, y + dy)], ramp(k as f64 / steps as f64).filled())
+            Rectangle::new(
+                [(0.0, y), (1.0, y + dy)],
+                ramp(k as f64 / steps as f64).filled(),
+            )
         }))
         .map_err(|e| e.to_string())?;
     Ok(())
@@ -127,8 +130,20 @@ pub fn draw(path: &Path, title: &str, judge: &Judge) -> Result<(), String> {
             let scale = (h0.min(target * 1e3).floor(), h1.ceil().max(h0 + 1.0));
             let t0 = frames.first().map_or(0.0, |f| f.time);
             let t1 = frames.last().map_or(0.0, |f| f.time);
-            map_panel(&cols[0], &format!("top surface at {t0:.2} s (start)"), start, (lo, hi), scale)?;
-            map_panel(&cols[1], &format!("top surface at {t1:.2} s (end)"), end, (lo, hi), scale)?;
+            map_panel(
+                &cols[0],
+                &format!("top surface at {t0:.2} s (start)"),
+                start,
+                (lo, hi),
+                scale,
+            )?;
+            map_panel(
+                &cols[1],
+                &format!("top surface at {t1:.2} s (end)"),
+                end,
+                (lo, hi),
+                scale,
+            )?;
             colour_bar(&cols[2], scale)?;
             let p90: Vec<(f64, f64)> = frames
                 .iter()
@@ -140,12 +155,18 @@ pub fn draw(path: &Path, title: &str, judge: &Judge) -> Result<(), String> {
                 .collect();
             let limits = [
                 ("p90 limit (target + tolerance)", (target + tolerance) * 1e3),
-                ("max limit (target + 2 tolerance)", (target + 2.0 * tolerance) * 1e3),
+                (
+                    "max limit (target + 2 tolerance)",
+                    (target + 2.0 * tolerance) * 1e3,
+                ),
             ];
             let y_hi = max.iter().map(|p| p.1).fold(limits[1].1, f64::max) + 1.0;
             let y_lo = p90.iter().map(|p| p.1).fold(target * 1e3, f64::min) - 1.0;
             let mut chart = ChartBuilder::on(&cols[3])
-                .caption("column p90 and max over time (lower is better)", (FontFamily::SansSerif, 16))
+                .caption(
+                    "column p90 and max over time (lower is better)",
+                    (FontFamily::SansSerif, 16),
+                )
                 .margin(10)
                 .x_label_area_size(36)
                 .y_label_area_size(44)
@@ -159,13 +180,18 @@ pub fn draw(path: &Path, title: &str, judge: &Judge) -> Result<(), String> {
                 .y_label_formatter(&|v| format!("{v:.0}"))
                 .draw()
                 .map_err(|e| e.to_string())?;
-            for (i, (label, pts)) in [("column p90", &p90), ("column max", &max)].into_iter().enumerate() {
+            for (i, (label, pts)) in [("column p90", &p90), ("column max", &max)]
+                .into_iter()
+                .enumerate()
+            {
                 let c = COLOURS[i];
                 chart
                     .draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(2)))
                     .map_err(|e| e.to_string())?
                     .label(label)
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2)));
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2))
+                    });
             }
             for (i, (label, y)) in limits.into_iter().enumerate() {
                 let c = COLOURS[i].mix(0.6);
@@ -198,7 +224,10 @@ pub fn draw(path: &Path, title: &str, judge: &Judge) -> Result<(), String> {
             let t1 = err.last().map_or(1.0, |p| p.0);
             let y1 = err.iter().map(|p| p.1).fold(tolerance * 1e3, f64::max) * 1.1;
             let mut chart = ChartBuilder::on(&root)
-                .caption("centroid error over time (lower is better)", (FontFamily::SansSerif, 16))
+                .caption(
+                    "centroid error over time (lower is better)",
+                    (FontFamily::SansSerif, 16),
+                )
                 .margin(12)
                 .x_label_area_size(36)
                 .y_label_area_size(48)

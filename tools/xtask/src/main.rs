@@ -84,9 +84,11 @@ fn demo() -> Result<(), Fail> {
     run(cargo().args(["build", "--release", "--workspace", "--bins", "--locked"]))?;
     println!(
         "knead demo: the process set of shared/launch/sim.toml on the default flatten scene —\n\
-         knead-sim (MPM dough, lockstep), knead-estimator, knead-planner (C3+ on the 8-vertex\n\
-         network), knead-bridge and knead-recorder — flattening the 4 cm block to 2.5 cm over\n\
-         20 s of scene time, recorded to MCAP, checked; then the task result and per-stage latency.\n"
+         knead-sim (MPM dough, lockstep), knead-estimator, knead-planner (sampling C3+ on the\n\
+         18-vertex network: it chooses where and when the sphere touches), knead-bridge and\n\
+         knead-recorder — flattening the 4 cm block toward 2.5 cm over 60 s of scene time,\n\
+         recorded to MCAP, checked, judged on the simulator's particles in the log\n\
+         (`knead task judge`); then per-stage latency.\n"
     );
     run(Command::new(release_bin("knead"))
         .args([
@@ -95,7 +97,7 @@ fn demo() -> Result<(), Fail> {
             "--scene",
             "shared/scenes/flatten.toml",
             "--duration",
-            "20s",
+            "60s",
             "--json",
         ])
         .current_dir(workspace_root()))?;

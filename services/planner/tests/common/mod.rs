@@ -44,7 +44,13 @@ impl Dough {
         let mut cloud: Box<PointCloud> = boxed_zeroed();
         let mut est: Box<DeformableState> = boxed_zeroed();
         self.world.fill_cloud(&mut cloud, 0);
-        estimate_frame(&mut self.estimator, &cloud, &mut self.last, &mut self.stats, &mut est);
+        estimate_frame(
+            &mut self.estimator,
+            &cloud,
+            &mut self.last,
+            &mut self.stats,
+            &mut est,
+        );
         est.positions[..3 * est.vertex_count as usize].to_vec()
     }
 }

@@ -108,7 +108,10 @@ pub fn run(o: &Options) -> Result<ExitCode, CliError> {
             let s = all.iter().find(|(n, _)| n == name).ok_or_else(|| {
                 CliError::input(format!(
                     "--strategy: expected one of {}, got `{name}`",
-                    all.iter().map(|(n, _)| n.as_str()).collect::<Vec<_>>().join(", ")
+                    all.iter()
+                        .map(|(n, _)| n.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
                 ))
             })?;
             v.push(s.clone());
@@ -120,7 +123,16 @@ pub fn run(o: &Options) -> Result<ExitCode, CliError> {
     if !o.json {
         println!(
             "{:<20} {:>7} {:>9} {:>8} {:>8} {:>8} {:>8} {:>10} {:>10} {:>8}",
-            "case", "reached", "at s", "p50 mm", "p90 mm", "max mm", "peak N", "cycle p50", "cycle p99", "pred mm"
+            "case",
+            "reached",
+            "at s",
+            "p50 mm",
+            "p90 mm",
+            "max mm",
+            "peak N",
+            "cycle p50",
+            "cycle p99",
+            "pred mm"
         );
     }
     for (name, strategy) in chosen {
@@ -147,7 +159,9 @@ pub fn run(o: &Options) -> Result<ExitCode, CliError> {
                 "{:<20} {:>7} {:>9} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>10.0} {:>10.0} {:>8.2}",
                 name,
                 if r.verdict.reached { "yes" } else { "no" },
-                r.verdict.reached_at_s.map_or("—".to_string(), |t| format!("{t:.2}")),
+                r.verdict
+                    .reached_at_s
+                    .map_or("—".to_string(), |t| format!("{t:.2}")),
                 a,
                 b,
                 c,
@@ -163,10 +177,15 @@ pub fn run(o: &Options) -> Result<ExitCode, CliError> {
                 .map_err(CliError::input)?;
         }
         let end = r.verdict.end;
-        let figure = end.flatten.map_or_else(|| end.push.map_or(f64::NAN, |p| p.error), |f| f.p90);
+        let figure = end
+            .flatten
+            .map_or_else(|| end.push.map_or(f64::NAN, |p| p.error), |f| f.p90);
         points.push((
             name.clone(),
-            r.verdict.reached_at_s.or(r.verdict.first_held_s).unwrap_or(o.seconds),
+            r.verdict
+                .reached_at_s
+                .or(r.verdict.first_held_s)
+                .unwrap_or(o.seconds),
             figure * 1e3,
         ));
         out.insert(name, v);

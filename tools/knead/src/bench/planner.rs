@@ -14,7 +14,11 @@ use serde_json::{Value, json};
 use super::closed_loop::percentile;
 
 /// Runs `cycles` planning cycles; `samples` overrides the scene's.
-pub fn run(scene: &knead_model::Scene, cycles: usize, samples: Option<usize>) -> Result<Value, String> {
+pub fn run(
+    scene: &knead_model::Scene,
+    cycles: usize,
+    samples: Option<usize>,
+) -> Result<Value, String> {
     let mut world = SimWorld::new(scene, Preset::Default, None).map_err(|e| e.to_string())?;
     world.settle(scene.spec.mpm.settle_seconds, scene.spec.mpm.settle_damping);
     let mut estimator = estimator_for(scene)?;
@@ -51,7 +55,9 @@ pub fn run(scene: &knead_model::Scene, cycles: usize, samples: Option<usize>) ->
             latency: scene.spec.planner.budget,
         };
         let t = Instant::now();
-        let result = planner.plan(&input, Budget::Iterations).map_err(|e| e.to_string())?;
+        let result = planner
+            .plan(&input, Budget::Iterations)
+            .map_err(|e| e.to_string())?;
         cycle_us.push(t.elapsed().as_secs_f64() * 1e6);
         nx = result.nx;
         m = result.m;

@@ -77,7 +77,10 @@ pub fn grid(scene: &Scene) -> ScriptSpec {
             for i in 0..5 {
                 let x = c[0] + (i as f64 - 2.0) * 0.0175;
                 let y = c[1] + (j as f64 - 2.0) * 0.0175;
-                p.to([x, y, above]).to([x, y, bottom]).hold(0.15).to([x, y, above]);
+                p.to([x, y, above])
+                    .to([x, y, bottom])
+                    .hold(0.15)
+                    .to([x, y, above]);
             }
         }
     }
@@ -146,6 +149,9 @@ pub fn push(scene: &Scene) -> ScriptSpec {
 pub fn baselines(scene: &Scene) -> Vec<(&'static str, ScriptSpec)> {
     match scene.task.as_ref().map(|t| t.kind) {
         Some(TaskKind::Push) => vec![("raster_push", push(scene))],
-        _ => vec![("raster_grid", grid(scene)), ("raster_sweeps", sweeps(scene))],
+        _ => vec![
+            ("raster_grid", grid(scene)),
+            ("raster_sweeps", sweeps(scene)),
+        ],
     }
 }

@@ -105,11 +105,7 @@ impl ScriptedPhases {
 
     /// The goal for this estimate.
     pub fn update(&mut self, time: f64, vertices: &[f64], ee: [f64; 3]) -> [f64; 3] {
-        self.phases.update(&View {
-            time,
-            vertices,
-            ee,
-        })
+        self.phases.update(&View { time, vertices, ee })
     }
 
     /// The tracking weight.

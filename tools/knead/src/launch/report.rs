@@ -82,7 +82,9 @@ pub fn report(mcap: &Path, scene: Option<&Scene>) -> Result<Value, String> {
                     "target".into(),
                     match task.kind {
                         TaskKind::Flatten => json!({"height_mm": task.target_height * 1e3}),
-                        TaskKind::Push => json!({"xy_mm": [task.target[0] * 1e3, task.target[1] * 1e3]}),
+                        TaskKind::Push => {
+                            json!({"xy_mm": [task.target[0] * 1e3, task.target[1] * 1e3]})
+                        }
                     },
                 );
                 m.insert("done_at_s".into(), json!(done_at));
@@ -128,8 +130,12 @@ pub fn print(v: &Value) {
         println!();
         crate::judge_cmd::print(t);
         match t["done_at_s"].as_f64() {
-            Some(d) => println!("  the planner retreated at {d:.2} s (its estimate said the task held)"),
-            None => println!("  the planner never retreated (its estimate never said the task held)"),
+            Some(d) => {
+                println!("  the planner retreated at {d:.2} s (its estimate said the task held)")
+            }
+            None => {
+                println!("  the planner never retreated (its estimate never said the task held)")
+            }
         }
     }
     let p = &v["planner"];
