@@ -439,15 +439,18 @@ fn a_planner_killed_mid_push_is_restarted_the_bridge_holds_rearms_and_the_push_g
         }
     })
     .unwrap();
-    let error = |c: &[f64; 3]| ((c[0] - 0.04).powi(2) + c[1].powi(2)).sqrt();
+    let scene = knead_model::load_scene(&workspace_root().join("shared/scenes/push.toml")).unwrap();
+    let target = scene.task.as_ref().unwrap().target;
+    let error = |c: &[f64; 3]| ((c[0] - target[0]).powi(2) + (c[1] - target[1]).powi(2)).sqrt();
+    // From the re-arm on, the restarted planner alone pushes.
     let at_kill = truth
         .iter()
-        .find(|t| t.0 >= killed)
+        .find(|t| t.0 >= rearmed.0)
         .map(|t| error(&t.1))
-        .expect("truth at the kill");
+        .expect("truth at the re-arm");
     let end = error(&truth.last().expect("truth recorded").1);
     eprintln!(
-        "planner kill -9 mid-push: centroid error {:.2} mm at the kill, {:.2} mm at the end",
+        "planner kill -9 mid-push: centroid error {:.2} mm at the re-arm, {:.2} mm at the end",
         at_kill * 1e3,
         end * 1e3
     );

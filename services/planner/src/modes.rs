@@ -294,6 +294,24 @@ impl ModeMachine {
         self.mode = Some(mode);
     }
 
+    /// Enters `mode` and says so: the decision of a cycle that changes mode.
+    fn switch(
+        &mut self,
+        o: &Observation<'_>,
+        mode: Mode,
+        reason: u64,
+        chosen: usize,
+        score_of_chosen: f64,
+    ) -> Decision {
+        self.enter(o, mode, reason, chosen);
+        Decision {
+            mode: 0,
+            reason,
+            chosen,
+            score_of_chosen,
+        }
+    }
+
     fn move_to(&self, o: &Observation<'_>, to: [f64; 3]) -> Path {
         Path::over(
             o.ee,
@@ -357,18 +375,13 @@ impl ModeMachine {
                     None => o.candidates[0].position,
                 };
                 let path = self.move_to(o, to);
-                self.enter(
+                self.switch(
                     o,
                     Mode::Reposition { path },
                     plan_reason::FIRST_APPROACH,
                     chosen.unwrap_or(0),
-                );
-                Decision {
-                    mode: 0,
-                    reason: plan_reason::FIRST_APPROACH,
-                    chosen: chosen.unwrap_or(0),
-                    score_of_chosen: chosen.map_or(f64::NAN, |i| scores[i]),
-                }
+                    chosen.map_or(f64::NAN, |i| scores[i]),
+                )
             }
             Some(Mode::C3) => {
                 let current = scores[0];
@@ -385,33 +398,33 @@ impl ModeMachine {
                 };
                 if held {
                     let path = self.move_to(o, s.home);
-                    self.enter(o, Mode::Retreat { path }, plan_reason::TASK_HOLDS, 0);
-                    Decision {
-                        mode: 0,
-                        reason: plan_reason::TASK_HOLDS,
-                        chosen: 0,
-                        score_of_chosen: current,
-                    }
+                    self.switch(
+                        o,
+                        Mode::Retreat { path },
+                        plan_reason::TASK_HOLDS,
+                        0,
+                        current,
+                    )
                 } else if let Some(i) = best(None, &scores)
                     .filter(|&i| scores[i] > (1.0 + s.hysteresis) * current.max(0.0) + eps)
                 {
                     let path = self.move_to(o, o.candidates[i].position);
-                    self.enter(o, Mode::Reposition { path }, plan_reason::BETTER_SAMPLE, i);
-                    Decision {
-                        mode: 0,
-                        reason: plan_reason::BETTER_SAMPLE,
-                        chosen: i,
-                        score_of_chosen: scores[i],
-                    }
+                    self.switch(
+                        o,
+                        Mode::Reposition { path },
+                        plan_reason::BETTER_SAMPLE,
+                        i,
+                        scores[i],
+                    )
                 } else if stalled && let Some(i) = best(Some(o.ee), &scores) {
                     let path = self.move_to(o, o.candidates[i].position);
-                    self.enter(o, Mode::Reposition { path }, plan_reason::STALL, i);
-                    Decision {
-                        mode: 0,
-                        reason: plan_reason::STALL,
-                        chosen: i,
-                        score_of_chosen: scores[i],
-                    }
+                    self.switch(
+                        o,
+                        Mode::Reposition { path },
+                        plan_reason::STALL,
+                        i,
+                        scores[i],
+                    )
                 } else {
                     keep(0, current)
                 }
@@ -424,47 +437,35 @@ impl ModeMachine {
                 let target_score = target_index.map_or(f64::NAN, |i| scores[i]);
                 if held {
                     let path = self.move_to(o, s.home);
-                    self.enter(o, Mode::Retreat { path }, plan_reason::TASK_HOLDS, 0);
-                    Decision {
-                        mode: 0,
-                        reason: plan_reason::TASK_HOLDS,
-                        chosen: 0,
-                        score_of_chosen: scores[0],
-                    }
+                    self.switch(
+                        o,
+                        Mode::Retreat { path },
+                        plan_reason::TASK_HOLDS,
+                        0,
+                        scores[0],
+                    )
                 } else if o.first_knot >= path.end_time() && dist(o.ee, path.end()) <= 0.003 {
-                    self.enter(o, Mode::C3, plan_reason::ARRIVED, 0);
-                    Decision {
-                        mode: 0,
-                        reason: plan_reason::ARRIVED,
-                        chosen: 0,
-                        score_of_chosen: scores[0],
-                    }
+                    self.switch(o, Mode::C3, plan_reason::ARRIVED, 0, scores[0])
                 } else if let Some(i) = best(None, &scores).filter(|&i| {
                     scores[i] > (1.0 + s.hysteresis) * target_score.max(0.0) + eps
                         || !target_score.is_finite()
                 }) && target_index.is_some()
                 {
                     let path = self.move_to(o, o.candidates[i].position);
-                    self.enter(o, Mode::Reposition { path }, plan_reason::BETTER_SAMPLE, i);
-                    Decision {
-                        mode: 0,
-                        reason: plan_reason::BETTER_SAMPLE,
-                        chosen: i,
-                        score_of_chosen: scores[i],
-                    }
+                    self.switch(
+                        o,
+                        Mode::Reposition { path },
+                        plan_reason::BETTER_SAMPLE,
+                        i,
+                        scores[i],
+                    )
                 } else {
                     keep(target_index.unwrap_or(0), target_score)
                 }
             }
             Some(Mode::Retreat { path }) => {
                 if o.first_knot >= path.end_time() && dist(o.ee, path.end()) <= 0.005 {
-                    self.enter(o, Mode::Done, plan_reason::RETREATED, 0);
-                    Decision {
-                        mode: 0,
-                        reason: plan_reason::RETREATED,
-                        chosen: 0,
-                        score_of_chosen: scores[0],
-                    }
+                    self.switch(o, Mode::Done, plan_reason::RETREATED, 0, scores[0])
                 } else {
                     keep(0, scores[0])
                 }
@@ -472,13 +473,13 @@ impl ModeMachine {
             Some(Mode::Done) => {
                 if lost && let Some(i) = best(None, &scores) {
                     let path = self.move_to(o, o.candidates[i].position);
-                    self.enter(o, Mode::Reposition { path }, plan_reason::TASK_LOST, i);
-                    Decision {
-                        mode: 0,
-                        reason: plan_reason::TASK_LOST,
-                        chosen: i,
-                        score_of_chosen: scores[i],
-                    }
+                    self.switch(
+                        o,
+                        Mode::Reposition { path },
+                        plan_reason::TASK_LOST,
+                        i,
+                        scores[i],
+                    )
                 } else {
                     keep(0, scores[0])
                 }

@@ -30,6 +30,29 @@ fn the_default_scenes_model_what_they_need() {
     assert!((push.world.network.total_mass() - mass).abs() < 1e-12);
 }
 
+/// Every scene of the task set (`knead bench tasks`) loads, with a task, and the set covers
+/// both tasks.
+#[test]
+fn the_scene_set_loads() {
+    let dir = root().join("shared/scenes/set");
+    let mut kinds = std::collections::BTreeSet::new();
+    let mut count = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|x| x == "toml") {
+            let scene = load_scene(&path).unwrap_or_else(|e| panic!("{e}"));
+            let task = scene
+                .task
+                .as_ref()
+                .unwrap_or_else(|| panic!("{}: no task", path.display()));
+            kinds.insert(format!("{:?}", task.kind));
+            count += 1;
+        }
+    }
+    assert!(count >= 6, "{count} scenes");
+    assert_eq!(kinds.len(), 2, "{kinds:?}");
+}
+
 #[test]
 fn bad_scene_files_name_file_and_field() {
     let expect = [

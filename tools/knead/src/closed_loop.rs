@@ -44,19 +44,6 @@ pub enum Strategy {
     Raster(ScriptSpec),
 }
 
-impl Strategy {
-    /// The name used in tables and JSON.
-    pub fn name(&self) -> &'static str {
-        match self {
-            Strategy::Sampling => "sampling_c3plus",
-            Strategy::NoSampling => "c3plus_no_sampling",
-            Strategy::Scripted => "scripted_presses",
-            Strategy::Impedance => "impedance_only",
-            Strategy::Raster(_) => "open_loop_raster",
-        }
-    }
-}
-
 /// One run.
 #[derive(Debug, Clone)]
 pub struct LoopOptions {
@@ -77,8 +64,6 @@ pub struct LoopReport {
     pub verdict: Verdict,
     /// The judge, every frame in it (for its picture).
     pub judge: Judge,
-    /// Per camera frame: (time, p90 or centroid error, max or yaw, EE z, contact force z).
-    pub trace: Vec<[f64; 5]>,
     /// Peak contact force magnitude on the EE (N).
     pub peak_force: f64,
     /// Planning cycle times (µs).
@@ -130,7 +115,6 @@ pub fn run(scene: &Scene, options: &LoopOptions) -> Result<LoopReport, String> {
     let mut last_est_time = None;
     let mut truth: Box<knead_blocks::SimTruth> = boxed_zeroed();
     let mut judge = Judge::new(judge_task);
-    let mut trace = Vec::new();
     let mut solve_us = Vec::new();
     let mut prediction_error = Vec::new();
     let (mut over_budget, mut failed, mut nx, mut m) = (0, 0, 0, 0);
@@ -139,6 +123,7 @@ pub fn run(scene: &Scene, options: &LoopOptions) -> Result<LoopReport, String> {
     let latency = Duration::from_secs_f64(scene.spec.planner.budget);
     let period_ns = (scene.spec.planner.period * 1e9).round() as i64;
     let mut next_plan_ns = 0i64;
+    let half_frame_ns = (scene.spec.camera.period * 0.5e9).round() as i64;
     let n = scene.world.vertices();
     let raster_k = 2000.0;
     let raster_d = 2.0 * (raster_k * scene.spec.end_effector.mass).sqrt();
@@ -180,7 +165,6 @@ pub fn run(scene: &Scene, options: &LoopOptions) -> Result<LoopReport, String> {
             (_, Some(pm)) => (pm.error, pm.yaw),
             _ => (f64::NAN, f64::NAN),
         };
-        trace.push([t, a, b, state.ee_position[2], f[2]]);
         world.fill_truth(&mut truth);
         pending.retain(|(due, pred)| {
             if *due > t_ns {
@@ -207,7 +191,9 @@ pub fn run(scene: &Scene, options: &LoopOptions) -> Result<LoopReport, String> {
             &mut est_stats,
             &mut estimate,
         );
-        if t_ns + 500_000 < next_plan_ns {
+        // The planner service's gate (and the lockstep sim's): plan on the first frame within
+        // half a frame of the planner being due.
+        if t_ns < next_plan_ns - half_frame_ns {
             continue;
         }
         next_plan_ns = t_ns + period_ns;
@@ -288,7 +274,6 @@ pub fn run(scene: &Scene, options: &LoopOptions) -> Result<LoopReport, String> {
     Ok(LoopReport {
         verdict,
         judge,
-        trace,
         peak_force,
         solve_us,
         over_budget,

@@ -1,13 +1,14 @@
 //! `knead task judge RUN.mcap [--json] [--png OUT.png] [--scene FILE]`: the task's result
 //! from the log alone — every MPM particle of every camera frame (`/knead/sim/particles`)
 //! and the scene stored in the file's metadata — by [`knead_judge`]: flatten by the top
-//! surface's height map (5 mm columns, each its highest particle; reached iff p90 ≤ target
-//! + tolerance and max ≤ target + 2·tolerance on every frame of the last second or longer),
+//! surface's height map (5 mm columns, each its highest particle; reached iff p90 ≤
+//! target + tolerance and max ≤ target + 2·tolerance on every frame of the last second or longer),
 //! push by the centroid and the footprint's principal axis.
 //!
 //! `--json` prints one object with the keys `task`, `reached`, `reached_at_s` and `metrics`
 //! (the last frame's measures), and beside them `first_held_s`, `start` (the first frame's
-//! measures), `frames`, `missing_frames` (sequence gaps of `sim/particles`) and
+//! measures), `frames`, `missing_frames` (sequence gaps of `sim/particles`, undecodable
+//! frames, and one for a corrupt tail) and
 //! `lost_particles`. Exit 0 when the log was judged, whatever the verdict; 2 when it could
 //! not be (no scene, no particle frames, not an MCAP).
 
@@ -49,8 +50,6 @@ pub struct JudgeArgs {
 
 /// A judged log.
 pub struct JudgedLog {
-    /// The scene the run was made with.
-    pub scene: Scene,
     /// The judge, every frame pushed.
     pub judge: Judge,
     /// Sequence gaps in `sim/particles` (frames the recorder lost).
@@ -95,6 +94,8 @@ pub fn judge_log(path: &Path, scene: Option<&Path>) -> Result<JudgedLog, String>
                 return;
             }
             let Some(cloud) = from_bytes::<PointCloud>(s.body) else {
+                // Undecodable: a frame the judge did not see.
+                missing += 1;
                 return;
             };
             if judge.is_none() {
@@ -143,12 +144,16 @@ pub fn judge_log(path: &Path, scene: Option<&Path>) -> Result<JudgedLog, String>
             path.display()
         ));
     }
-    let scene = scene.into_inner().ok_or_else(|| {
-        format!(
+    if matches!(scan.end, knead_log::StreamEnd::Corrupt { .. }) {
+        // A corrupt tail (a recorder that died mid-write) may hide frames: never "reached".
+        missing += 1;
+    }
+    if scene.into_inner().is_none() {
+        return Err(format!(
             "{}: the log's metadata has no scene (give --scene)",
             path.display()
-        )
-    })?;
+        ));
+    }
     let judge = judge.ok_or_else(|| {
         format!(
             "{}: no /knead/sim/particles frames: the run was recorded without the simulator's particles, so there is no truth to judge",
@@ -156,7 +161,6 @@ pub fn judge_log(path: &Path, scene: Option<&Path>) -> Result<JudgedLog, String>
         )
     })?;
     Ok(JudgedLog {
-        scene,
         judge,
         missing_frames: missing,
     })

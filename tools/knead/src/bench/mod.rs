@@ -16,6 +16,7 @@ mod ports;
 mod raster;
 pub mod scripted;
 mod soak;
+mod tasks;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -149,6 +150,19 @@ pub enum BenchCommand {
         /// Scene file (default: shared/scenes/flatten.toml).
         #[arg(long)]
         scene: Option<PathBuf>,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Sampling C3+ in the in-process closed loop on every scene of a set, judged on the MPM
+    /// truth: the success rate and each scene's metrics.
+    Tasks {
+        /// The folder of scene files (default: shared/scenes/set).
+        #[arg(long)]
+        set: Option<PathBuf>,
+        /// Scene seconds per scene.
+        #[arg(long, default_value_t = 60.0)]
+        seconds: f64,
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
@@ -312,6 +326,9 @@ pub fn run(command: BenchCommand) -> Result<ExitCode, CliError> {
                 fuzz::print(&report);
             }
             Ok(ExitCode::SUCCESS)
+        }
+        BenchCommand::Tasks { set, seconds, json } => {
+            tasks::run(&tasks::Options { set, seconds, json })
         }
         BenchCommand::ClosedLoop {
             scene,

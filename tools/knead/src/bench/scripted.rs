@@ -296,30 +296,6 @@ impl Phases {
         self.step
     }
 
-    /// The EE goal of the last update.
-    pub fn goal(&self) -> Option<[f64; 3]> {
-        self.goal
-    }
-
-    /// Phase changes so far.
-    pub fn events(&self) -> &[PhaseEvent] {
-        &self.events
-    }
-
-    /// Starts over (a scene-time reset).
-    pub fn reset(&mut self) {
-        self.step = Step::Approach {
-            vertex: usize::MAX,
-            leg: 0,
-        };
-        self.goal = None;
-        self.last_time = None;
-        self.presses.fill(0);
-        self.anchor = None;
-        self.centre_pressed = false;
-        self.events.clear();
-    }
-
     fn set(&mut self, time: f64, step: Step) {
         if step != self.step {
             self.step = step;
