@@ -328,9 +328,12 @@ fn a_lockstep_replay_gives_back_every_plan_bit_for_bit() {
     }
 }
 
-/// The share of closed contacts the planner may have pruned (EE, table).
-const PRUNED_SHARE_EE: f64 = 1.0;
-const PRUNED_SHARE_TABLE: f64 = 1.0;
+/// The share of closed contacts the planner may have pruned. Measured on this run: the EE
+/// closed 12 710 face contacts, 5 924 of them pruned (47 %: the sphere touches more than the
+/// `ee_contacts` 4 faces it models, though faces sharing a kept face's nearest point are
+/// dropped on purpose); the table 26 496, none pruned. Bounds on that, not a guarantee.
+const PRUNED_SHARE_EE: f64 = 0.5;
+const PRUNED_SHARE_TABLE: f64 = 0.0;
 
 /// Scene seconds for the lockstep flatten: long enough for the first presses (the planner
 /// reaches the dough after ≈ 2 s).
