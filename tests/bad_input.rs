@@ -200,19 +200,24 @@ fn the_planner_refuses_and_counts_nan_and_stale_estimates() {
             false,
         );
     }
-    // One good estimate per planner period (the planner skips those in between).
+    // One good estimate per planner period (the planner skips those in between), each sent
+    // once the previous one's plan is out: the planner reads the newest estimate, so one sent
+    // while it plans would replace, not queue behind, the one before.
     let period_ns = (scene.spec.planner.period * 1e9).round() as i64;
+    let mut got = Vec::new();
     for k in 0..3 {
         let t = 2_000_000_000 + period_ns * k;
         send(&mut estimates, &mut states, t, t, false);
+        assert!(
+            wait_until(Duration::from_secs(20), || {
+                while let Some(p) = plans.receive().unwrap() {
+                    got.push(*p);
+                }
+                got.len() > k as usize
+            }),
+            "no plan for good estimate {k}"
+        );
     }
-    let mut got = Vec::new();
-    assert!(wait_until(Duration::from_secs(20), || {
-        while let Some(p) = plans.receive().unwrap() {
-            got.push(*p);
-        }
-        got.len() >= 3
-    }));
     planner.signal(libc::SIGINT);
     assert!(
         planner

@@ -248,7 +248,8 @@ fn flatten_until_the_judge_calls_it_reached() {
     assert_eq!(task["reached"], true, "{task}");
     let m = &task["metrics"];
     let tol_mm = scene.task.as_ref().unwrap().tolerance * 1e3;
-    let target_mm = scene.task.as_ref().unwrap().target_height * 1e3;
+    // The judge measures heights above the table.
+    let target_mm = (scene.task.as_ref().unwrap().target_height - scene.world.table_height) * 1e3;
     assert!(f(&m["p90_mm"]) <= target_mm + tol_mm, "{task}");
     assert!(f(&m["max_mm"]) <= target_mm + 2.0 * tol_mm, "{task}");
     assert_eq!(task["lost_particles"], 0, "{task}");

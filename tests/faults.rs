@@ -179,17 +179,21 @@ fn a_stalled_estimator_makes_the_bridge_hold_and_it_recovers() {
     // SAFETY: signals to a process of our own launch.
     unsafe { libc::kill(estimator, libc::SIGSTOP) };
     let stalled_from = seen.len();
-    let t_stop = std::time::Instant::now();
-    while t_stop.elapsed() < Duration::from_millis(500) {
-        drain(&mut seen);
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    unsafe { libc::kill(estimator, libc::SIGCONT) };
     let held = |seen: &[(i64, u64, u64)]| {
         seen[stalled_from..]
             .iter()
             .position(|s| s.1 == bridge_mode::HOLD && s.2 == hold_reason::STALE_PLAN)
     };
+    // Stopped until the bridge holds (scene time goes on through the sim's lockstep timeouts,
+    // at whatever pace the machine's load allows), at least 500 ms.
+    let t_stop = std::time::Instant::now();
+    while t_stop.elapsed() < Duration::from_millis(500)
+        || (held(&seen).is_none() && t_stop.elapsed() < Duration::from_secs(30))
+    {
+        drain(&mut seen);
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    unsafe { libc::kill(estimator, libc::SIGCONT) };
     assert!(
         wait_until(Duration::from_secs(30), || {
             drain(&mut seen);
@@ -219,7 +223,7 @@ fn a_stalled_estimator_makes_the_bridge_hold_and_it_recovers() {
         .find(|s| s.1 == bridge_mode::ARMED)
         .unwrap();
     eprintln!(
-        "estimator SIGSTOP 500 ms at {:.3} s of scene time: HOLD (stale plan) after {:.1} ms, re-armed after {:.1} ms",
+        "estimator SIGSTOP (≥ 500 ms, until the bridge holds) at {:.3} s of scene time: HOLD (stale plan) after {:.1} ms, re-armed after {:.1} ms",
         stalled_t as f64 * 1e-9,
         (seen[h].0 - stalled_t) as f64 * 1e-6,
         (rearm.0 - stalled_t) as f64 * 1e-6
