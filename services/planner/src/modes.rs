@@ -143,6 +143,24 @@ pub struct ModeSettings {
     pub home: [f64; 3],
 }
 
+impl ModeSettings {
+    /// The settings of `scene`'s `[planner]`, its EE radius and start.
+    pub fn of_scene(scene: &knead_model::Scene) -> Self {
+        let p = &scene.spec.planner;
+        ModeSettings {
+            hysteresis: p.hysteresis,
+            travel_cost: p.travel_cost,
+            stall_window: p.stall_window,
+            stall_progress: p.stall_progress,
+            hold_time: p.hold_time,
+            speed: p.reposition_speed,
+            clearance: p.clearance,
+            radius: scene.world.ee_radius,
+            home: scene.ee_start,
+        }
+    }
+}
+
 /// What the planner sees this cycle.
 #[derive(Debug, Clone, Copy)]
 pub struct Observation<'a> {

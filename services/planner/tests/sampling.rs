@@ -66,18 +66,7 @@ fn the_sample_over_the_raised_vertex_wins() {
     );
     assert!(gains[1] > gains[0], "{gains:?}");
     // The mode machine, given these, goes to the raised vertex first.
-    let p = &scene.spec.planner;
-    let mut modes = ModeMachine::new(ModeSettings {
-        hysteresis: p.hysteresis,
-        travel_cost: p.travel_cost,
-        stall_window: p.stall_window,
-        stall_progress: p.stall_progress,
-        hold_time: p.hold_time,
-        speed: p.reposition_speed,
-        clearance: p.clearance,
-        radius: r,
-        home: scene.ee_start,
-    });
+    let mut modes = ModeMachine::new(ModeSettings::of_scene(&scene));
     let all = [
         Candidate {
             position: scene.ee_start,
