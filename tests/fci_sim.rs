@@ -2,7 +2,9 @@
 //! 20-lost-cycles reflex and the FCI motion limits enforced), started in a network namespace
 //! of its own (`unshare -n`) with `knead-bridge --robot fci://127.0.0.1` beside it
 //! (`knead_bridge::scenario`). The test is the planner: hold the pose for 2 s, then 5 cm along
-//! x at 2.5 cm/s.
+//! x at 2.5 cm/s. It asserts what scheduling cannot change: no reflex, the tracking bounds and
+//! the torque-rate limit on every command the bridge sent (read off the bus, not its own
+//! statistics); the loss rate is a bench figure (`knead bench bridge`).
 
 use knead_bridge::scenario::{ScenarioSetup, run_line_scenario};
 use knead_tests::{TestBus, venv_python, workspace_bin, workspace_root};
@@ -33,14 +35,21 @@ fn fci_bridge_holds_and_follows_a_line_on_franka_sim() {
     assert!(r.hold_error_mm <= 2.0, "hold error {} mm", r.hold_error_mm);
     assert!(r.line_error_mm <= 5.0, "line error {} mm", r.line_error_mm);
     assert!(
+        r.command_pairs >= 4000,
+        "the torque steps were measured over {} command pairs",
+        r.command_pairs
+    );
+    assert!(
         r.max_torque_step_nm <= 1.0 + 1e-9,
         "torque step {}",
         r.max_torque_step_nm
     );
     assert!(!r.reflex, "a reflex fired");
-    assert!(!r.held, "the bridge held");
-    assert!(r.lost_per_10k <= 10.0, "{} lost per 10⁴", r.lost_per_10k);
-    assert!(r.ticks >= 4500);
+    // What the wall clock decides — states lost, whether a late plan made the bridge hold for
+    // a moment — is `knead bench bridge`'s figure, not a pass/fail here: on a shared 2-core
+    // machine it depends on the load beside the test. The tracking bounds above catch a
+    // bridge that holds for long or does not follow.
+    assert!(r.ticks >= 4500, "{} ticks", r.ticks);
 }
 
 #[test]

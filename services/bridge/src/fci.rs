@@ -247,18 +247,20 @@ fn torques(
     }
     let mut clipped = false;
     for i in 0..7 {
-        let mut v = tau[i] + coriolis[i];
-        if !v.is_finite() {
-            v = 0.0;
-            clipped = true;
-        }
-        let limited = v
-            .clamp(-TAU_MAX[i], TAU_MAX[i])
-            .clamp(tau_prev[i] - law.rate, tau_prev[i] + law.rate);
-        clipped |= limited != v;
+        let (limited, c) = limit_torque(tau[i] + coriolis[i], tau_prev[i], law.rate, TAU_MAX[i]);
+        clipped |= c;
         tau_prev[i] = limited;
     }
     clipped
+}
+
+/// The torque a joint is sent: `wanted` within ±`max` and within `rate` of the previous command
+/// (the FCI's torque-rate limit, N·m per 1 ms tick); a non-finite `wanted` sends 0 (then rate
+/// limited). Returns the torque and whether it differs from `wanted`.
+fn limit_torque(wanted: f64, prev: f64, rate: f64, max: f64) -> (f64, bool) {
+    let v = if wanted.is_finite() { wanted } else { 0.0 };
+    let limited = v.clamp(-max, max).clamp(prev - rate, prev + rate);
+    (limited, !wanted.is_finite() || limited != wanted)
 }
 
 /// Runs the FCI backend until termination (or a robot error without `auto_recover`).
@@ -456,6 +458,30 @@ mod tests {
 
     #[global_allocator]
     static GLOBAL: knead_alloc_count::CountingAllocator = knead_alloc_count::CountingAllocator;
+
+    /// The rate law on data it must not clamp, and on data it must: a torque within the rate
+    /// and the joint limit passes unchanged, a larger step is cut to exactly ±rate, the joint
+    /// limit binds, and NaN is sent as a rate-limited step toward 0.
+    #[test]
+    fn the_rate_law_passes_small_steps_and_cuts_large_ones_to_the_rate() {
+        let (rate, max) = (1.0, 87.0);
+        let mut prev = 0.0;
+        for k in 0..200 {
+            let wanted = 30.0 * (k as f64 * 0.02).sin(); // steps ≤ 0.6 N·m
+            let (sent, clipped) = limit_torque(wanted, prev, rate, max);
+            assert_eq!(
+                sent, wanted,
+                "tick {k}: an unclamped torque must pass unchanged"
+            );
+            assert!(!clipped, "tick {k}");
+            prev = sent;
+        }
+        assert_eq!(limit_torque(5.0, 2.0, rate, max), (3.0, true));
+        assert_eq!(limit_torque(-5.0, 2.0, rate, max), (1.0, true));
+        assert_eq!(limit_torque(90.0, 86.5, rate, max), (87.0, true));
+        assert_eq!(limit_torque(f64::NAN, 2.0, rate, max), (1.0, true));
+        assert_eq!(limit_torque(f64::INFINITY, 0.5, rate, max), (0.0, true));
+    }
 
     #[test]
     fn the_torque_law_allocates_nothing_and_respects_the_rate_limit() {

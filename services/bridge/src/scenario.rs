@@ -41,8 +41,11 @@ pub struct ScenarioReport {
     pub hold_error_mm: f64,
     /// Largest |p − path| along the line and after (from 2 s), mm.
     pub line_error_mm: f64,
-    /// Largest change of any joint torque between consecutive commands (N·m).
+    /// Largest change of any joint torque between consecutive commands as published on
+    /// `robot/command` (N·m): the peer's view, not the bridge's own statistic.
     pub max_torque_step_nm: f64,
+    /// Consecutive command pairs the torque step was measured over.
+    pub command_pairs: usize,
     /// Robot states lost per 10⁴ (the robot's period skipped a millisecond).
     pub lost_per_10k: f64,
     /// Ticks the bridge ran.
@@ -127,7 +130,7 @@ pub fn run_line_scenario(s: &ScenarioSetup) -> Result<ScenarioReport, String> {
     let mut p0 = None;
     let mut next_plan = 0i64;
     let mut log: Vec<(i64, [f64; 3], u64, u64)> = Vec::new();
-    let mut taus: Vec<[f64; 7]> = Vec::new();
+    let mut taus: Vec<(u64, [f64; 7])> = Vec::new();
     let mut held = false;
     let mut first_state = None;
     let end = (s.seconds.max(4.5) * 1e3) as i64 * MS;
@@ -167,7 +170,7 @@ pub fn run_line_scenario(s: &ScenarioSetup) -> Result<ScenarioReport, String> {
             held |= st.mode == bridge_mode::HOLD;
         }
         while let Some(c) = commands.receive().map_err(|e| e.to_string())? {
-            taus.push(c.tau_joint);
+            taus.push((c.header.seq, c.tau_joint));
         }
         std::thread::sleep(Duration::from_millis(2));
     }
@@ -192,20 +195,20 @@ pub fn run_line_scenario(s: &ScenarioSetup) -> Result<ScenarioReport, String> {
             })
             .fold(0.0, f64::max)
     };
+    // Only consecutive commands: a step across a gap in the sequence is not one tick's.
     let step = taus
         .windows(2)
-        .map(|w| {
-            (0..7)
-                .map(|i| (w[1][i] - w[0][i]).abs())
-                .fold(0.0, f64::max)
-        })
+        .filter(|w| w[1].0 == w[0].0 + 1)
+        .map(|w| (w[0].1, w[1].1))
+        .map(|w| (0..7).map(|i| (w.1[i] - w.0[i]).abs()).fold(0.0, f64::max))
         .fold(0.0, f64::max);
     let q = |k: &str| report["compute_us"][k].as_f64().unwrap_or(f64::NAN);
     let l = |k: &str| report["lateness_us"][k].as_f64().unwrap_or(f64::NAN);
     Ok(ScenarioReport {
         hold_error_mm: err(0.2, 2.0) * 1e3,
         line_error_mm: err(2.0, f64::INFINITY) * 1e3,
-        max_torque_step_nm: step.max(report["max_torque_step_nm"].as_f64().unwrap_or(0.0)),
+        max_torque_step_nm: step,
+        command_pairs: taus.windows(2).filter(|w| w[1].0 == w[0].0 + 1).count(),
         lost_per_10k: report["lost_per_10k"].as_f64().unwrap_or(f64::NAN),
         ticks: report["ticks"].as_u64().unwrap_or(0),
         state_rate_hz: log.len() as f64 / wall,

@@ -1,4 +1,4 @@
-//! Every file of the Siconos collection (`../shared/lcp-suite/`) comes back with the right
+//! Every file of the Siconos collection (copied into `tests/data/siconos/`, with its provenance and SHA-256 sums) comes back with the right
 //! status and, being solvable, a residual ≤ 1e-10 and the known solution where it is unique.
 
 use std::path::PathBuf;
@@ -7,7 +7,7 @@ use knead_lcp::{LcpSettings, LcpSolver, LcpStatus, read_dat};
 
 fn suite(file: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/lcp-suite")
+        .join("../../tests/data/siconos")
         .join(file)
 }
 

@@ -193,7 +193,7 @@ pub fn run(seconds: f64, only: Option<&str>) -> Result<Value, String> {
             ]
             .concat(),
         ),
-        ("dat", files(&r.join("../shared/lcp-suite"), "dat")),
+        ("dat", files(&r.join("tests/data/siconos"), "dat")),
         ("mcap", vec![mcap_seed(dir.path())?]),
     ];
     if let Some(t) = only {
