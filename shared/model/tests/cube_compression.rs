@@ -1,28 +1,30 @@
-//! The 8-vertex cube under uniaxial compression of its top face between frictionless platens
-//! (force control, gravity off, quasi-static): elastic slope against E·A/L, first yield
-//! against σ_y·A, the plastic limit load, and a permanent set after unloading.
+//! The 8-vertex cube of the push scene (`shared/scenes/push.toml`: 6 × 6 × 4 cm, E 8 kPa,
+//! ν 0.3, σ_y 800 Pa, series elements) under uniaxial compression of its top face between
+//! frictionless platens (force control, gravity off, quasi-static). Two oracles: the network's
+//! own linear statics (K u = f, solved here independently of the stepper), which the
+//! quasi-static stepper must equal to 0.5 % in slope and within one load increment at first
+//! yield; and the continuum's E·A/L and σ_y·A, against which the discretisation's gap is stated
+//! and bounded. Then the plastic limit load and a permanent set after unloading.
 
-use knead_model::{ContactSet, Element, Material, State, Stepper, World, cube};
+use std::path::Path;
+
+use knead_model::{ContactSet, Network, State, Stepper, World, load_scene};
+use nalgebra::{DMatrix, DVector};
 
 const L: f64 = 0.04;
 const A: f64 = 0.06 * 0.06;
 
 fn world() -> World {
-    let material = Material {
-        youngs_modulus: 8000.0,
-        poisson_ratio: 0.25,
-        yield_stress: 800.0,
-        density: 1200.0,
-        hardening_ratio: 0.0,
-    };
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/push.toml");
+    let scene = load_scene(&path).unwrap_or_else(|e| panic!("{e}"));
+    let network = scene.world.network;
+    assert_eq!(
+        network.len(),
+        8,
+        "the push scene's network is the 8-vertex cube"
+    );
     World {
-        network: cube(
-            [0.06, 0.06, L],
-            [-0.03, -0.03, 0.0],
-            Element::Series,
-            &material,
-        )
-        .unwrap(),
+        network,
         ee_radius: 0.02,
         ee_mass: 1.0,
         table_height: 0.0,
@@ -32,6 +34,60 @@ fn world() -> World {
         gravity: [0.0; 3],
         dt: 0.02,
     }
+}
+
+/// The network's small-strain statics under 1 N on the top face (¼ N down on each top vertex),
+/// the bottom vertices held vertically (frictionless table): the compression (m per N) and
+/// each joint's axial force (N per N of load). Minimum-norm solution: the load has no net
+/// horizontal force or moment, so the free rigid motions carry none of it.
+fn linear_statics(net: &Network, top: &[usize], bottom: &[usize]) -> (f64, Vec<f64>) {
+    let n = net.len();
+    let mut k = DMatrix::<f64>::zeros(3 * n, 3 * n);
+    let axis = |j: &knead_model::Joint| {
+        let (a, b) = (net.vertices[j.a], net.vertices[j.b]);
+        let d = DVector::from_column_slice(&[b[0] - a[0], b[1] - a[1], b[2] - a[2]]);
+        &d / d.norm()
+    };
+    for j in &net.joints {
+        let e = axis(j);
+        // The series spring carries the load while the slider sticks.
+        let kj = j.k + j.k2;
+        for (p, sp) in [(j.a, 1.0), (j.b, -1.0)] {
+            for (q, sq) in [(j.a, 1.0), (j.b, -1.0)] {
+                for r in 0..3 {
+                    for c in 0..3 {
+                        k[(3 * p + r, 3 * q + c)] += sp * sq * kj * e[r] * e[c];
+                    }
+                }
+            }
+        }
+    }
+    let free: Vec<usize> = (0..3 * n)
+        .filter(|d| !(d % 3 == 2 && bottom.contains(&(d / 3))))
+        .collect();
+    let kf = DMatrix::from_fn(free.len(), free.len(), |r, c| k[(free[r], free[c])]);
+    let mut f = DVector::zeros(free.len());
+    for (r, &d) in free.iter().enumerate() {
+        if d % 3 == 2 && top.contains(&(d / 3)) {
+            f[r] = -0.25;
+        }
+    }
+    let uf = kf.pseudo_inverse(1e-12).expect("SVD") * f;
+    let mut u = DVector::zeros(3 * n);
+    for (r, &d) in free.iter().enumerate() {
+        u[d] = uf[r];
+    }
+    let compression = -top.iter().map(|&i| u[3 * i + 2]).sum::<f64>() / top.len() as f64;
+    let forces = net
+        .joints
+        .iter()
+        .map(|j| {
+            let e = axis(j);
+            let du = DVector::from_fn(3, |r, _| u[3 * j.b + r] - u[3 * j.a + r]);
+            (j.k + j.k2) * e.dot(&du)
+        })
+        .collect();
+    (compression, forces)
 }
 
 /// Holds total platen force `f` on the top face until the vertices stop moving relative to
@@ -94,18 +150,40 @@ fn elastic_slope_first_yield_limit_load_and_permanent_set() {
         }
     }
     let slope = curve[1].1 / curve[1].0;
-    let expected = 8000.0 * A / L;
+    let continuum = 8000.0 * A / L;
+    let (per_newton, joint_forces) = linear_statics(&world.network, &[4, 5, 6, 7], &[0, 1, 2, 3]);
+    let oracle_slope = 1.0 / per_newton;
+    // The load at which the most loaded slider reaches its yield force.
+    let oracle_yield = world
+        .network
+        .joints
+        .iter()
+        .zip(&joint_forces)
+        .filter(|(j, _)| j.element.is_plastic())
+        .map(|(j, f)| j.yield_force / f.abs())
+        .fold(f64::INFINITY, f64::min);
     eprintln!(
-        "cube: elastic slope {slope:.1} N/m (E·A/L = {expected:.1}); first yield {first_yield:?} N, limit load {limit:?} N (σ_y·A = {yield_load:.3} N)"
+        "cube: elastic slope {slope:.1} N/m (network statics {oracle_slope:.1}, E·A/L = {continuum:.1}); first yield {first_yield:?} N (network statics {oracle_yield:.3}, σ_y·A = {yield_load:.3} N), limit load {limit:?} N"
     );
     assert!(
-        (slope - expected).abs() <= 0.25 * expected,
-        "slope {slope} vs {expected}"
+        (slope - oracle_slope).abs() <= 5e-3 * oracle_slope,
+        "slope {slope} vs the network's statics {oracle_slope}"
     );
     let first_yield = first_yield.expect("a slider yields before the collapse");
+    // Detected at the first increment at or past the oracle.
     assert!(
-        (first_yield - yield_load).abs() <= 0.25 * yield_load,
-        "first yield {first_yield} vs {yield_load}"
+        first_yield >= oracle_yield * (1.0 - 1e-6) && first_yield <= oracle_yield + increment,
+        "first yield {first_yield} vs the network's statics {oracle_yield} (increment {increment})"
+    );
+    // The discretisation's gap to the continuum, stated: a 5-tetrahedron cube with the
+    // Lloyd et al. spring fit is softer than E·A/L and yields below σ_y·A.
+    assert!(
+        (oracle_slope / continuum - 1.0).abs() <= 0.10,
+        "network slope {oracle_slope} vs E·A/L {continuum}"
+    );
+    assert!(
+        (oracle_yield / yield_load - 1.0).abs() <= 0.20,
+        "network first yield {oracle_yield} vs σ_y·A {yield_load}"
     );
     let limit = limit.expect("the cube collapses at its limit load");
 
