@@ -83,31 +83,101 @@ fn the_lcs_reproduces_the_step_at_its_linearisation_point() {
     assert!(err <= 1e-9 * (1.0 + exact.amax()), "error {err:e}");
 }
 
+/// The LCS error of `lcs_step` against the nonlinear step at x₀ + ε·dx with input u₀ + ε·du,
+/// and the part of the step's change that is not the identity pass-through (x' − x changes by
+/// this much): the error is measured against what the linearisation has to predict.
+fn nearby_error(
+    world: &World,
+    contacts: &ContactSet,
+    lcs: &Lcs,
+    x0: &DVector<f64>,
+    u0: [f64; 3],
+    (dx, du): (&DVector<f64>, [f64; 3]),
+    eps: f64,
+) -> (f64, f64) {
+    let base = step(world, &unpack(world, x0), contacts, u0);
+    let x = x0 + dx * eps;
+    let u = [0, 1, 2].map(|k| u0[k] + eps * du[k]);
+    let exact = step(world, &unpack(world, &x), contacts, u);
+    let predicted = lcs_step(lcs, &x, u);
+    let nontrivial = ((&exact - &base) - (&x - x0)).amax();
+    ((&predicted - &exact).amax(), nontrivial)
+}
+
+/// What the linearisation freezes decides its order of accuracy (module doc of `lcs`): Ĥ, the
+/// contact normals and friction directions and the joint axes are taken at x₀, so
+/// - along velocities, slips and the input (the columns of A on v and s, and of B and H) the
+///   step is linear with the same active set and the LCS is exact: error at round-off;
+/// - along positions the frozen geometry moves with q: the error is first order in ε, a fixed
+///   small fraction of the step's own (non-identity) change, and its order is measured as
+///   log(err(10ε)/err(ε)) / log 10 ≈ 1.
 #[test]
-fn the_lcs_predicts_nearby_steps_to_first_order() {
+fn the_lcs_is_exact_along_velocity_slip_and_input_and_first_order_along_positions() {
     let world = dough_world();
     let contacts = ContactSet::all(&world);
     let state = pressed_state(&world);
     let lcs = linearize(&world, &state, &contacts).unwrap();
-    let u = [0.3, 0.0, -2.0];
+    let u0 = [0.3, 0.0, -2.0];
     let x0 = pack(&state);
-    let base = step(&world, &state, &contacts, u);
-    // A fixed direction over positions, velocities and slips.
-    let dir = DVector::from_fn(x0.len(), |i, _| ((i * 7919 % 13) as f64 - 6.0) / 6.0);
-    let mut ratios = Vec::new();
-    for eps in [1e-5, 1e-6, 1e-7] {
-        let x = &x0 + &dir * eps;
-        let exact = step(&world, &unpack(&world, &x), &contacts, u);
-        let predicted = lcs_step(&lcs, &x, u);
-        let change = (&exact - &base).amax();
-        let err = (&predicted - &exact).amax();
-        ratios.push(err / change);
-        eprintln!("eps {eps:e}: step change {change:e}, LCS error {err:e}");
+    let nv = state.q.len();
+    let pattern = |i: usize| ((i * 7919 % 13) as f64 - 6.0) / 6.0;
+    let only = |range: std::ops::Range<usize>| {
+        DVector::from_fn(
+            x0.len(),
+            |i, _| if range.contains(&i) { pattern(i) } else { 0.0 },
+        )
+    };
+    let none = DVector::zeros(x0.len());
+    let exact_cases = [
+        ("velocities", only(nv..2 * nv), [0.0; 3]),
+        ("slips", only(2 * nv..x0.len()), [0.0; 3]),
+        ("input (B and H)", none.clone(), [0.4, -0.3, 1.0]),
+    ];
+    assert!(!state.slip.is_empty() && state.slip.iter().any(|s| s.abs() > 0.0));
+    for (name, dx, du) in &exact_cases {
+        for eps in [1e-4, 1e-6] {
+            let (err, change) = nearby_error(&world, &contacts, &lcs, &x0, u0, (dx, *du), eps);
+            eprintln!("{name}, eps {eps:e}: non-identity change {change:e}, LCS error {err:e}");
+            assert!(change > 0.0, "{name}: the perturbation changes the step");
+            // Round-off: the state's entries are ≲ 0.1, its steps' ≲ 10.
+            assert!(
+                err <= 1e-7 * change + 1e-13,
+                "{name}, ε {eps:e}: LCS error {err:e} against a change of {change:e}"
+            );
+        }
     }
-    // The prediction carries the step's first-order change; what remains (frozen normals,
-    // axes and Ĥ) is a small fraction of it, and does not grow as ε shrinks.
-    for r in &ratios {
-        assert!(*r < 0.05, "LCS error / step change = {r}");
+    let positions = only(0..nv);
+    let errs: Vec<(f64, f64)> = [1e-4, 1e-5, 1e-6]
+        .iter()
+        .map(|&eps| {
+            nearby_error(
+                &world,
+                &contacts,
+                &lcs,
+                &x0,
+                u0,
+                (&positions, [0.0; 3]),
+                eps,
+            )
+        })
+        .collect();
+    for (k, (err, change)) in errs.iter().enumerate() {
+        eprintln!(
+            "positions, eps 1e-{}: non-identity change {change:e}, LCS error {err:e}",
+            k + 4
+        );
+        assert!(
+            *err <= 0.05 * change,
+            "positions: LCS error {err:e} against {change:e}"
+        );
+    }
+    for w in errs.windows(2) {
+        let order = (w[0].0 / w[1].0).log10();
+        eprintln!("positions: observed order {order:.3}");
+        assert!(
+            (0.9..=1.1).contains(&order),
+            "positions: order {order} (first order expected from the frozen geometry)"
+        );
     }
 }
 
