@@ -1,6 +1,8 @@
 //! The reference's end-to-end test (DAIRLab/c3, `c3_cartpole_problem.hpp`): a cart-pole
 //! between soft walls, from x₀ = [0.1, −0.5, 0.5, −0.4], 1000 closed-loop steps of C3+
-//! (admm_iter 10, rho_scale 2) simulated with Lemke, ends with every |x_i| ≤ 0.1.
+//! (admm_iter 10, rho_scale 2) simulated with Lemke. The reference asserts every |x_i| ≤ 0.1;
+//! here both QP paths must end within 5·10⁻⁵ (measured 1.6·10⁻⁵: the README's figure) and
+//! agree with each other to 10⁻⁸.
 
 use knead_c3::{Bounds, C3Plus, C3Settings, Cost, Lcs, QpPath, Stage, dare};
 use nalgebra::{DMatrix, DVector};
@@ -64,12 +66,14 @@ pub fn cartpole() -> (Lcs, Cost) {
 
 #[test]
 fn c3plus_balances_the_cartpole_between_soft_walls() {
-    for qp in [QpPath::Riccati, QpPath::Clarabel] {
-        balance(qp);
-    }
+    let riccati = balance(QpPath::Riccati);
+    let clarabel = balance(QpPath::Clarabel);
+    let gap = (&riccati - &clarabel).amax();
+    assert!(gap <= 1e-8, "the QP paths end {gap:e} apart");
 }
 
-fn balance(qp: QpPath) {
+/// The state after 1000 closed-loop steps.
+fn balance(qp: QpPath) -> DVector<f64> {
     let (lcs, cost) = cartpole();
     // z = [x (4); λ (2); u (1); η (2)]: G on λ and η = 1, U on λ = 1, on η = 1e4.
     let g = DVector::from_column_slice(&[0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 1.0, 1.0]);
@@ -102,6 +106,11 @@ fn balance(qp: QpPath) {
     );
     assert!(wall_contact > 0, "the trajectory uses the walls");
     for (i, v) in x.iter().enumerate() {
-        assert!(v.abs() <= 0.1, "|x_{i}| = {} after 1000 steps", v.abs());
+        assert!(
+            v.abs() <= 5e-5,
+            "{qp:?}: |x_{i}| = {} after 1000 steps",
+            v.abs()
+        );
     }
+    x
 }
