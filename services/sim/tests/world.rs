@@ -24,14 +24,16 @@ fn blocks_validate_and_clouds_hold_the_dough() {
     for depth in [false, true] {
         let s = scene(depth);
         let mut w = SimWorld::new(&s, Preset::Default, Some(1)).unwrap();
-        w.settle(0.2, 100.0);
+        let mut truth = boxed_zeroed::<SimTruth>();
+        w.fill_truth(&mut truth);
+        let unloaded = truth.top_extreme_height;
+        w.settle(s.spec.mpm.settle_seconds, s.spec.mpm.settle_damping);
         for _ in 0..20 {
             w.step();
         }
         assert!(w.camera_due());
         let mut state = boxed_zeroed::<RobotState>();
         let mut cloud = boxed_zeroed::<PointCloud>();
-        let mut truth = boxed_zeroed::<SimTruth>();
         w.fill_state(&mut state, 1);
         w.fill_cloud(&mut cloud, 1);
         w.fill_truth(&mut truth);
@@ -59,7 +61,29 @@ fn blocks_validate_and_clouds_hold_the_dough() {
         }
         assert_eq!(truth.vertex_count as usize, s.world.network.len());
         assert_eq!(truth.particle_count, 2816);
-        assert!((truth.top_extreme_height - 0.037).abs() < 0.002);
+        // Before gravity the top extreme points are the top layer of particle centres, half a
+        // layer spacing below the block's 4 cm. Settled, the top sinks by the elastic
+        // column's own-weight sag ρ g H² / (2E) (1.18 mm: the stress ρgH ≈ 470 Pa stays below
+        // the 800 Pa yield), within the lateral constraint of the table's friction.
+        let (h, m) = (0.04, &s.spec.material);
+        // The seeding fits whole layers into the height: H / round(H / (dx / ppc)).
+        let nominal = s.spec.mpm.dx / s.spec.mpm.particles_per_cell_axis as f64;
+        let spacing = h / (h / nominal).round();
+        assert!(
+            (unloaded - (h - 0.5 * spacing)).abs() < 1e-9,
+            "unloaded top {unloaded}"
+        );
+        let sag = unloaded - truth.top_extreme_height;
+        let oracle = m.density * 9.81 * h * h / (2.0 * m.youngs_modulus);
+        eprintln!(
+            "settled sag {:.3} mm (ρgH²/2E = {:.3} mm)",
+            sag * 1e3,
+            oracle * 1e3
+        );
+        assert!(
+            (0.7 * oracle..=1.3 * oracle).contains(&sag),
+            "settled sag {sag} m against ρgH²/2E = {oracle} m"
+        );
     }
 }
 
