@@ -2,6 +2,7 @@
 //! with another block layout is refused with both hashes named.
 
 use std::io::Write;
+use std::os::unix::fs::PermissionsExt;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -138,35 +139,106 @@ fn a_binary_with_another_block_layout_is_refused_naming_both_hashes() {
     drop(peer);
 }
 
+/// The peer as another uid: as root, `setpriv` to nobody (65534); otherwise a user namespace
+/// (`unshare --map-root-user --map-auto`: our uid is root inside, uid 1 inside is the first uid
+/// of our /etc/subuid range) and `setpriv` to that second uid. Without either the test fails
+/// and says why: the README's security claim rests on it, so it never passes by skipping.
+fn as_another_uid(peer_args: &[&str]) -> Command {
+    // SAFETY: geteuid has no preconditions.
+    let mut c = if unsafe { libc::geteuid() } == 0 {
+        let mut c = Command::new("setpriv");
+        c.args(["--reuid=65534", "--regid=65534", "--clear-groups"]);
+        c
+    } else {
+        let mut c = Command::new("unshare");
+        c.args([
+            "--map-root-user",
+            "--map-auto",
+            "setpriv",
+            "--reuid=1",
+            "--regid=1",
+            "--clear-groups",
+        ]);
+        c
+    };
+    c.arg(PEER).args(peer_args);
+    c
+}
+
+/// The files of the services on `prefix`: data segments and management files in /dev/shm,
+/// static configs under iceoryx2's root, named after the prefix. (The global management files
+/// iceoryx2 shares between all its users are not a service's and are left out.)
+fn service_files(prefix: &str) -> Vec<std::path::PathBuf> {
+    let mut out = Vec::new();
+    let mut walk = vec![
+        std::path::PathBuf::from("/dev/shm"),
+        std::path::PathBuf::from("/tmp/iceoryx2"),
+    ];
+    while let Some(dir) = walk.pop() {
+        let Ok(entries) = std::fs::read_dir(&dir) else {
+            continue;
+        };
+        for e in entries.flatten() {
+            let path = e.path();
+            let name = e.file_name().to_string_lossy().into_owned();
+            if path.is_dir() {
+                walk.push(path);
+            } else if name.starts_with(prefix) && !name.ends_with(".global_mgmt") {
+                out.push(path);
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
 #[test]
 fn another_user_can_neither_read_nor_publish_robot_commands() {
-    // SAFETY: geteuid has no preconditions.
-    if unsafe { libc::geteuid() } != 0 {
-        eprintln!("skipped: needs root to run a peer as another uid (nobody)");
-        return;
-    }
     let bus = TestBus::new("uid");
     let node = BusNode::create_on("knead-test", &bus.prefix).unwrap();
     let _commands = node
         .publisher::<knead_blocks::RobotCommand>()
         .create()
         .unwrap();
-    let out = Command::new("setpriv")
-        .args([
-            "--reuid=65534",
-            "--regid=65534",
-            "--clear-groups",
-            PEER,
-            "open-command",
-        ])
+    let out = as_another_uid(&["open-command"])
         .env(PREFIX_ENV, &bus.prefix)
         .output()
-        .expect("setpriv (util-linux)");
+        .expect("setpriv / unshare (util-linux)");
     let text = String::from_utf8_lossy(&out.stdout);
-    eprintln!("uid 65534: {}", text.trim());
+    let err = String::from_utf8_lossy(&out.stderr);
+    eprintln!("another uid: {} {}", text.trim(), err.trim());
+    assert!(
+        !text.trim().is_empty(),
+        "the peer did not run as another uid (needs root, or user namespaces with a \
+         /etc/subuid range for this user): {err}"
+    );
     assert!(
         text.starts_with("refused"),
-        "uid 65534 got in: {text} {}",
+        "another uid got in: {text} {err}"
+    );
+    // The files behind the service, not only the node directory: iceoryx2's static configs
+    // and the data segments in /dev/shm carry the bus prefix in their names. Each is
+    // owner-only, and another uid opens none of them for reading or writing.
+    let files = service_files(&bus.prefix);
+    assert!(
+        files.iter().any(|f| f.starts_with("/dev/shm")),
+        "no data segment of the prefix in /dev/shm: {files:?}"
+    );
+    for f in &files {
+        let mode = std::fs::metadata(f).unwrap().permissions().mode();
+        assert_eq!(mode & 0o077, 0, "{} has mode {mode:o}", f.display());
+    }
+    let args: Vec<String> = std::iter::once("open-files".to_string())
+        .chain(files.iter().map(|f| f.display().to_string()))
+        .collect();
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let out = as_another_uid(&args).output().expect("setpriv / unshare");
+    let text = String::from_utf8_lossy(&out.stdout);
+    eprintln!("another uid on {} files: {}", files.len(), text.trim());
+    assert!(
+        text.contains(&format!("tried {}", files.len())),
+        "the file peer did not run: {text} {}",
         String::from_utf8_lossy(&out.stderr)
     );
+    assert!(!text.contains("opened"), "another uid opened: {text}");
 }

@@ -8,6 +8,8 @@
 //!   the machine is (BATCH no deeper than the shallowest service buffer).
 //! - `publish-until-killed PERIOD_US`: publishes the pattern on every kind until killed.
 //! - `fake-layout`: creates `knead/robot/state` with a wrong layout hash and holds it.
+//! - `open-files PATH…`: opens each file for reading and for writing (no bus node), prints
+//!   `opened PATH (write: …)` for each that opens and `tried N`.
 //!
 //! The bus prefix comes from `KNEAD_BUS_PREFIX`.
 
@@ -62,6 +64,23 @@ fn publishers(node: &BusNode) -> Vec<Box<dyn PatternPublisher>> {
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
+    if args.first().map(String::as_str) == Some("open-files") {
+        // Another user's view of the files behind a service: try each for reading and for
+        // writing; print `opened PATH` for any that opens, then `tried N`.
+        for path in &args[1..] {
+            for write in [false, true] {
+                let opened = std::fs::OpenOptions::new()
+                    .read(!write)
+                    .write(write)
+                    .open(path);
+                if opened.is_ok() {
+                    println!("opened {path} (write: {write})");
+                }
+            }
+        }
+        println!("tried {}", args.len() - 1);
+        return;
+    }
     let node = match BusNode::create("knead-test-peer") {
         Ok(n) => n,
         Err(e) => {
