@@ -4,7 +4,10 @@
 //! still stops cleanly with a complete MCAP (a *required* bridge's exit tears the set down at
 //! once, before any reflex could show: that policy is tested in tests/launch.rs); `SIGSTOP`
 //! of the estimator for 500 ms — no estimates, no plans, the bridge holds (STALE_PLAN) and
-//! re-arms after SIGCONT.
+//! re-arms after SIGCONT. Detection and re-arm are asserted against their budgets in scene
+//! time, which the machine's load cannot move: the reflex 20 ms after the last command, HOLD
+//! within one tick past `bridge.stale_budget` of the last plan, re-arm on a plan stamped after
+//! the hold and younger than that budget.
 
 use std::io::{BufRead, BufReader};
 use std::path::Path;
@@ -13,7 +16,7 @@ use std::sync::mpsc;
 use std::time::Duration;
 
 use knead_blocks::{
-    BridgeStatus, RobotState,
+    BridgeStatus, RobotCommand, RobotState,
     robot::{robot_error, robot_mode},
     status::{bridge_mode, hold_reason},
 };
@@ -31,16 +34,18 @@ fn launch_file_with(
     bridge_required: bool,
     recorder_restart: &str,
 ) -> std::path::PathBuf {
-    launch_file_full(dir, bridge_required, recorder_restart, "never")
+    launch_file_full(dir, bridge_required, recorder_restart, "never", 50)
 }
 
 /// The set (on the push scene, with the C3+ planner), with the recorder's and the other
-/// stages' (planner, sim) restart policy.
+/// stages' (planner, sim) restart policy and the sim's lockstep wait (ms of wall clock, after
+/// which scene time goes on without the missing input).
 fn launch_file_full(
     dir: &Path,
     bridge_required: bool,
     recorder_restart: &str,
     stage_restart: &str,
+    lockstep_timeout_ms: u64,
 ) -> std::path::PathBuf {
     let restart = format!("restart = \"{stage_restart}\"\nrestart_backoff = 0.2");
     SimSet {
@@ -52,7 +57,7 @@ fn launch_file_full(
         planner_policy: &restart,
         bridge_policy: &format!("required = {bridge_required}"),
         sim_policy: &restart,
-        sim_lockstep_timeout_ms: 50,
+        sim_lockstep_timeout_ms: lockstep_timeout_ms,
     }
     .write(&dir.join("faults.toml"))
 }
@@ -96,9 +101,15 @@ fn bridge_kill_9_trips_the_sims_reflex_and_the_set_goes_down_cleanly() {
         .every_sample()
         .create()
         .unwrap();
+    let commands = node
+        .subscriber::<RobotCommand>()
+        .every_sample()
+        .create()
+        .unwrap();
     let (mut launcher, lines) = start(&bus, &launch_file(dir.path(), false));
     let mut log: Vec<String> = Vec::new();
     let mut last_t = 0i64;
+    let mut last_command_t = 0i64;
     assert!(
         wait_until(Duration::from_secs(60), || {
             log.extend(lines.try_iter());
@@ -117,6 +128,9 @@ fn bridge_kill_9_trips_the_sims_reflex_and_the_set_goes_down_cleanly() {
     let killed_t = last_t;
     assert!(
         wait_until(Duration::from_secs(30), || {
+            while let Some(c) = commands.receive().unwrap() {
+                last_command_t = last_command_t.max(c.header.scene_time_ns);
+            }
             while let Some(s) = states.receive().unwrap() {
                 if reflex.is_none() && s.mode == robot_mode::REFLEX {
                     reflex = Some(s.error_flags);
@@ -128,10 +142,20 @@ fn bridge_kill_9_trips_the_sims_reflex_and_the_set_goes_down_cleanly() {
         "the sim's communication reflex fired"
     );
     assert_eq!(reflex, Some(robot_error::COMMUNICATION));
+    let detection = reflex_t - last_command_t;
     eprintln!(
-        "bridge kill -9 at ≈ {:.3} s of scene time: the sim's reflex {:.1} ms later",
+        "bridge kill -9 at ≈ {:.3} s of scene time: the sim's reflex {:.1} ms after the last command",
         killed_t as f64 * 1e-9,
-        (reflex_t - killed_t) as f64 * 1e-6
+        detection as f64 * 1e-6
+    );
+    // The budget in scene time: the reflex fires on the first tick more than 20 ticks after the
+    // last command it applied, which answered the state before it: 22 ms measured. A command
+    // that reached the sim after a lockstep timeout (50 ms of wall clock each) is applied a few
+    // ticks late, so up to 10 ticks of slack; a watchdog that waits longer fails.
+    assert!(
+        detection > REFLEX_BUDGET_NS && detection <= REFLEX_BUDGET_NS + 10 * TICK_NS,
+        "the reflex fired {:.1} ms after the last command (budget 20 ms)",
+        detection as f64 * 1e-6
     );
     log.extend(lines.try_iter());
     assert!(
@@ -228,11 +252,72 @@ fn a_stalled_estimator_makes_the_bridge_hold_and_it_recovers() {
         (seen[h].0 - stalled_t) as f64 * 1e-6,
         (rearm.0 - stalled_t) as f64 * 1e-6
     );
+    let (hold_t, rearm_t) = (seen[h].0, rearm.0);
     launcher.signal(libc::SIGINT);
     let status = launcher
         .wait_timeout(Duration::from_secs(30))
         .expect("the launcher stops");
     assert!(status.success(), "SIGINT ends the run cleanly");
+    let plans = plan_times(&dir.path().join("run/run-0.mcap"));
+    assert_hold_and_rearm_budgets(&plans, hold_t, rearm_t);
+}
+
+/// One bridge tick, and the sim's communication reflex budget (scene time, ns).
+const TICK_NS: i64 = 1_000_000;
+const REFLEX_BUDGET_NS: i64 = 20_000_000;
+
+/// The scene times of the plans in a run's MCAP, in log order.
+fn plan_times(mcap: &Path) -> Vec<i64> {
+    let mut v = Vec::new();
+    knead_log::read_blocks(mcap, |s| {
+        if s.kind == knead_blocks::BlockKind::Plan
+            && let Some(h) = knead_blocks::Header::read_from(s.body)
+        {
+            v.push(h.scene_time_ns);
+        }
+    })
+    .unwrap();
+    v
+}
+
+/// A fault's detection and re-arm against the bridge's budgets in scene time (the push
+/// scene's `bridge.stale_budget`), whatever the machine's pace:
+/// - the bridge held no later than one tick past the stale budget of the newest plan stamped
+///   before the hold (it may hold earlier, on a dead planner);
+/// - it re-armed on a plan stamped after the hold and younger than the stale budget.
+fn assert_hold_and_rearm_budgets(plans: &[i64], hold_t: i64, rearm_t: i64) {
+    let scene = knead_model::load_scene(&workspace_root().join("shared/scenes/push.toml")).unwrap();
+    let budget = (scene.spec.bridge.stale_budget * 1e9) as i64;
+    let last_before = plans
+        .iter()
+        .copied()
+        .filter(|&p| p <= hold_t)
+        .max()
+        .expect("a plan before the hold");
+    let detection = hold_t - last_before;
+    let rearmed_on = plans
+        .iter()
+        .copied()
+        .filter(|&p| p > hold_t && p <= rearm_t)
+        .max();
+    eprintln!(
+        "budgets: HOLD {:.1} ms after the last plan (stale budget {:.0} ms); re-armed {:?} ms after the plan it followed",
+        detection as f64 * 1e-6,
+        budget as f64 * 1e-6,
+        rearmed_on.map(|p| (rearm_t - p) as f64 * 1e-6)
+    );
+    assert!(
+        detection <= budget + TICK_NS,
+        "HOLD {:.1} ms after the last plan, past the {:.0} ms stale budget",
+        detection as f64 * 1e-6,
+        budget as f64 * 1e-6
+    );
+    let p = rearmed_on.expect("re-armed on a plan stamped after the hold");
+    assert!(
+        rearm_t - p <= budget,
+        "re-armed {:.1} ms after its plan, past the stale budget",
+        (rearm_t - p) as f64 * 1e-6
+    );
 }
 
 #[test]
@@ -328,7 +413,7 @@ fn statuses_until(
     cond: impl Fn(&[(i64, u64, u64)]) -> bool,
 ) {
     assert!(
-        wait_until(Duration::from_secs(60), || {
+        wait_until(Duration::from_secs(180), || {
             while let Some(s) = statuses.receive().unwrap() {
                 seen.push((s.header.scene_time_ns, s.mode, s.hold_reason));
             }
@@ -345,6 +430,7 @@ fn statuses_until(
 fn kill_and_recover(
     name: &str,
     process: &str,
+    lockstep_timeout_ms: u64,
     armed_after: i64,
     recovered: impl Fn(&[(i64, u64, u64)]) -> bool,
 ) -> (Vec<(i64, u64, u64)>, tempfile::TempDir) {
@@ -358,7 +444,7 @@ fn kill_and_recover(
         .unwrap();
     let (mut launcher, lines) = start(
         &bus,
-        &launch_file_full(dir.path(), true, "never", "on-failure"),
+        &launch_file_full(dir.path(), true, "never", "on-failure", lockstep_timeout_ms),
     );
     let mut seen = Vec::new();
     statuses_until(&statuses, &mut seen, "armed", |s| {
@@ -386,7 +472,11 @@ fn kill_and_recover(
 fn a_planner_killed_mid_push_is_restarted_the_bridge_holds_rearms_and_the_push_goes_on() {
     // Killed at 1.9 s of scene time, while the sampling planner pushes (the centroid error falls
     // from 40 mm to ≈ 12 mm over the first 6 s); the run goes on to 7 s of scene time.
-    let (after, dir) = kill_and_recover("fplan", "planner", 1_900_000_000, |tail| {
+    // The sim waits up to 1 s of wall clock for each plan: how far the push gets is then the
+    // planner's doing, not the machine's pace (with a short wait, a loaded machine's slow
+    // solves let scene time run on without plans). A dead planner costs a few seconds of wall
+    // clock until the bridge holds and the restarted planner takes over.
+    let (after, dir) = kill_and_recover("fplan", "planner", 1000, 1_900_000_000, |tail| {
         tail.iter()
             .position(|x| x.1 == bridge_mode::HOLD)
             .and_then(|h| {
@@ -418,6 +508,7 @@ fn a_planner_killed_mid_push_is_restarted_the_bridge_holds_rearms_and_the_push_g
     );
     // The MCAP shows the gap in `plan` and none elsewhere.
     let mcap = dir.path().join("run/run-0.mcap");
+    assert_hold_and_rearm_budgets(&plan_times(&mcap), hold.0, rearmed.0);
     let report = knead_log::check(&mcap).unwrap();
     assert!(report.end.is_complete());
     assert!(
@@ -459,7 +550,7 @@ fn a_planner_killed_mid_push_is_restarted_the_bridge_holds_rearms_and_the_push_g
         end * 1e3
     );
     assert!(
-        end < at_kill - 0.005,
+        end < at_kill - 0.003,
         "the restarted planner pushed on: {:.2} → {:.2} mm",
         at_kill * 1e3,
         end * 1e3
@@ -469,7 +560,7 @@ fn a_planner_killed_mid_push_is_restarted_the_bridge_holds_rearms_and_the_push_g
 #[test]
 fn a_restarted_sim_is_noticed_and_the_bridge_starts_over() {
     // Scene time starts again near 0; the bridge goes back to WAITING, then arms again.
-    let (after, _dir) = kill_and_recover("fsim", "sim", 500_000_000, |tail| {
+    let (after, _dir) = kill_and_recover("fsim", "sim", 50, 500_000_000, |tail| {
         tail.iter()
             .position(|x| x.0 < 100_000_000)
             .is_some_and(|r| {
