@@ -227,6 +227,11 @@ fn the_planner_refuses_and_counts_nan_and_stale_estimates() {
     );
     for p in &got {
         assert!(
+            p.complementarity_violation <= knead_tests::PLAN_VIOLATION_BOUND,
+            "complementarity violation {:e}",
+            p.complementarity_violation
+        );
+        assert!(
             p.header.scene_time_ns >= 2_000_000_000,
             "only the good estimates are planned"
         );

@@ -14,7 +14,9 @@ use std::time::Duration;
 
 use knead_blocks::{BlockKind, Plan, SimTruth, capacity::MAX_VERTICES, from_bytes};
 use knead_bus::PREFIX_ENV;
-use knead_tests::{Guarded, SimSet, TestBus, workspace_bin, workspace_root};
+use knead_tests::{
+    Guarded, SimSet, TestBus, assert_plans_complementary, workspace_bin, workspace_root,
+};
 
 /// The simulated set of shared/launch/sim.toml, every binary by absolute path, the run
 /// folder in `dir`.
@@ -49,6 +51,7 @@ fn run_set(bus: &TestBus, dir: &Path, scene: &Path, seconds: f64) -> serde_json:
         String::from_utf8_lossy(&out.stderr)
     );
     let text = std::fs::read_to_string(dir.join("run/summary.json")).unwrap();
+    assert_plans_complementary(&dir.join("run/run.mcap"));
     serde_json::from_str(&text).unwrap()
 }
 

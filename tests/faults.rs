@@ -170,6 +170,7 @@ fn bridge_kill_9_trips_the_sims_reflex_and_the_set_goes_down_cleanly() {
     assert!(status.success(), "the rest of the set stopped cleanly");
     let report = knead_log::check(&dir.path().join("run/run-0.mcap")).unwrap();
     assert!(report.end.is_complete(), "the recorder finished the MCAP");
+    knead_tests::assert_plans_complementary(&dir.path().join("run/run-0.mcap"));
 }
 
 #[test]
@@ -258,6 +259,7 @@ fn a_stalled_estimator_makes_the_bridge_hold_and_it_recovers() {
         .wait_timeout(Duration::from_secs(30))
         .expect("the launcher stops");
     assert!(status.success(), "SIGINT ends the run cleanly");
+    knead_tests::assert_plans_complementary(&dir.path().join("run/run-0.mcap"));
     let plans = plan_times(&dir.path().join("run/run-0.mcap"));
     assert_hold_and_rearm_budgets(&plans, hold_t, rearm_t);
 }
@@ -509,6 +511,7 @@ fn a_planner_killed_mid_push_is_restarted_the_bridge_holds_rearms_and_the_push_g
     // The MCAP shows the gap in `plan` and none elsewhere.
     let mcap = dir.path().join("run/run-0.mcap");
     assert_hold_and_rearm_budgets(&plan_times(&mcap), hold.0, rearmed.0);
+    knead_tests::assert_plans_complementary(&mcap);
     let report = knead_log::check(&mcap).unwrap();
     assert!(report.end.is_complete());
     assert!(
@@ -560,7 +563,7 @@ fn a_planner_killed_mid_push_is_restarted_the_bridge_holds_rearms_and_the_push_g
 #[test]
 fn a_restarted_sim_is_noticed_and_the_bridge_starts_over() {
     // Scene time starts again near 0; the bridge goes back to WAITING, then arms again.
-    let (after, _dir) = kill_and_recover("fsim", "sim", 50, 500_000_000, |tail| {
+    let (after, dir) = kill_and_recover("fsim", "sim", 50, 500_000_000, |tail| {
         tail.iter()
             .position(|x| x.0 < 100_000_000)
             .is_some_and(|r| {
@@ -586,4 +589,5 @@ fn a_restarted_sim_is_noticed_and_the_bridge_starts_over() {
         bridge_mode::HOLD,
         "no plan of the old run is followed or held: {reset:?}"
     );
+    knead_tests::assert_plans_complementary(&dir.path().join("run/run-0.mcap"));
 }

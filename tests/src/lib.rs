@@ -257,3 +257,49 @@ ready_services = ["robot/state"]
         path.to_path_buf()
     }
 }
+
+/// The largest complementarity violation max_j |min(λ_j, w_j)| of the first stage among the
+/// plans in a run's MCAP, and how many plans it read. Every test that starts the planner
+/// checks it against [`PLAN_VIOLATION_BOUND`]: a plan whose contact forces and gaps are not
+/// complementary would command a force through empty space or a gap through contact.
+pub fn plan_violation(mcap: &Path) -> (f64, usize) {
+    let mut worst = 0.0f64;
+    let mut count = 0;
+    knead_log::read_blocks(mcap, |s| {
+        if s.kind == knead_blocks::BlockKind::Plan
+            && let Some(p) = knead_blocks::from_bytes::<knead_blocks::Plan>(s.body)
+        {
+            count += 1;
+            // NaN fails the bound below.
+            worst = if p.complementarity_violation.is_nan() {
+                f64::NAN
+            } else {
+                worst.max(p.complementarity_violation)
+            };
+        }
+    })
+    .unwrap_or_else(|e| panic!("{}: {e}", mcap.display()));
+    (worst, count)
+}
+
+/// The bound on [`plan_violation`], in the LCS's own units (impulses in N·s, gaps in m and
+/// sliding rows in m/s). C3+ publishes the ADMM's z, whose complementarity is only as good as
+/// its few iterations (`planner.admm_iter`) make it: measured at most 0.034 on the bad-input
+/// estimates and 0.117 over a 10 s push. The bound catches an ADMM that drifts or diverges
+/// (and NaN), not the last digits of convergence.
+pub const PLAN_VIOLATION_BOUND: f64 = 0.5;
+
+/// Asserts every plan in `mcap` within [`PLAN_VIOLATION_BOUND`], and that there were plans.
+pub fn assert_plans_complementary(mcap: &Path) {
+    let (worst, count) = plan_violation(mcap);
+    eprintln!(
+        "{}: {count} plans, largest complementarity violation {worst:e}",
+        mcap.display()
+    );
+    assert!(count > 0, "{}: no plan", mcap.display());
+    assert!(
+        worst <= PLAN_VIOLATION_BOUND,
+        "{}: a plan's complementarity violation is {worst:e} (bound {PLAN_VIOLATION_BOUND:e})",
+        mcap.display()
+    );
+}
