@@ -18,7 +18,9 @@
 //!   of move to the EE's start; **Done** there. Done goes back to work (reason
 //!   `TASK_LOST`) should the estimate say, for `hold_time`, that the task no longer holds.
 //!
-//! The first cycle repositions to the best sample (`FIRST_APPROACH`); without samples, to
+//! The first cycle retreats at once when the task already holds on the first estimate
+//! (`TASK_HOLDS`: the dough is never touched); otherwise it repositions to the best sample
+//! (`FIRST_APPROACH`); without samples, to
 //! just above the top of the dough's centre.
 
 use knead_blocks::plan::{plan_mode, plan_reason};
@@ -386,6 +388,17 @@ impl ModeMachine {
             score_of_chosen: score,
         };
         let mut decision = match self.mode.clone() {
+            // The task holds on the first estimate: nothing to do, never touch the dough.
+            None if o.task_holds => {
+                let path = self.move_to(o, s.home);
+                self.switch(
+                    o,
+                    Mode::Retreat { path },
+                    plan_reason::TASK_HOLDS,
+                    0,
+                    f64::NAN,
+                )
+            }
             None => {
                 let chosen = best(None, &scores);
                 let to = match chosen {
