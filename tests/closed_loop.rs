@@ -256,7 +256,29 @@ fn flatten_in_lockstep_is_judged_on_the_particles_and_keeps_the_contacts_that_cl
     assert_eq!(summary["log"]["lost_samples"], 0);
     let period = scene.spec.planner.period;
     assert!(f(&summary["planner"]["solves"]) >= 0.9 * FLATTEN_SECONDS / period);
-    assert!(summary["latency"].is_object());
+    // Every stage of the loop shows in the latency report with its samples, ordered
+    // percentiles, and the bridge's loop ran its 1 kHz ticks in scene time.
+    let stages = &summary["latency"]["stages"];
+    for stage in ["estimator", "planner", "bridge"] {
+        let compute = &stages[stage]["compute_us"];
+        let count = compute["count"].as_u64().unwrap_or(0);
+        assert!(count > 0, "latency: no {stage} samples: {stages}");
+        assert!(
+            f(&compute["p50"]) > 0.0 && f(&compute["p50"]) <= f(&compute["p99"]),
+            "latency of {stage}: {compute}"
+        );
+    }
+    assert_eq!(
+        stages["planner"]["compute_us"]["count"], summary["planner"]["solves"],
+        "one planner latency sample per plan"
+    );
+    let ticks = summary["latency"]["loops"]["bridge"]["ticks"]
+        .as_u64()
+        .unwrap_or(0) as f64;
+    assert!(
+        ticks >= 0.95 * FLATTEN_SECONDS * 1000.0,
+        "{ticks} bridge ticks in {FLATTEN_SECONDS} s"
+    );
     let mcap = dir.path().join("run/run.mcap");
     let top = f(&task["start"]["p90_mm"]) * 1e-3;
     let pressed = truths(&mcap)
@@ -343,7 +365,7 @@ const PUSH_SECONDS: f64 = 10.0;
 const PUSH_MAX_END_ERROR_MM: f64 = 20.0;
 
 #[test]
-fn a_short_run_ends_at_the_duration_not_reached() {
+fn a_short_run_ends_at_the_duration_not_reached_while_the_planner_approaches() {
     let bus = TestBus::new("clslow");
     let dir = tempfile::tempdir().unwrap();
     let scene = workspace_root().join("shared/scenes/flatten.toml");
@@ -353,6 +375,26 @@ fn a_short_run_ends_at_the_duration_not_reached() {
     assert!(task["reached_at_s"].is_null(), "{task}");
     assert!(task["done_at_s"].is_null(), "{task}");
     assert!(f(&task["metrics"]["p90_mm"]) > 30.0, "{task}");
+    // Not reached because the time ran out, not because nothing ran: the run ends at its
+    // duration, the planner planned every period from the first approach on, and the EE
+    // came down toward the dough.
+    assert!(f(&task["metrics"]["time_s"]) >= 0.95, "{task}");
+    let mcap = dir.path().join("run/run.mcap");
+    let plans = plans(&mcap);
+    assert!(plans.len() >= 15, "{} plans in 1 s", plans.len());
+    assert_eq!(
+        (plans[0].mode, plans[0].mode_reason),
+        (
+            knead_blocks::plan::plan_mode::REPOSITION,
+            knead_blocks::plan::plan_reason::FIRST_APPROACH
+        )
+    );
+    let truth = truths(&mcap);
+    let (z0, z1) = (
+        truth.first().unwrap().ee_position[2],
+        truth.last().unwrap().ee_position[2],
+    );
+    assert!(z1 < z0 - 0.01, "the EE came down {:.1} mm", (z0 - z1) * 1e3);
 }
 
 #[test]
