@@ -218,8 +218,24 @@ fn bad_scene_files_fail_with_file_and_field() {
         ("scene_mpm_negative_dx.toml", "mpm.dx"),
         ("scene_camera_mode.toml", "camera.mode"),
         ("scene_unknown_key.toml", "material.colour"),
+        ("scene_size_in_metres.toml", "network.size"),
+        ("scene_huge_grid.toml", "mpm.dx"),
     ] {
         let path = workspace_root().join("tests/data/bad").join(file);
+        // `knead sim run`, too: before the bound it aborted in the allocator (65 GB).
+        let out = Command::new(workspace_bin("knead"))
+            .args(["sim", "run"])
+            .arg(&path)
+            .args(["--seconds", "0.1", "--out"])
+            .arg(std::env::temp_dir().join(format!("kt_badscene_{file}.mcap")))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "knead sim run {file}: {err}");
+        assert!(
+            err.contains(file) && err.contains(needle),
+            "knead sim run {file}: {err}"
+        );
         for bin in ["knead-sim", "knead-estimator"] {
             let out = Command::new(workspace_bin(bin))
                 .arg("--scene")

@@ -491,6 +491,7 @@ fn finish_scene(
     }
     check.finite3("dynamics.gravity", spec.dynamics.gravity)?;
     crate::scene_sim::validate(&spec, &check)?;
+    crate::scene_sim::validate_mpm_size(&spec, &network, &check)?;
     let task = crate::scene_task::validate(&spec, &check)?;
     let world = World {
         network,

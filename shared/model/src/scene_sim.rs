@@ -644,3 +644,69 @@ pub(crate) fn validate(spec: &SceneSpec, check: &Check<'_>) -> Result<(), SceneE
     }
     Ok(())
 }
+
+/// Most MPM particles a scene may ask for: the `PointCloud` block's capacity (the sim sends
+/// every particle in particle mode), `knead_blocks::capacity::MAX_POINTS`.
+pub const MAX_SCENE_PARTICLES: usize = 32_768;
+
+/// Most MPM grid nodes a scene may ask for (≈ 64 bytes a node and worker: 256 MB per worker);
+/// the default scene uses 1.4·10⁵, its fine preset 1.1·10⁶.
+pub const MAX_SCENE_GRID_NODES: usize = 4_000_000;
+
+/// Bounds what the MPM will allocate for this network, before anything is allocated: the
+/// particles that fill the network's box at both presets' spacing, and the grid over the box
+/// and `mpm.domain_margin` (as `knead-sim` builds them). A block typed in metres where
+/// centimetres were meant is refused here with the numbers, not by the allocator.
+pub(crate) fn validate_mpm_size(
+    spec: &SceneSpec,
+    network: &crate::Network,
+    check: &Check<'_>,
+) -> Result<(), SceneError> {
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for v in &network.vertices {
+        for k in 0..3 {
+            lo[k] = lo[k].min(v[k]);
+            hi[k] = hi[k].max(v[k]);
+        }
+    }
+    let size: [f64; 3] = std::array::from_fn(|k| hi[k] - lo[k]);
+    let box_field = if spec.network.shape == "lattice" {
+        "network.size"
+    } else {
+        "network.vertices"
+    };
+    let m = &spec.mpm;
+    for (name, dx) in [("mpm.dx", m.dx), ("mpm.fine_dx", m.fine_dx)] {
+        let spacing = dx / m.particles_per_cell_axis as f64;
+        let particles: f64 = size
+            .iter()
+            .map(|s| (s / spacing).round().max(1.0))
+            .product();
+        if particles > MAX_SCENE_PARTICLES as f64 {
+            return Err(check.field(
+                box_field,
+                format!(
+                    "the dough's box of {:.3} × {:.3} × {:.3} m at {name} = {dx} m ({} particles per cell axis) is {particles:.3e} MPM particles; at most {MAX_SCENE_PARTICLES} (the point-cloud block's capacity): expected a box of centimetres (sizes are in metres), or a coarser {name}",
+                    size[0], size[1], size[2], m.particles_per_cell_axis
+                ),
+            ));
+        }
+        let extent = [
+            size[0] + 2.0 * m.domain_margin,
+            size[1] + 2.0 * m.domain_margin,
+            size[2] + m.domain_margin + 4.0 * dx,
+        ];
+        let nodes: f64 = extent.iter().map(|e| (e / dx).ceil() + 3.0).product();
+        if nodes > MAX_SCENE_GRID_NODES as f64 {
+            return Err(check.field(
+                name,
+                format!(
+                    "the MPM grid over the dough's box and mpm.domain_margin = {} m at {name} = {dx} m is {nodes:.3e} nodes; at most {MAX_SCENE_GRID_NODES}: expected a larger {name} or a smaller mpm.domain_margin",
+                    m.domain_margin
+                ),
+            ));
+        }
+    }
+    Ok(())
+}

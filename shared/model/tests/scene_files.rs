@@ -62,6 +62,8 @@ fn bad_scene_files_name_file_and_field() {
         ("scene_negative_mass.toml", "end_effector.mass"),
         ("scene_negative_stiffness.toml", "material.youngs_modulus"),
         ("scene_absurd_size.toml", "network.vertices_per_axis"),
+        ("scene_size_in_metres.toml", "network.size"),
+        ("scene_huge_grid.toml", "mpm.dx"),
         ("scene_truncated.toml", "scene_truncated.toml"),
         ("scene_zero_volume_tet.toml", "zero volume"),
         (
