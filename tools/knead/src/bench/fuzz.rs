@@ -4,7 +4,9 @@
 //! files; mutations flip, insert, delete and duplicate bytes, truncate, and splice in
 //! troublesome tokens (NaN, inf, 1e309, -1, huge counts, unbalanced brackets). A panic is a
 //! crash: counted, deduplicated by message, and the input saved under
-//! target/fuzz-crashes/ for a regression test. Not part of the test suite.
+//! target/fuzz-crashes/ for a regression test. A scene the loader accepts is also built into
+//! the sim's world in a forked child limited to [`SCENE_MEMORY_BOUND`] of address space: an
+//! accepted scene that asks for more memory is a crash too. Not part of the test suite.
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::{Path, PathBuf};
@@ -138,13 +140,73 @@ fn mcap_seed(dir: &Path) -> Result<Vec<u8>, String> {
     std::fs::read(&path).map_err(|e| e.to_string())
 }
 
+/// Address space a scene the loader accepted may take to build its simulated world
+/// (particles, grid, camera): the memory bound the scene validation promises.
+pub const SCENE_MEMORY_BOUND: u64 = 1 << 30;
+
+/// Builds the sim world of an accepted `scene` in a forked child whose address space may
+/// grow by at most [`SCENE_MEMORY_BOUND`] (RLIMIT_AS): an allocation past it aborts the
+/// child, never the fuzzer. Err names what happened: the bound broken, or a panic.
+fn builds_within_memory(scene: &knead_model::Scene) -> Result<(), String> {
+    let vsize = std::fs::read_to_string("/proc/self/statm")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse::<u64>().ok())
+        .map_or(0, |pages| pages * 4096);
+    // SAFETY: the child only sets a limit, builds the world on its one thread and exits with
+    // _exit (no destructors, no shared state written back).
+    let pid = unsafe { libc::fork() };
+    if pid < 0 {
+        return Err("fork failed".into());
+    }
+    if pid == 0 {
+        let limit = libc::rlimit {
+            rlim_cur: vsize + SCENE_MEMORY_BOUND,
+            rlim_max: vsize + SCENE_MEMORY_BOUND,
+        };
+        // SAFETY: plain syscalls in the child; its allocator's abort message goes nowhere
+        // (the parent reports it, once per distinct failure).
+        unsafe {
+            libc::setrlimit(libc::RLIMIT_AS, &limit);
+            let null = libc::open(c"/dev/null".as_ptr(), libc::O_WRONLY);
+            if null >= 0 {
+                libc::dup2(null, 2);
+            }
+        }
+        // An Err (a scene the sim refuses) is fine; a panic or an abort is not.
+        let ok = catch_unwind(AssertUnwindSafe(|| {
+            let _ = knead_sim::SimWorld::new(scene, knead_sim::Preset::Default, Some(1));
+        }))
+        .is_ok();
+        // SAFETY: ends the child without running the parent's destructors.
+        unsafe { libc::_exit(if ok { 0 } else { 3 }) };
+    }
+    let mut status = 0;
+    // SAFETY: waits for our own child.
+    unsafe { libc::waitpid(pid, &mut status, 0) };
+    if libc::WIFEXITED(status) && libc::WEXITSTATUS(status) == 0 {
+        Ok(())
+    } else if libc::WIFEXITED(status) {
+        Err("knead-sim's world of an accepted scene panicked".into())
+    } else {
+        Err(format!(
+            "an accepted scene's sim world took more than {} MB (signal {})",
+            SCENE_MEMORY_BOUND >> 20,
+            libc::WTERMSIG(status)
+        ))
+    }
+}
+
 /// Runs one input through a target; Err(message) on panic.
 fn exercise(target: &str, input: &[u8], scratch: &Path) -> Result<(), String> {
     let path = scratch.join(format!("input.{target}"));
     let text = String::from_utf8_lossy(input);
     let r = catch_unwind(AssertUnwindSafe(|| match target {
         "scene" => {
-            let _ = knead_model::parse_scene(&text, &path);
+            if let Ok(scene) = knead_model::parse_scene(&text, &path)
+                && let Err(e) = builds_within_memory(&scene)
+            {
+                panic!("{e}");
+            }
         }
         "launch" => {
             let _ = crate::launch::file::parse(&text, &path, |_| Some(PathBuf::from("/bin/true")));
