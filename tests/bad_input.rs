@@ -64,7 +64,40 @@ fn broken_mcap_files_give_one_clear_error() {
         assert!(err.contains(name) && err.contains(needle), "{name}: {err}");
         assert_eq!(err.lines().count(), 1, "{name}: {err}");
         assert!(!err.contains("panicked"));
+        // `knead replay` has nothing to replay from any of them: a sentence and exit 2, not
+        // a Debug dump and success.
+        let out = Command::new(workspace_bin("knead"))
+            .args(["replay"])
+            .arg(&path)
+            .args(["--no-sleep", "--linger-ms", "0"])
+            .env(PREFIX_ENV, "kt_badreplay_")
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "replay {name}: {err}");
+        assert!(
+            err.contains(name) && err.contains("nothing to replay") && err.contains(needle),
+            "replay {name}: {err}"
+        );
+        assert!(
+            !err.contains("Corrupt {") && !err.contains("Truncated {"),
+            "{err}"
+        );
     }
+    // A cut file replays what precedes the cut and says so in words.
+    let out = Command::new(workspace_bin("knead"))
+        .args(["replay"])
+        .arg(&cut)
+        .args(["--no-sleep", "--linger-ms", "0"])
+        .env(PREFIX_ENV, "kt_badreplay_")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "replay of the cut file: {err}");
+    assert!(
+        err.contains("truncated after byte") && err.contains("replayed the"),
+        "{err}"
+    );
 }
 
 #[test]

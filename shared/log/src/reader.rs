@@ -32,6 +32,21 @@ pub enum StreamEnd {
     },
 }
 
+/// As a person reads it: `complete`, `truncated after byte N (…)`, `corrupt near byte N: …`.
+impl std::fmt::Display for StreamEnd {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            StreamEnd::Complete => f.write_str("complete"),
+            StreamEnd::Truncated { at_byte, detail } => {
+                write!(f, "truncated after byte {at_byte} ({detail})")
+            }
+            StreamEnd::Corrupt { at_byte, detail } => {
+                write!(f, "corrupt near byte {at_byte}: {detail}")
+            }
+        }
+    }
+}
+
 impl StreamEnd {
     /// True for a complete file.
     pub fn is_complete(&self) -> bool {

@@ -8,13 +8,7 @@ use serde_json::json;
 use crate::CliError;
 
 fn end_text(end: &StreamEnd) -> String {
-    match end {
-        StreamEnd::Complete => "complete".to_string(),
-        StreamEnd::Truncated { at_byte, detail } => {
-            format!("truncated after byte {at_byte} ({detail})")
-        }
-        StreamEnd::Corrupt { at_byte, detail } => format!("corrupt near byte {at_byte}: {detail}"),
-    }
+    end.to_string()
 }
 
 fn report_json(report: &LogReport) -> serde_json::Value {

@@ -198,12 +198,30 @@ pub fn run(args: ReplayArgs) -> Result<(), CliError> {
         if let Some(e) = failure {
             return Err(CliError::input(e));
         }
+        let replayed: u64 = counts.iter().sum();
         if !scan.end.is_complete() {
+            if replayed == 0 {
+                return Err(CliError::input(format!(
+                    "{}: nothing to replay: the file is {} before any block",
+                    args.file.display(),
+                    scan.end
+                )));
+            }
             eprintln!(
-                "knead replay: {}: {:?} (replayed what was readable)",
+                "knead replay: {}: the file is {}; replayed the {replayed} blocks before it",
                 args.file.display(),
                 scan.end
             );
+        } else if replayed == 0 {
+            return Err(CliError::input(format!(
+                "{}: nothing to replay: no block{} in the file",
+                args.file.display(),
+                if selected.is_empty() && args.start.is_none() && args.end.is_none() {
+                    ""
+                } else {
+                    " matches the selection"
+                }
+            )));
         }
         if !args.repeat || node.termination_requested() {
             break;
