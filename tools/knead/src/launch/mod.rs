@@ -121,7 +121,12 @@ pub fn run(args: LaunchArgs) -> Result<bool, CliError> {
     };
     let mut run_report = serde_json::Value::Null;
     if mcap.exists() {
-        match report::report(&mcap, scene_model.as_ref()) {
+        // A planner in lockstep has no deadline: its plans cannot be over budget, and the
+        // report says so instead of counting zero.
+        let planner_deadline = !file.process.iter().any(|p| {
+            p.binary.contains("knead-planner") && p.args.iter().any(|a| a == "--lockstep")
+        });
+        match report::report(&mcap, scene_model.as_ref(), planner_deadline) {
             Ok(r) => {
                 report::print(&r);
                 run_report = r;

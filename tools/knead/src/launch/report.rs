@@ -16,7 +16,9 @@ use knead_model::{Scene, scene_task::TaskKind};
 use serde_json::{Value, json};
 
 /// The report of `mcap` for `scene` (None: the launch file names no scene).
-pub fn report(mcap: &Path, scene: Option<&Scene>) -> Result<Value, String> {
+/// `planner_deadline`: the planner ran against a deadline (not `--lockstep`); without one,
+/// `planner.over_budget` is null.
+pub fn report(mcap: &Path, scene: Option<&Scene>, planner_deadline: bool) -> Result<Value, String> {
     let mut first_truth: Option<Box<SimTruth>> = None;
     let mut last_truth: Option<Box<SimTruth>> = None;
     let mut solve_us: Vec<f64> = Vec::new();
@@ -106,7 +108,7 @@ pub fn report(mcap: &Path, scene: Option<&Scene>) -> Result<Value, String> {
             "solves": solve_us.len(),
             "median_us": percentile(&solve_us, 0.5),
             "p99_us": percentile(&solve_us, 0.99),
-            "over_budget": over_budget,
+            "over_budget": planner_deadline.then_some(over_budget),
         },
         "log": {
             "path": mcap.display().to_string(),
@@ -140,11 +142,14 @@ pub fn print(v: &Value) {
     }
     let p = &v["planner"];
     println!(
-        "planner: {} solves, median {:.0} µs, p99 {:.0} µs, {} over budget",
+        "planner: {} solves, median {:.0} µs, p99 {:.0} µs, {}",
         p["solves"],
         p["median_us"].as_f64().unwrap_or(0.0),
         p["p99_us"].as_f64().unwrap_or(0.0),
-        p["over_budget"]
+        match p["over_budget"].as_u64() {
+            Some(n) => format!("{n} over budget"),
+            None => "no deadline (lockstep)".to_string(),
+        }
     );
     println!(
         "camera sample -> first bridge command on its plan: p50 {:.0} µs, p99 {:.0} µs ({} plans)",
