@@ -146,7 +146,14 @@ pub fn cpu_seconds(pid: u32) -> f64 {
     (ticks(11) + ticks(12)) / hz
 }
 
-fn recorder_ramp(prefix: &str, dir: &Path, level: Duration) -> Result<Value, String> {
+/// The recorder's highest zero-loss load: every block at a multiple of its nominal rate,
+/// filled by `fill` (the synthetic pattern) or cycling through `realistic` frames.
+fn recorder_ramp(
+    prefix: &str,
+    dir: &Path,
+    level: Duration,
+    realistic: Option<&super::realistic::RealisticFrames>,
+) -> Result<Value, String> {
     let (nominal_hz, nominal_bytes) = nominal_rates();
     let node = BusNode::create_on("knead-bench-load", prefix).map_err(|e| e.to_string())?;
     let mut levels = Vec::new();
@@ -157,7 +164,10 @@ fn recorder_ramp(prefix: &str, dir: &Path, level: Duration) -> Result<Value, Str
         let out = dir.join(format!("ramp-{multiplier}.mcap"));
         let stats = dir.join(format!("ramp-{multiplier}.json"));
         let recorder = RecorderProcess::start(prefix, &out, &stats)?;
-        let mut senders = wrapped_senders(&node, true)?;
+        let mut senders = match realistic {
+            Some(frames) => frames.senders(&node)?,
+            None => wrapped_senders(&node, true)?,
+        };
         let cpu0 = recorder.cpu_seconds();
         let t0 = Instant::now();
         let sent = drive(level, multiplier, |k| senders[k as usize].send())?;
@@ -281,11 +291,14 @@ pub fn run(options: &BusBenchOptions) -> Result<Value, String> {
     drop(uds);
     let uds_baseline = peer.finish()?;
 
-    let recorder = recorder_ramp(
-        &prefix,
-        dir.path(),
-        Duration::from_secs_f64(options.level_seconds),
+    let level = Duration::from_secs_f64(options.level_seconds);
+    let recorder = recorder_ramp(&prefix, dir.path(), level, None)?;
+    let frames = super::realistic::RealisticFrames::record(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/scenes/flatten.toml"),
     )?;
+    let mut recorder_realistic = recorder_ramp(&prefix, dir.path(), level, Some(&frames))?;
+    recorder_realistic["depth_points_per_cloud"] =
+        json!({"min": frames.depth_points.0, "max": frames.depth_points.1});
 
     let mut ratios = serde_json::Map::new();
     for name in ["RobotState", "PointCloud"] {
@@ -306,6 +319,7 @@ pub fn run(options: &BusBenchOptions) -> Result<Value, String> {
         "transport": transport,
         "uds_baseline": uds_baseline,
         "recorder": recorder,
+        "recorder_realistic": recorder_realistic,
         "ratios": ratios,
     });
     if let Some(r) = record {
@@ -354,18 +368,46 @@ pub fn print(report: &Value) {
             );
         }
     }
-    let r = &report["recorder"];
-    let _ = writeln!(
-        out,
-        "recorder: max {:.0} samples/s, {:.1} MB/s of block bytes with zero loss ({}× nominal {:.0}/s, {:.1} MB/s); lost at nominal {}; CPU at nominal {:.1}%",
-        r["max_rate_hz"].as_f64().unwrap_or(0.0),
-        r["max_mb_s"].as_f64().unwrap_or(0.0),
-        r["max_multiple_of_nominal"],
-        r["nominal_rate_hz"].as_f64().unwrap_or(0.0),
-        r["nominal_mb_s"].as_f64().unwrap_or(0.0),
-        r["lost"],
-        r["cpu_percent_at_nominal"].as_f64().unwrap_or(0.0)
-    );
+    for (key, what) in [
+        ("recorder", "synthetic pattern (3 456 points per cloud)"),
+        (
+            "recorder_realistic",
+            "realistic frames (depth clouds, particles, a press)",
+        ),
+    ] {
+        let r = &report[key];
+        let _ = writeln!(
+            out,
+            "recorder, {what}: max {:.0} samples/s, {:.1} MB/s of block bytes with zero loss ({}× nominal {:.0}/s, {:.1} MB/s); lost at nominal {}; CPU at nominal {:.1}%",
+            r["max_rate_hz"].as_f64().unwrap_or(0.0),
+            r["max_mb_s"].as_f64().unwrap_or(0.0),
+            r["max_multiple_of_nominal"],
+            r["nominal_rate_hz"].as_f64().unwrap_or(0.0),
+            r["nominal_mb_s"].as_f64().unwrap_or(0.0),
+            r["lost"],
+            r["cpu_percent_at_nominal"].as_f64().unwrap_or(0.0)
+        );
+        if let Some(levels) = r["levels"].as_array() {
+            let _ = writeln!(
+                out,
+                "  {:>6} {:>9} {:>8} {:>6} {:>10} {:>10} {:>8}",
+                "×", "rate/s", "lost", "gaps", "MB/s in", "file MB/s", "CPU %"
+            );
+            for l in levels {
+                let _ = writeln!(
+                    out,
+                    "  {:>6} {:>9.0} {:>8} {:>6} {:>10.1} {:>10.2} {:>8.1}",
+                    l["multiple"],
+                    l["rate_hz"].as_f64().unwrap_or(0.0),
+                    l["lost"],
+                    l["seq_gaps"],
+                    l["mb_s"].as_f64().unwrap_or(0.0),
+                    l["file_mb_s"].as_f64().unwrap_or(0.0),
+                    l["recorder_cpu_percent"].as_f64().unwrap_or(0.0)
+                );
+            }
+        }
+    }
     let _ = writeln!(out, "ratios: {}", report["ratios"]);
     if !report["record"].is_null() {
         let _ = writeln!(out, "recording: {}", report["record"]);

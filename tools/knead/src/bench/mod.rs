@@ -14,6 +14,7 @@ mod peer;
 mod planner;
 mod ports;
 mod raster;
+mod realistic;
 pub mod scripted;
 mod soak;
 mod tasks;
