@@ -3,10 +3,14 @@
 
 Same particles (a lattice at Δx / particles-per-cell-axis), same grid box, same Δt, same
 material (fixed-corotated, von Mises return in Hencky strain), gravity, a table plane with
-Coulomb friction and a static sphere collider, f64 throughout. Prints one JSON object:
-particles, threads, particle_steps_per_s, realtime_factor (of the 1 ms robot period).
+Coulomb friction and a sphere collider, f64 throughout. The sphere is static (the EE held), or
+with `press` in the configuration it follows the scene's script through an impedance drive,
+two-way coupled: the momentum the grid loses to the sphere at contact nodes pushes the sphere
+back (the EE's mass), as knead's sim couples it. Prints one JSON object: particles, threads,
+particle_steps_per_s, realtime_factor (of the 1 ms robot period).
 
 usage: python taichi_mpm.py '{"dx": 0.0075, "ppc": 2, "size": [0.06, 0.06, 0.04], ...}'
+       python taichi_mpm.py - < config.json
 """
 
 import json
@@ -18,7 +22,7 @@ import taichi as ti
 
 
 def main():
-    cfg = json.loads(sys.argv[1])
+    cfg = json.loads(sys.stdin.read() if sys.argv[1] == "-" else sys.argv[1])
     threads = int(cfg.get("threads", 2))
     ti.init(arch=ti.cpu, default_fp=ti.f64, cpu_max_num_threads=threads, log_level=ti.ERROR)
     dx = cfg["dx"]
@@ -60,7 +64,17 @@ def main():
     F.from_numpy(np.tile(np.eye(3), (n, 1, 1)))
     inv_dx = 1.0 / dx
     g = ti.Vector(cfg["gravity"])
-    sc = ti.Vector(sphere_c)
+    press = cfg.get("press")
+    sp_x = ti.Vector.field(3, float, ())
+    sp_v = ti.Vector.field(3, float, ())
+    impulse = ti.Vector.field(3, float, ())
+    sp_x[None] = sphere_c
+    target_x = ti.Vector.field(3, float, ())
+    target_v = ti.Vector.field(3, float, ())
+    k_drive = press["stiffness"] if press else 0.0
+    d_drive = press["damping"] if press else 0.0
+    m_ee = press["mass"] if press else 1.0
+    moving = 1 if press else 0
 
     @ti.kernel
     def substep():
@@ -98,18 +112,21 @@ def main():
             if m > 0:
                 vel = grid_v[I] / m + dt * g
                 pos = (I + origin) * dx
-                d = pos - sc
+                d = pos - sp_x[None]
                 dist = d.norm()
                 if dist < sphere_r:
                     nrm = d / ti.max(dist, 1e-12)
-                    vn = vel.dot(nrm)
+                    rel = vel - sp_v[None]
+                    vn = rel.dot(nrm)
                     if vn < 0:
-                        t = vel - vn * nrm
+                        t = rel - vn * nrm
                         vt = t.norm()
                         keep = 0.0
                         if vt > 0:
                             keep = ti.max(0.0, 1 - friction * (-vn) / vt)
-                        vel = t * keep
+                        new_vel = sp_v[None] + t * keep
+                        impulse[None] += m * (vel - new_vel)
+                        vel = new_vel
                 if pos[2] <= 0.0 and vel[2] < 0:
                     vt = ti.sqrt(vel[0] ** 2 + vel[1] ** 2)
                     keep = 0.0
@@ -135,13 +152,34 @@ def main():
             x[p] += dt * new_v
             F[p] = (ti.Matrix.identity(float, 3) + dt * new_C) @ F[p]
 
+    @ti.kernel
+    def move_sphere():
+        # The impedance drive toward the script's target and the contact impulse of this
+        # substep, on the EE's mass; a held sphere stays put.
+        if moving == 1:
+            f = k_drive * (target_x[None] - sp_x[None]) + d_drive * (target_v[None] - sp_v[None])
+            sp_v[None] += dt * f / m_ee + impulse[None] / m_ee
+            sp_x[None] += dt * sp_v[None]
+        impulse[None] = ti.Vector.zero(float, 3)
+
+    def tick(k):
+        if press:
+            target_x[None] = press["targets"][k]
+            target_v[None] = press["velocities"][k]
+        for _ in range(substeps_per_tick):
+            substep()
+            move_sphere()
+
     for _ in range(20):  # compile and warm up
         substep()
+        move_sphere()
     ti.sync()
+    if press:
+        ticks = len(press["targets"])
     steps = ticks * substeps_per_tick
     start = time.perf_counter()
-    for _ in range(steps):
-        substep()
+    for k in range(ticks):
+        tick(k)
     ti.sync()
     wall = time.perf_counter() - start
     print(json.dumps({
@@ -151,6 +189,8 @@ def main():
         "realtime_factor": ticks * 1e-3 / wall,
         "grid_nodes": int(np.prod(dims)),
         "substeps_per_tick": substeps_per_tick,
+        "press": bool(press),
+        "sphere_end": [float(v) for v in sp_x[None]],
     }))
 
 

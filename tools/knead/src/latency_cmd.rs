@@ -228,41 +228,88 @@ fn print_table(title: &str, r: &Value) {
     }
 }
 
+/// The latency picture: one panel per measure (compute, transport, end to end), each the CDF
+/// of every stage on a log µs axis, and the first loop's period over time.
 fn plot(l: &Latency, path: &Path) -> Result<(), String> {
-    let mut series: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
-    for (name, st) in &l.stages {
-        for (metric, v) in [("compute", &st.compute), ("end-to-end", &st.end_to_end)] {
-            if v.is_empty() {
-                continue;
+    let cdf = |v: &[f64]| -> Vec<(f64, f64)> {
+        let mut s = v.to_vec();
+        s.sort_by(f64::total_cmp);
+        let n = s.len() as f64;
+        s.iter()
+            .enumerate()
+            .map(|(i, x)| (x * 1e-3, (i + 1) as f64 / n))
+            .collect()
+    };
+    let mut curves: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
+    let mut owners: Vec<usize> = Vec::new();
+    let picks: [fn(&Stage) -> &Vec<f64>; 3] =
+        [|st| &st.compute, |st| &st.transport, |st| &st.end_to_end];
+    for (m, pick) in picks.iter().enumerate() {
+        for (name, st) in &l.stages {
+            let v = pick(st);
+            if !v.is_empty() {
+                curves.push((name.to_string(), cdf(v)));
+                owners.push(m);
             }
-            let mut s = v.clone();
-            s.sort_by(f64::total_cmp);
-            let n = s.len() as f64;
-            let pts = s
-                .iter()
-                .enumerate()
-                .map(|(i, x)| (x * 1e-3, (i + 1) as f64 / n))
-                .collect();
-            series.push((format!("{name} {metric}: CDF over µs"), pts));
         }
     }
-    if let Some((name, (_, timeline))) = l.loops.iter().next() {
-        series.push((
-            format!("{name} period (µs) over time (s)"),
-            timeline.clone(),
-        ));
-    }
-    let panels: Vec<crate::plot::Series<'_>> = series
-        .iter()
-        .map(|(label, points)| crate::plot::Series { label, points })
+    let titles = [
+        "compute per stage: CDF (left is better)",
+        "transport per stage: CDF (left is better)",
+        "end to end per stage: CDF (left is better)",
+    ];
+    let mut panels: Vec<crate::plot::Panel<'_>> = (0..3)
+        .map(|m| crate::plot::Panel {
+            title: titles[m].to_string(),
+            x_label: "latency",
+            y_label: "fraction of samples",
+            log_x: true,
+            log_y: false,
+            x_format: Some(crate::plot::duration_us),
+            series: curves
+                .iter()
+                .zip(&owners)
+                .filter(|(_, o)| **o == m)
+                .map(|((label, points), _)| crate::plot::Series { label, points })
+                .collect(),
+        })
+        .filter(|p| !p.series.is_empty())
         .collect();
-    crate::plot::panels(
-        path,
-        "knead latency",
-        "µs  (last panel: s)",
-        "fraction  (last panel: µs)",
-        &panels,
-    )
+    // The loop's period over the run: the longest period in each of ≤ 800 time bins (a run
+    // has ~10⁵ ticks; the worst ones are what a person looks for), in ms.
+    let worst: Vec<(f64, f64)>;
+    if let Some((name, (_, timeline))) = l.loops.iter().next() {
+        let (t0, t1) = (
+            timeline.first().map_or(0.0, |p| p.0),
+            timeline.last().map_or(1.0, |p| p.0),
+        );
+        let bins = 800usize;
+        let width = ((t1 - t0) / bins as f64).max(1e-9);
+        let mut max = vec![f64::NAN; bins];
+        for &(t, us) in timeline {
+            let b = (((t - t0) / width) as usize).min(bins - 1);
+            max[b] = if max[b].is_nan() { us } else { max[b].max(us) };
+        }
+        worst = max
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| v.is_finite())
+            .map(|(b, v)| (t0 + (b as f64 + 0.5) * width, v * 1e-3))
+            .collect();
+        panels.push(crate::plot::Panel {
+            title: format!("{name} loop: longest period per bin (flat at 1 ms is better)"),
+            x_label: "time (s)",
+            y_label: "period (ms)",
+            log_x: false,
+            log_y: false,
+            x_format: None,
+            series: vec![crate::plot::Series {
+                label: name,
+                points: &worst,
+            }],
+        });
+    }
+    crate::plot::grid(path, "knead latency", 2, &panels)
 }
 
 pub fn run(args: LatencyArgs) -> Result<(), CliError> {

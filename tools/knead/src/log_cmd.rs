@@ -161,53 +161,125 @@ pub fn recover(input: &Path, output: &Path, as_json: bool) -> Result<(), CliErro
 }
 
 /// `knead log plot FILE --png OUT`: the run's `sim/truth` over scene time.
+/// `knead log plot`: a 2 × 2 grid of the run as recorded — the EE path (the sim's truth), the
+/// contact force on the sphere, the task judge's surface p90 (flatten; the centroid error
+/// for a push) on the particles, and the planner's solve time per plan.
 pub fn plot(path: &Path, png: &Path) -> Result<(), CliError> {
-    use knead_blocks::{BlockKind, SimTruth, from_bytes};
-    let mut top = Vec::new();
-    let mut surface = Vec::new();
-    let mut ee = Vec::new();
+    use knead_blocks::{BlockKind, Plan, SimTruth, from_bytes};
+    let mut ee_z = Vec::new();
     let mut ee_x = Vec::new();
-    knead_log::read_blocks(path, |s| {
-        if s.kind == BlockKind::SimTruth
-            && let Some(t) = from_bytes::<SimTruth>(s.body)
-        {
-            let time = t.header.scene_time_ns as f64 * 1e-9;
-            top.push((time, t.top_extreme_height * 1e3));
-            surface.push((time, t.top_surface_height * 1e3));
-            ee.push((time, t.ee_position[2] * 1e3));
-            ee_x.push((time, t.centroid[0] * 1e3));
+    let mut force = Vec::new();
+    let mut solve = Vec::new();
+    knead_log::read_blocks(path, |s| match s.kind {
+        BlockKind::SimTruth => {
+            if let Some(t) = from_bytes::<SimTruth>(s.body) {
+                let time = t.header.scene_time_ns as f64 * 1e-9;
+                ee_z.push((time, t.ee_position[2] * 1e3));
+                ee_x.push((time, t.ee_position[0] * 1e3));
+                let f = t.ee_contact_force;
+                force.push((time, (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt()));
+            }
         }
+        BlockKind::Plan => {
+            if let Some(p) = from_bytes::<Plan>(s.body) {
+                solve.push((
+                    p.header.scene_time_ns as f64 * 1e-9,
+                    p.solve_ns as f64 * 1e-6,
+                ));
+            }
+        }
+        _ => {}
     })
     .map_err(|e| CliError::input(format!("{}: {e}", path.display())))?;
-    if top.is_empty() {
+    if ee_z.is_empty() {
         return Err(CliError::input(format!(
             "{}: no sim/truth samples to plot",
             path.display()
         )));
     }
-    crate::plot::overlay(
-        png,
-        &format!("{} (MPM truth)", path.display()),
-        "scene time (s)",
-        "mm",
-        &[
-            crate::plot::Series {
-                label: "mean height of the top extreme points",
-                points: &top,
-            },
-            crate::plot::Series {
-                label: "top surface (highest 10% of particles)",
-                points: &surface,
-            },
-            crate::plot::Series {
-                label: "EE sphere centre z",
-                points: &ee,
-            },
-            crate::plot::Series {
-                label: "particle centroid x",
-                points: &ee_x,
-            },
-        ],
-    )
-    .map_err(CliError::input)
+    // The judge on the particles, when the log carries them and its scene has a task.
+    let judged = crate::judge_cmd::judge_log(path, None).ok();
+    let (judge_title, judge_series): (String, Vec<(f64, f64)>) = match &judged {
+        Some(j) => {
+            let frames = j.judge.frames();
+            if frames.iter().any(|f| f.flatten.is_some()) {
+                (
+                    "the judge: surface p90 on the particles (lower is better)".into(),
+                    frames
+                        .iter()
+                        .filter_map(|f| f.flatten.map(|m| (f.time, m.p90 * 1e3)))
+                        .collect(),
+                )
+            } else {
+                (
+                    "the judge: centroid error on the particles (lower is better)".into(),
+                    frames
+                        .iter()
+                        .filter_map(|f| f.push.map(|m| (f.time, m.error * 1e3)))
+                        .collect(),
+                )
+            }
+        }
+        None => (
+            "the judge: no particles or no task in this log".into(),
+            Vec::new(),
+        ),
+    };
+    let panels = [
+        crate::plot::Panel {
+            title: "EE sphere centre (truth)".into(),
+            x_label: "scene time (s)",
+            y_label: "mm",
+            log_x: false,
+            log_y: false,
+            x_format: None,
+            series: vec![
+                crate::plot::Series {
+                    label: "z",
+                    points: &ee_z,
+                },
+                crate::plot::Series {
+                    label: "x",
+                    points: &ee_x,
+                },
+            ],
+        },
+        crate::plot::Panel {
+            title: "contact force on the sphere (truth)".into(),
+            x_label: "scene time (s)",
+            y_label: "|F| (N)",
+            log_x: false,
+            log_y: false,
+            x_format: None,
+            series: vec![crate::plot::Series {
+                label: "|F|",
+                points: &force,
+            }],
+        },
+        crate::plot::Panel {
+            title: judge_title,
+            x_label: "scene time (s)",
+            y_label: "mm",
+            log_x: false,
+            log_y: false,
+            x_format: None,
+            series: vec![crate::plot::Series {
+                label: "judge",
+                points: &judge_series,
+            }],
+        },
+        crate::plot::Panel {
+            title: "planner solve time per plan (lower is better)".into(),
+            x_label: "scene time (s)",
+            y_label: "ms",
+            log_x: false,
+            log_y: false,
+            x_format: None,
+            series: vec![crate::plot::Series {
+                label: "solve",
+                points: &solve,
+            }],
+        },
+    ];
+    crate::plot::grid(png, &format!("{}", path.display()), 2, &panels).map_err(CliError::input)
 }

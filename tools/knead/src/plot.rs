@@ -3,7 +3,6 @@
 
 use std::path::Path;
 
-use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::{FontFamily, register_font};
 
@@ -40,7 +39,199 @@ pub struct Series<'a> {
     pub points: &'a [(f64, f64)],
 }
 
-/// Draws `panels` side by side (one chart each) into `path`.
+/// Widest picture drawn (px): wider ones are unreadable on a laptop screen.
+pub const MAX_WIDTH: u32 = 1600;
+
+/// One chart of a [`grid`]: its title (which should say which direction is better), axes
+/// and any number of labelled series.
+pub struct Panel<'a> {
+    /// Title above the chart.
+    pub title: String,
+    /// x axis label.
+    pub x_label: &'a str,
+    /// y axis label.
+    pub y_label: &'a str,
+    /// A log-scaled x axis (latencies, solve times).
+    pub log_x: bool,
+    /// A log-scaled y axis (costs over decades).
+    pub log_y: bool,
+    /// How x tick values read (e.g. [`duration_us`]); None: plain numbers.
+    pub x_format: Option<fn(&f64) -> String>,
+    /// The series, each its own colour, with a legend when there is more than one.
+    pub series: Vec<Series<'a>>,
+}
+
+/// A tick label for a value in µs: `1 µs`, `10 µs`, `1 ms`, `2.5 s`.
+pub fn duration_us(v: &f64) -> String {
+    let v = *v;
+    let (x, unit) = if v >= 1e6 {
+        (v / 1e6, "s")
+    } else if v >= 1e3 {
+        (v / 1e3, "ms")
+    } else {
+        (v, "µs")
+    };
+    format!("{} {unit}", short_number(x))
+}
+
+/// A tick label for a value in ms (log axes of solve times).
+pub fn duration_ms(v: &f64) -> String {
+    duration_us(&(v * 1e3))
+}
+
+/// A number as a person writes it on an axis: `0.1`, `2.5`, `300`, never `9.99999e-5`.
+pub fn short_number(x: f64) -> String {
+    if x == 0.0 {
+        return "0".into();
+    }
+    let a = x.abs();
+    if a >= 1e5 {
+        let (v, unit) = if a >= 1e9 {
+            (x / 1e9, "G")
+        } else if a >= 1e6 {
+            (x / 1e6, "M")
+        } else {
+            (x / 1e3, "k")
+        };
+        return format!("{}{unit}", short_number(v));
+    }
+    if a < 1e-3 {
+        return format!("{x:.0e}");
+    }
+    let digits = (2 - a.log10().floor() as i32).clamp(0, 4) as usize;
+    let t = format!("{x:.digits$}");
+    if t.contains('.') {
+        t.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        t
+    }
+}
+
+/// Draws `panels` as a grid of `columns` charts per row into `path`, at most
+/// [`MAX_WIDTH`] wide. Series of fewer than 40 points are drawn with markers.
+pub fn grid(path: &Path, title: &str, columns: usize, panels: &[Panel<'_>]) -> Result<(), String> {
+    ensure_font()?;
+    let columns = columns.clamp(1, panels.len().max(1));
+    let rows = panels.len().div_ceil(columns).max(1);
+    let width = (520 * columns as u32).min(MAX_WIDTH);
+    let height = 40 + 380 * rows as u32;
+    let root = BitMapBackend::new(path, (width, height)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let root = root
+        .titled(title, (FontFamily::SansSerif, 20))
+        .map_err(|e| e.to_string())?;
+    let areas = root.split_evenly((rows, columns));
+    for (area, panel) in areas.iter().zip(panels) {
+        draw_panel(area, panel)?;
+    }
+    root.present().map_err(|e| e.to_string())
+}
+
+fn draw_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    panel: &Panel<'_>,
+) -> Result<(), String> {
+    let all = panel.series.iter().flat_map(|s| s.points.iter());
+    let (mut x0, mut x1, y0, y1) = bounds(all.clone());
+    let mut builder = ChartBuilder::on(area);
+    builder
+        .caption(&panel.title, (FontFamily::SansSerif, 15))
+        .margin(10)
+        .x_label_area_size(38)
+        .y_label_area_size(56);
+    // Whole decades around the positive data on a log axis.
+    let decades = |lo: f64, hi: f64| {
+        let lo = 10f64.powf(lo.max(1e-12).log10().floor());
+        (lo, 10f64.powf(hi.max(lo * 10.0).log10().ceil()))
+    };
+    let positive = |pick: fn(&(f64, f64)) -> f64| {
+        all.clone()
+            .map(pick)
+            .filter(|v| *v > 0.0 && v.is_finite())
+            .fold(f64::MAX, f64::min)
+    };
+    if panel.log_x {
+        (x0, x1) = decades(positive(|p| p.0), x1);
+    }
+    let (y0, y1) = if panel.log_y {
+        decades(positive(|p| p.1), y1)
+    } else {
+        (y0, y1)
+    };
+    let fmt = panel.x_format.unwrap_or(|v| short_number(*v));
+    macro_rules! chart_on {
+        ($x:expr, $y:expr) => {{
+            let mut chart = builder
+                .build_cartesian_2d($x, $y)
+                .map_err(|e| e.to_string())?;
+            chart
+                .configure_mesh()
+                .x_desc(panel.x_label)
+                .y_desc(panel.y_label)
+                .x_label_formatter(&fmt)
+                .y_label_formatter(&|v| short_number(*v))
+                .label_style((FontFamily::SansSerif, 12))
+                .draw()
+                .map_err(|e| e.to_string())?;
+            draw_series(&mut chart, panel)
+        }};
+    }
+    match (panel.log_x, panel.log_y) {
+        (true, true) => chart_on!((x0..x1).log_scale(), (y0..y1).log_scale()),
+        (true, false) => chart_on!((x0..x1).log_scale(), y0..y1),
+        (false, true) => chart_on!(x0..x1, (y0..y1).log_scale()),
+        (false, false) => chart_on!(x0..x1, y0..y1),
+    }
+}
+
+/// The panel's series on its chart (log or linear x): lines, markers on sparse series, and a
+/// legend when there is more than one.
+fn draw_series<'a, DB, X, Y>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
+    panel: &Panel<'_>,
+) -> Result<(), String>
+where
+    DB: DrawingBackend + 'a,
+    X: plotters::coord::ranged1d::Ranged<ValueType = f64>,
+    Y: plotters::coord::ranged1d::Ranged<ValueType = f64>,
+{
+    for (i, s) in panel.series.iter().enumerate() {
+        let c = COLOURS[i % COLOURS.len()];
+        let pts: Vec<(f64, f64)> = s
+            .points
+            .iter()
+            .copied()
+            .filter(|p| p.0.is_finite() && p.1.is_finite())
+            .filter(|p| (!panel.log_x || p.0 > 0.0) && (!panel.log_y || p.1 > 0.0))
+            .collect();
+        // Thin lines on dense, jagged series: plotters joins wide lines with mitres, which
+        // spike far out of the chart at sharp turns.
+        let width = if pts.len() > 200 { 1 } else { 2 };
+        chart
+            .draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(width)))
+            .map_err(|e| e.to_string())?
+            .label(s.label)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2)));
+        if pts.len() < 40 {
+            chart
+                .draw_series(pts.iter().map(|&p| Circle::new(p, 4, c.filled())))
+                .map_err(|e| e.to_string())?;
+        }
+    }
+    if panel.series.len() > 1 {
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::LowerRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font((FontFamily::SansSerif, 11))
+            .draw()
+            .map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+/// Draws `panels` (one series each) as a grid of at most three charts a row into `path`.
 pub fn panels(
     path: &Path,
     title: &str,
@@ -48,65 +239,22 @@ pub fn panels(
     y_label: &str,
     panels: &[Series<'_>],
 ) -> Result<(), String> {
-    ensure_font()?;
-    let width = 360 * panels.len().max(1) as u32;
-    let root = BitMapBackend::new(path, (width, 380)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| e.to_string())?;
-    let root = root
-        .titled(title, (FontFamily::SansSerif, 20))
-        .map_err(|e| e.to_string())?;
-    let areas = root.split_evenly((1, panels.len().max(1)));
-    for (area, series) in areas.iter().zip(panels) {
-        let frame = Frame {
-            caption: series.label,
-            caption_size: 16,
-            margin: 10,
-            y_label_area: 48,
-        };
-        let mut chart = linear_chart(area, &frame, series.points.iter(), x_label, y_label)?;
-        chart
-            .draw_series(LineSeries::new(
-                series.points.iter().copied(),
-                BLUE.stroke_width(2),
-            ))
-            .map_err(|e| e.to_string())?;
-    }
-    root.present().map_err(|e| e.to_string())
-}
-
-/// Caption and spacing of one chart.
-struct Frame<'a> {
-    caption: &'a str,
-    caption_size: u32,
-    margin: u32,
-    y_label_area: u32,
-}
-
-/// A chart on `area` with linear axes over the points' bounds, its caption and a labelled
-/// mesh.
-fn linear_chart<'a, 'p, DB: DrawingBackend>(
-    area: &'a DrawingArea<DB, plotters::coord::Shift>,
-    frame: &Frame<'_>,
-    points: impl Iterator<Item = &'p (f64, f64)>,
-    x_label: &str,
-    y_label: &str,
-) -> Result<ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>, String> {
-    let (x0, x1, y0, y1) = bounds(points);
-    let mut chart = ChartBuilder::on(area)
-        .caption(frame.caption, (FontFamily::SansSerif, frame.caption_size))
-        .margin(frame.margin)
-        .x_label_area_size(36)
-        .y_label_area_size(frame.y_label_area)
-        .build_cartesian_2d(x0..x1, y0..y1)
-        .map_err(|e| e.to_string())?;
-    chart
-        .configure_mesh()
-        .x_desc(x_label)
-        .y_desc(y_label)
-        .label_style((FontFamily::SansSerif, 12))
-        .draw()
-        .map_err(|e| e.to_string())?;
-    Ok(chart)
+    let grid_panels: Vec<Panel<'_>> = panels
+        .iter()
+        .map(|s| Panel {
+            title: s.label.to_string(),
+            x_label,
+            y_label,
+            log_x: false,
+            log_y: false,
+            x_format: None,
+            series: vec![Series {
+                label: s.label,
+                points: s.points,
+            }],
+        })
+        .collect();
+    grid(path, title, 3, &grid_panels)
 }
 
 fn bounds<'a>(points: impl Iterator<Item = &'a (f64, f64)>) -> (f64, f64, f64, f64) {
@@ -118,6 +266,10 @@ fn bounds<'a>(points: impl Iterator<Item = &'a (f64, f64)>) -> (f64, f64, f64, f
             y0 = y0.min(y);
             y1 = y1.max(y);
         }
+    }
+    if x0 > x1 || y0 > y1 {
+        // Nothing finite to show: an empty unit frame.
+        return (0.0, 1.0, 0.0, 1.0);
     }
     let pad = |a: f64, b: f64| {
         let d = (b - a).abs().max(1e-9) * 0.08;
@@ -136,43 +288,6 @@ pub const COLOURS: [RGBColor; 6] = [
     RGBColor(148, 103, 189),
     RGBColor(90, 90, 90),
 ];
-
-/// Draws several series as lines in one chart, with a legend.
-pub fn overlay(
-    path: &Path,
-    title: &str,
-    x_label: &str,
-    y_label: &str,
-    series: &[Series<'_>],
-) -> Result<(), String> {
-    ensure_font()?;
-    let root = BitMapBackend::new(path, (900, 420)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| e.to_string())?;
-    let frame = Frame {
-        caption: title,
-        caption_size: 18,
-        margin: 12,
-        y_label_area: 52,
-    };
-    let points = series.iter().flat_map(|s| s.points.iter());
-    let mut chart = linear_chart(&root, &frame, points, x_label, y_label)?;
-    for (i, s) in series.iter().enumerate() {
-        let c = COLOURS[i % COLOURS.len()];
-        chart
-            .draw_series(LineSeries::new(s.points.iter().copied(), c.stroke_width(2)))
-            .map_err(|e| e.to_string())?
-            .label(s.label)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2)));
-    }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font((FontFamily::SansSerif, 12))
-        .draw()
-        .map_err(|e| e.to_string())?;
-    root.present().map_err(|e| e.to_string())
-}
 
 /// Draws labelled points (e.g. a Pareto front: cost against time per configuration), x on a
 /// log scale.
@@ -193,12 +308,19 @@ pub fn labelled_points(
         .margin(14)
         .x_label_area_size(36)
         .y_label_area_size(52)
-        .build_cartesian_2d((x0.max(1e-6) * 0.7..x1 * 2.0).log_scale(), y0.min(0.0)..y1)
+        .build_cartesian_2d(
+            (10f64.powf((x0.max(1e-6) * 0.7).log10().floor())
+                ..10f64.powf((x1 * 2.0).log10().ceil()))
+                .log_scale(),
+            y0.min(0.0)..y1,
+        )
         .map_err(|e| e.to_string())?;
     chart
         .configure_mesh()
         .x_desc(x_label)
         .y_desc(y_label)
+        .x_label_formatter(&|v| short_number(*v))
+        .y_label_formatter(&|v| short_number(*v))
         .label_style((FontFamily::SansSerif, 12))
         .draw()
         .map_err(|e| e.to_string())?;

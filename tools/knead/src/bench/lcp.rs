@@ -218,6 +218,14 @@ pub fn run(repeats: usize, only: Option<&str>, vs_drake: Option<&Path>) -> Resul
             }
         }
         result["drake_over_knead_median"] = Value::Object(ratios);
+        result["timing_includes"] = json!({
+            "knead": "LcpSolver::solve on a solver allocated once per problem size: Lemke from the \
+                      trivial basis to the verified solution, in Rust, no allocation",
+            "drake": "MobyLcpSolver.Solve(prog) called from Python on a MathematicalProgram built once \
+                      per problem: the pybind11 call, the solver reading M and q out of the program's \
+                      LinearComplementarityConstraint, its Lemke (with its own regularisation retries), \
+                      and the MathematicalProgramResult it builds; not the program's construction",
+        });
     }
     Ok(result)
 }

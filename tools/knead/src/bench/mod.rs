@@ -505,34 +505,42 @@ pub fn run(command: BenchCommand) -> Result<ExitCode, CliError> {
     }
 }
 
-/// Solve time against cost for the sweep: one panel per problem, one curve per rho_scale.
+/// Solve time against cost for the sweep: one panel per problem, one curve per rho_scale,
+/// solve time on a log axis.
 fn draw_sweep(path: &std::path::Path, points: &[c3::SweepPoint]) -> Result<(), String> {
-    let mut series = Vec::new();
-    let mut labels = Vec::new();
-    for problem in ["cartpole", "dough_size"] {
-        for rho in [1.2, 2.0, 3.0, 10.0] {
-            let pts: Vec<(f64, f64)> = points
-                .iter()
-                .filter(|p| p.problem == problem && p.rho_scale == rho && p.cost.is_finite())
-                .map(|p| (p.median_us / 1e3, p.cost))
-                .collect();
-            labels.push(format!("{problem}, rho {rho}"));
-            series.push(pts);
-        }
-    }
-    let panels: Vec<crate::plot::Series<'_>> = labels
+    let problems = ["cartpole", "dough_size"];
+    let rhos = [1.2, 2.0, 3.0, 10.0];
+    let curves: Vec<Vec<(f64, f64)>> = problems
         .iter()
-        .zip(&series)
-        .map(|(l, s)| crate::plot::Series {
-            label: l,
-            points: s,
+        .flat_map(|problem| {
+            rhos.iter().map(move |rho| {
+                points
+                    .iter()
+                    .filter(|p| p.problem == *problem && p.rho_scale == *rho && p.cost.is_finite())
+                    .map(|p| (p.median_us / 1e3, p.cost))
+                    .collect()
+            })
         })
         .collect();
-    crate::plot::panels(
-        path,
-        "C3+: cost against median solve time (admm_iter 1…20)",
-        "solve (ms)",
-        "cost",
-        &panels,
-    )
+    let labels: Vec<String> = rhos.iter().map(|r| format!("rho_scale {r}")).collect();
+    let panels: Vec<crate::plot::Panel<'_>> = problems
+        .iter()
+        .enumerate()
+        .map(|(i, problem)| crate::plot::Panel {
+            title: format!(
+                "{problem}: cost against solve time, admm_iter 1…20 (lower left is better)"
+            ),
+            x_label: "median solve time",
+            y_label: "cost",
+            log_x: true,
+            log_y: true,
+            x_format: Some(crate::plot::duration_ms),
+            series: labels
+                .iter()
+                .zip(&curves[i * rhos.len()..(i + 1) * rhos.len()])
+                .map(|(label, points)| crate::plot::Series { label, points })
+                .collect(),
+        })
+        .collect();
+    crate::plot::grid(path, "C3+ sweep", 2, &panels)
 }

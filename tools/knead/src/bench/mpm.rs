@@ -153,7 +153,7 @@ pub fn run(o: &MpmBenchOptions) -> Result<Value, String> {
         let mut peer = serde_json::Map::new();
         let mut ratios = serde_json::Map::new();
         for threads in [1, 2] {
-            let r = taichi(python, &scene, substeps, ticks, threads)?;
+            let r = taichi(python, &scene, substeps, ticks, threads, None)?;
             let name = format!("default_{threads}t");
             let ours = out["cases"][&name]["particle_steps_per_s"]
                 .as_f64()
@@ -161,6 +161,33 @@ pub fn run(o: &MpmBenchOptions) -> Result<Value, String> {
             let theirs = r["particle_steps_per_s"].as_f64().unwrap_or(f64::NAN);
             ratios.insert(name.clone(), json!(ours / theirs));
             peer.insert(name, r);
+        }
+        // The scripted press, the sphere moving and two-way coupled, on both (2 threads).
+        if scene.spec.script.is_some() && out["cases"]["default_press_2t"].is_object() {
+            let n = (scene.spec.script.as_ref().map_or(0.0, |s| s.duration()) / PERIOD_S) as u64;
+            let (mut targets, mut velocities) = (Vec::new(), Vec::new());
+            let mut drive = (0.0, 0.0);
+            for tick in 0..n {
+                if let Some(t) = scripted(&scene, tick as f64 * PERIOD_S) {
+                    targets.push(t.position);
+                    velocities.push(t.velocity);
+                    drive = (t.stiffness[0], t.damping[0]);
+                }
+            }
+            let press = json!({
+                "targets": targets,
+                "velocities": velocities,
+                "stiffness": drive.0,
+                "damping": drive.1,
+                "mass": scene.spec.end_effector.mass,
+            });
+            let r = taichi(python, &scene, substeps, n, 2, Some(press))?;
+            let ours = out["cases"]["default_press_2t"]["particle_steps_per_s"]
+                .as_f64()
+                .unwrap_or(0.0);
+            let theirs = r["particle_steps_per_s"].as_f64().unwrap_or(f64::NAN);
+            ratios.insert("default_press_2t".into(), json!(ours / theirs));
+            peer.insert("default_press_2t".into(), r);
         }
         out["peer"] = Value::Object(peer);
         out["knead_over_taichi"] = Value::Object(ratios);
@@ -234,6 +261,7 @@ fn taichi(
     substeps: usize,
     ticks: u64,
     threads: usize,
+    press: Option<Value>,
 ) -> Result<Value, String> {
     let (lo, size) = block_box(scene);
     let spec = &scene.spec;
@@ -253,12 +281,27 @@ fn taichi(
         "gravity": spec.dynamics.gravity,
         "ticks": ticks,
         "threads": threads,
+        "press": press,
     });
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../peers/taichi_mpm.py");
-    let out = Command::new(python)
+    // The configuration through stdin: a press's per-tick targets outgrow an argument.
+    let mut child = Command::new(python)
         .arg(&script)
-        .arg(cfg.to_string())
-        .output()
+        .arg("-")
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|e| format!("cannot run {}: {e}", python.display()))?;
+    {
+        use std::io::Write;
+        let mut stdin = child.stdin.take().expect("piped");
+        stdin
+            .write_all(cfg.to_string().as_bytes())
+            .map_err(|e| format!("taichi peer stdin: {e}"))?;
+    }
+    let out = child
+        .wait_with_output()
         .map_err(|e| format!("cannot run {}: {e}", python.display()))?;
     if !out.status.success() {
         return Err(format!(
