@@ -254,6 +254,11 @@ fn flatten_in_lockstep_is_judged_on_the_particles_and_keeps_the_contacts_that_cl
         "{task}"
     );
     assert_eq!(summary["log"]["lost_samples"], 0);
+    assert!(
+        summary["planner"]["over_budget"].is_null(),
+        "a lockstep planner has no deadline: {}",
+        summary["planner"]
+    );
     let period = scene.spec.planner.period;
     assert!(f(&summary["planner"]["solves"]) >= 0.9 * FLATTEN_SECONDS / period);
     // Every stage of the loop shows in the latency report with its samples, ordered

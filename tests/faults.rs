@@ -401,6 +401,8 @@ fn a_killed_recorder_is_restarted_and_its_file_recovers() {
         ra.count
     );
     assert!(rb.count > 200, "the new file goes on: {}", rb.count);
+    knead_tests::assert_plans_complementary(&recovered);
+    knead_tests::assert_plans_complementary(&second);
     eprintln!(
         "recorder kill -9: {} robot states recovered from the first file, {} in the second",
         ra.count, rb.count
@@ -472,8 +474,8 @@ fn kill_and_recover(
 
 #[test]
 fn a_planner_killed_mid_push_is_restarted_the_bridge_holds_rearms_and_the_push_goes_on() {
-    // Killed at 1.9 s of scene time, while the sampling planner pushes (the centroid error falls
-    // from 40 mm to ≈ 12 mm over the first 6 s); the run goes on to 7 s of scene time.
+    // Killed at 1.9 s of scene time, while the sampling planner pushes (measured: the centroid
+    // error 31 mm at the re-arm, 25 mm at 7 s); the run goes on to 7 s of scene time.
     // The sim waits up to 1 s of wall clock for each plan: how far the push gets is then the
     // planner's doing, not the machine's pace (with a short wait, a loaded machine's slow
     // solves let scene time run on without plans). A dead planner costs a few seconds of wall

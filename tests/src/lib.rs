@@ -264,22 +264,20 @@ ready_services = ["robot/state"]
 /// complementary would command a force through empty space or a gap through contact.
 pub fn plan_violation(mcap: &Path) -> (f64, usize) {
     let mut worst = 0.0f64;
+    let mut non_finite = false;
     let mut count = 0;
     knead_log::read_blocks(mcap, |s| {
         if s.kind == knead_blocks::BlockKind::Plan
             && let Some(p) = knead_blocks::from_bytes::<knead_blocks::Plan>(s.body)
         {
             count += 1;
-            // NaN fails the bound below.
-            worst = if p.complementarity_violation.is_nan() {
-                f64::NAN
-            } else {
-                worst.max(p.complementarity_violation)
-            };
+            non_finite |= !p.complementarity_violation.is_finite();
+            worst = worst.max(p.complementarity_violation);
         }
     })
     .unwrap_or_else(|e| panic!("{}: {e}", mcap.display()));
-    (worst, count)
+    // Any NaN or infinity among the plans fails the bound (f64::max would skip a NaN).
+    (if non_finite { f64::NAN } else { worst }, count)
 }
 
 /// The bound on [`plan_violation`], in the LCS's own units (impulses in N·s, gaps in m and
@@ -298,7 +296,7 @@ pub fn assert_plans_complementary(mcap: &Path) {
     );
     assert!(count > 0, "{}: no plan", mcap.display());
     assert!(
-        worst <= PLAN_VIOLATION_BOUND,
+        worst <= PLAN_VIOLATION_BOUND, // false for NaN
         "{}: a plan's complementarity violation is {worst:e} (bound {PLAN_VIOLATION_BOUND:e})",
         mcap.display()
     );

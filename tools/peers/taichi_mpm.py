@@ -168,11 +168,17 @@ def main():
             target_v[None] = press["velocities"][k]
         for _ in range(substeps_per_tick):
             substep()
-            move_sphere()
+            if press:
+                move_sphere()
 
-    for _ in range(20):  # compile and warm up
+    # Compile and warm up with the sphere held where it starts (targets at its start).
+    target_x[None] = sphere_c
+    for _ in range(20):
         substep()
-        move_sphere()
+        if press:
+            move_sphere()
+    sp_x[None] = sphere_c
+    sp_v[None] = [0.0, 0.0, 0.0]
     ti.sync()
     if press:
         ticks = len(press["targets"])

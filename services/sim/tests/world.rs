@@ -61,6 +61,11 @@ fn blocks_validate_and_clouds_hold_the_dough() {
         }
         assert_eq!(truth.vertex_count as usize, s.world.network.len());
         assert_eq!(truth.particle_count, 2816);
+        // The scene loader's particle bound is the cloud block's capacity.
+        assert_eq!(
+            knead_model::scene_sim::MAX_SCENE_PARTICLES,
+            knead_blocks::capacity::MAX_POINTS
+        );
         // Before gravity the top extreme points are the top layer of particle centres, half a
         // layer spacing below the block's 4 cm. Settled, the top sinks by the elastic
         // column's own-weight sag ρ g H² / (2E) (1.18 mm: the stress ρgH ≈ 470 Pa stays below
@@ -80,8 +85,9 @@ fn blocks_validate_and_clouds_hold_the_dough() {
             sag * 1e3,
             oracle * 1e3
         );
+        // Measured 1.091 mm (−7 %: the table's friction holds the base's spread).
         assert!(
-            (0.7 * oracle..=1.3 * oracle).contains(&sag),
+            (0.85 * oracle..=1.15 * oracle).contains(&sag),
             "settled sag {sag} m against ρgH²/2E = {oracle} m"
         );
     }

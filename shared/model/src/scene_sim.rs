@@ -649,8 +649,9 @@ pub(crate) fn validate(spec: &SceneSpec, check: &Check<'_>) -> Result<(), SceneE
 /// every particle in particle mode), `knead_blocks::capacity::MAX_POINTS`.
 pub const MAX_SCENE_PARTICLES: usize = 32_768;
 
-/// Most MPM grid nodes a scene may ask for (≈ 64 bytes a node and worker: 256 MB per worker);
-/// the default scene uses 1.4·10⁵, its fine preset 1.1·10⁶.
+/// Most MPM grid nodes a scene's domain may span (≈ 64 bytes a node and worker where the
+/// particles reach: at most 256 MB per worker); the default scene's domain spans 1.4·10⁵,
+/// its fine preset's 1.1·10⁶.
 pub const MAX_SCENE_GRID_NODES: usize = 4_000_000;
 
 /// Bounds what the MPM will allocate for this network, before anything is allocated: the
@@ -692,10 +693,12 @@ pub(crate) fn validate_mpm_size(
                 ),
             ));
         }
+        // As knead-sim's domain: the box ± the margin across, from 4 Δx below the table to
+        // the margin above the box's top.
         let extent = [
             size[0] + 2.0 * m.domain_margin,
             size[1] + 2.0 * m.domain_margin,
-            size[2] + m.domain_margin + 4.0 * dx,
+            (hi[2] + m.domain_margin) - (spec.table.height - 4.0 * dx),
         ];
         let nodes: f64 = extent.iter().map(|e| (e / dx).ceil() + 3.0).product();
         if nodes > MAX_SCENE_GRID_NODES as f64 {

@@ -81,7 +81,8 @@ pub fn duration_ms(v: &f64) -> String {
 
 /// A number as a person writes it on an axis: `0.1`, `2.5`, `300`, never `9.99999e-5`.
 pub fn short_number(x: f64) -> String {
-    if x == 0.0 {
+    // Ticks computed as sums land a rounding error off zero: that is zero on an axis.
+    if x.abs() < 1e-12 {
         return "0".into();
     }
     let a = x.abs();
@@ -144,11 +145,14 @@ fn draw_panel<DB: DrawingBackend>(
         let lo = 10f64.powf(lo.max(1e-12).log10().floor());
         (lo, 10f64.powf(hi.max(lo * 10.0).log10().ceil()))
     };
+    // The smallest positive value (1 when there is none: an empty decade frame).
     let positive = |pick: fn(&(f64, f64)) -> f64| {
-        all.clone()
+        let v = all
+            .clone()
             .map(pick)
             .filter(|v| *v > 0.0 && v.is_finite())
-            .fold(f64::MAX, f64::min)
+            .fold(f64::MAX, f64::min);
+        if v == f64::MAX { 1.0 } else { v }
     };
     if panel.log_x {
         (x0, x1) = decades(positive(|p| p.0), x1);

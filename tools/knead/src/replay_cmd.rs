@@ -201,10 +201,16 @@ pub fn run(args: ReplayArgs) -> Result<(), CliError> {
         let replayed: u64 = counts.iter().sum();
         if !scan.end.is_complete() {
             if replayed == 0 {
+                let filtered = !selected.is_empty() || args.start.is_some() || args.end.is_some();
                 return Err(CliError::input(format!(
-                    "{}: nothing to replay: the file is {} before any block",
+                    "{}: nothing to replay: the file is {}{}",
                     args.file.display(),
-                    scan.end
+                    scan.end,
+                    if filtered {
+                        ", and no block before it matches the selection"
+                    } else {
+                        " before any block"
+                    }
                 )));
             }
             eprintln!(

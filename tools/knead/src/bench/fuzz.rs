@@ -151,7 +151,10 @@ fn builds_within_memory(scene: &knead_model::Scene) -> Result<(), String> {
     let vsize = std::fs::read_to_string("/proc/self/statm")
         .ok()
         .and_then(|s| s.split_whitespace().next()?.parse::<u64>().ok())
-        .map_or(0, |pages| pages * 4096);
+        // SAFETY: sysconf has no preconditions.
+        .map_or(0, |pages| {
+            pages * unsafe { libc::sysconf(libc::_SC_PAGESIZE) }.max(4096) as u64
+        });
     // SAFETY: the child only sets a limit, builds the world on its one thread and exits with
     // _exit (no destructors, no shared state written back).
     let pid = unsafe { libc::fork() };
@@ -181,8 +184,16 @@ fn builds_within_memory(scene: &knead_model::Scene) -> Result<(), String> {
         unsafe { libc::_exit(if ok { 0 } else { 3 }) };
     }
     let mut status = 0;
-    // SAFETY: waits for our own child.
-    unsafe { libc::waitpid(pid, &mut status, 0) };
+    loop {
+        // SAFETY: waits for our own child.
+        let r = unsafe { libc::waitpid(pid, &mut status, 0) };
+        if r == pid {
+            break;
+        }
+        if r < 0 && std::io::Error::last_os_error().kind() != std::io::ErrorKind::Interrupted {
+            return Err(format!("waitpid: {}", std::io::Error::last_os_error()));
+        }
+    }
     if libc::WIFEXITED(status) && libc::WEXITSTATUS(status) == 0 {
         Ok(())
     } else if libc::WIFEXITED(status) {
