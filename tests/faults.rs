@@ -260,65 +260,85 @@ fn a_stalled_estimator_makes_the_bridge_hold_and_it_recovers() {
         .expect("the launcher stops");
     assert!(status.success(), "SIGINT ends the run cleanly");
     knead_tests::assert_plans_complementary(&dir.path().join("run/run-0.mcap"));
-    let plans = plan_times(&dir.path().join("run/run-0.mcap"));
-    assert_hold_and_rearm_budgets(&plans, hold_t, rearm_t);
+    assert_hold_and_rearm_budgets(&dir.path().join("run/run-0.mcap"), hold_t, rearm_t);
 }
 
 /// One bridge tick, and the sim's communication reflex budget (scene time, ns).
 const TICK_NS: i64 = 1_000_000;
 const REFLEX_BUDGET_NS: i64 = 20_000_000;
 
-/// The scene times of the plans in a run's MCAP, in log order.
-fn plan_times(mcap: &Path) -> Vec<i64> {
-    let mut v = Vec::new();
-    knead_log::read_blocks(mcap, |s| {
-        if s.kind == knead_blocks::BlockKind::Plan
-            && let Some(h) = knead_blocks::Header::read_from(s.body)
-        {
-            v.push(h.scene_time_ns);
-        }
-    })
-    .unwrap();
-    v
-}
-
 /// A fault's detection and re-arm against the bridge's budgets in scene time (the push
-/// scene's `bridge.stale_budget`), whatever the machine's pace:
-/// - the bridge held no later than one tick past the stale budget of the newest plan stamped
-///   before the hold (it may hold earlier, on a dead planner);
-/// - it re-armed on a plan stamped after the hold and younger than the stale budget.
-fn assert_hold_and_rearm_budgets(plans: &[i64], hold_t: i64, rearm_t: i64) {
+/// scene's `bridge.stale_budget`), whatever the machine's pace. Read from the run's MCAP in
+/// log order: each bridge status names the plan it follows (`plan_seq`), each plan its scene
+/// time, so a plan's age at a tick is exact:
+/// - at the HOLD (scene time `hold_t`) the plan in use was older than the stale budget and by
+///   at most one tick more (STALE_PLAN), or no older than that (PLANNER_DEAD holds earlier);
+/// - at the re-arm (`rearm_t`) the plan in use is a different one, younger than the budget.
+fn assert_hold_and_rearm_budgets(mcap: &Path, hold_t: i64, rearm_t: i64) {
+    use knead_blocks::{BlockKind, Header, from_bytes};
     let scene = knead_model::load_scene(&workspace_root().join("shared/scenes/push.toml")).unwrap();
     let budget = (scene.spec.bridge.stale_budget * 1e9) as i64;
-    let last_before = plans
-        .iter()
-        .copied()
-        .filter(|&p| p <= hold_t)
-        .max()
-        .expect("a plan before the hold");
-    let detection = hold_t - last_before;
-    let rearmed_on = plans
-        .iter()
-        .copied()
-        .filter(|&p| p > hold_t && p <= rearm_t)
-        .max();
+    // Plans by (seq, publish stamp, scene time); a status's plan is the newest plan with its
+    // `plan_seq` published before the status (a restarted planner starts its seq again).
+    let mut plans: Vec<(u64, u64, i64)> = Vec::new();
+    let mut at_hold: Option<(u64, u64, u64)> = None; // (reason, plan seq, status stamp)
+    let mut at_rearm: Option<(u64, u64)> = None; // (plan seq, status stamp)
+    knead_log::read_blocks(mcap, |s| match s.kind {
+        BlockKind::Plan => {
+            if let Some(h) = Header::read_from(s.body) {
+                plans.push((h.seq, h.stamp_ns, h.scene_time_ns));
+            }
+        }
+        BlockKind::BridgeStatus => {
+            if let Some(st) = from_bytes::<BridgeStatus>(s.body) {
+                let t = st.header.scene_time_ns;
+                if t == hold_t && st.mode == bridge_mode::HOLD && at_hold.is_none() {
+                    at_hold = Some((st.hold_reason, st.plan_seq, st.header.stamp_ns));
+                }
+                if t == rearm_t && st.mode == bridge_mode::ARMED && at_rearm.is_none() {
+                    at_rearm = Some((st.plan_seq, st.header.stamp_ns));
+                }
+            }
+        }
+        _ => {}
+    })
+    .unwrap();
+    let age = |seq: u64, stamp: u64, t: i64| {
+        plans
+            .iter()
+            .filter(|p| p.0 == seq && p.1 <= stamp)
+            .max_by_key(|p| p.1)
+            .map_or(i64::MAX, |p| t - p.2)
+    };
+    let at_hold = at_hold.map(|(r, seq, stamp)| (r, seq, age(seq, stamp, hold_t)));
+    let at_rearm = at_rearm.map(|(seq, stamp)| (seq, age(seq, stamp, rearm_t)));
+    let (reason, held_seq, held_age) = at_hold.expect("the HOLD status is in the log");
+    let (rearm_seq, rearm_age) = at_rearm.expect("the re-arm status is in the log");
     eprintln!(
-        "budgets: HOLD {:.1} ms after the last plan (stale budget {:.0} ms); re-armed {:?} ms after the plan it followed",
-        detection as f64 * 1e-6,
-        budget as f64 * 1e-6,
-        rearmed_on.map(|p| (rearm_t - p) as f64 * 1e-6)
-    );
-    assert!(
-        detection <= budget + TICK_NS,
-        "HOLD {:.1} ms after the last plan, past the {:.0} ms stale budget",
-        detection as f64 * 1e-6,
+        "budgets: HOLD (reason {reason}) with its plan {:.1} ms old, re-armed on a plan {:.1} ms old (stale budget {:.0} ms)",
+        held_age as f64 * 1e-6,
+        rearm_age as f64 * 1e-6,
         budget as f64 * 1e-6
     );
-    let p = rearmed_on.expect("re-armed on a plan stamped after the hold");
     assert!(
-        rearm_t - p <= budget,
-        "re-armed {:.1} ms after its plan, past the stale budget",
-        (rearm_t - p) as f64 * 1e-6
+        held_age <= budget + TICK_NS,
+        "HOLD with a plan {:.1} ms old: past the {:.0} ms stale budget by more than a tick",
+        held_age as f64 * 1e-6,
+        budget as f64 * 1e-6
+    );
+    if reason == hold_reason::STALE_PLAN {
+        assert!(
+            held_age > budget,
+            "HOLD for a stale plan only {:.1} ms old",
+            held_age as f64 * 1e-6
+        );
+    }
+    assert_ne!(rearm_seq, held_seq, "re-armed on a fresh plan");
+    assert!(
+        (0..=budget).contains(&rearm_age),
+        "re-armed on a plan {:.1} ms old (stale budget {:.0} ms)",
+        rearm_age as f64 * 1e-6,
+        budget as f64 * 1e-6
     );
 }
 
@@ -512,7 +532,7 @@ fn a_planner_killed_mid_push_is_restarted_the_bridge_holds_rearms_and_the_push_g
     );
     // The MCAP shows the gap in `plan` and none elsewhere.
     let mcap = dir.path().join("run/run-0.mcap");
-    assert_hold_and_rearm_budgets(&plan_times(&mcap), hold.0, rearmed.0);
+    assert_hold_and_rearm_budgets(&mcap, hold.0, rearmed.0);
     knead_tests::assert_plans_complementary(&mcap);
     let report = knead_log::check(&mcap).unwrap();
     assert!(report.end.is_complete());

@@ -65,6 +65,14 @@ fn the_sample_over_the_raised_vertex_wins() {
         gains[0], gains[1]
     );
     assert!(gains[1] > gains[0], "{gains:?}");
+    for p in plans.iter().flatten() {
+        // The process tests' bound on a plan's complementarity (knead_tests::PLAN_VIOLATION_BOUND).
+        assert!(
+            p.violation <= 0.5,
+            "complementarity violation {:e}",
+            p.violation
+        );
+    }
     // The mode machine, given these, goes to the raised vertex first.
     let mut modes = ModeMachine::new(ModeSettings::of_scene(&scene));
     let all = [

@@ -160,7 +160,6 @@ pub fn recover(input: &Path, output: &Path, as_json: bool) -> Result<(), CliErro
     Ok(())
 }
 
-/// `knead log plot FILE --png OUT`: the run's `sim/truth` over scene time.
 /// `knead log plot`: a 2 × 2 grid of the run as recorded — the EE path (the sim's truth), the
 /// contact force on the sphere, the task judge's surface p90 (flatten; the centroid error
 /// for a push) on the particles, and the planner's solve time per plan.

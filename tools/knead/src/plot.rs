@@ -293,8 +293,9 @@ pub const COLOURS: [RGBColor; 6] = [
     RGBColor(90, 90, 90),
 ];
 
-/// Draws labelled points (e.g. a Pareto front: cost against time per configuration), x on a
-/// log scale.
+/// Draws labelled points (e.g. each strategy's time to reach against its final error): one
+/// colour per point and the labels (as given) in a legend beside the chart, so points that fall on top
+/// of each other stay readable; linear axes from 0 with formatted ticks.
 pub fn labelled_points(
     path: &Path,
     title: &str,
@@ -303,21 +304,19 @@ pub fn labelled_points(
     points: &[(String, f64, f64)],
 ) -> Result<(), String> {
     ensure_font()?;
-    let root = BitMapBackend::new(path, (900, 480)).into_drawing_area();
+    let root = BitMapBackend::new(path, (1100, 520)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let root = root
+        .titled(title, (FontFamily::SansSerif, 18))
+        .map_err(|e| e.to_string())?;
+    let (chart_area, legend_area) = root.split_horizontally(760);
     let xy: Vec<(f64, f64)> = points.iter().map(|p| (p.1, p.2)).collect();
-    let (x0, x1, y0, y1) = bounds(xy.iter());
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, (FontFamily::SansSerif, 18))
+    let (_, x1, _, y1) = bounds(xy.iter());
+    let mut chart = ChartBuilder::on(&chart_area)
         .margin(14)
-        .x_label_area_size(36)
-        .y_label_area_size(52)
-        .build_cartesian_2d(
-            (10f64.powf((x0.max(1e-6) * 0.7).log10().floor())
-                ..10f64.powf((x1 * 2.0).log10().ceil()))
-                .log_scale(),
-            y0.min(0.0)..y1,
-        )
+        .x_label_area_size(40)
+        .y_label_area_size(56)
+        .build_cartesian_2d(0.0..x1.max(1e-9) * 1.05, 0.0..y1.max(1e-9) * 1.08)
         .map_err(|e| e.to_string())?;
     chart
         .configure_mesh()
@@ -328,17 +327,37 @@ pub fn labelled_points(
         .label_style((FontFamily::SansSerif, 12))
         .draw()
         .map_err(|e| e.to_string())?;
-    for (i, (label, x, y)) in points.iter().enumerate() {
+    for (i, (_, x, y)) in points.iter().enumerate() {
         let c = COLOURS[i % COLOURS.len()];
-        chart
-            .draw_series(std::iter::once(Circle::new((*x, *y), 5, c.filled())))
-            .map_err(|e| e.to_string())?;
-        chart
-            .draw_series(std::iter::once(Text::new(
+        if (i / COLOURS.len()).is_multiple_of(2) {
+            chart
+                .draw_series(std::iter::once(Circle::new((*x, *y), 7, c.filled())))
+                .map_err(|e| e.to_string())?;
+        } else {
+            chart
+                .draw_series(std::iter::once(TriangleMarker::new(
+                    (*x, *y),
+                    8,
+                    c.filled(),
+                )))
+                .map_err(|e| e.to_string())?;
+        }
+    }
+    for (i, (label, _, _)) in points.iter().enumerate() {
+        let c = COLOURS[i % COLOURS.len()];
+        let top = 40 + 28 * i as i32;
+        let shape: DynElement<'_, _, (i32, i32)> = if (i / COLOURS.len()).is_multiple_of(2) {
+            Circle::new((14, top), 7, c.filled()).into_dyn()
+        } else {
+            TriangleMarker::new((14, top), 8, c.filled()).into_dyn()
+        };
+        legend_area.draw(&shape).map_err(|e| e.to_string())?;
+        legend_area
+            .draw(&Text::new(
                 label.clone(),
-                (*x, *y),
-                (FontFamily::SansSerif, 12).into_font(),
-            )))
+                (30, top - 7),
+                (FontFamily::SansSerif, 13).into_font(),
+            ))
             .map_err(|e| e.to_string())?;
     }
     root.present().map_err(|e| e.to_string())

@@ -191,18 +191,66 @@ pub fn run(o: &Options) -> Result<ExitCode, CliError> {
         out.insert(name, v);
     }
     if let Some(png) = &o.png {
-        crate::plot::labelled_points(
-            png,
-            "closed loop: time to reach against the final surface p90 (lower left is better)",
-            "time to reach, or the run's length if never (s)",
-            "final p90 (mm), judged on the MPM truth",
-            &points,
-        )
-        .map_err(CliError::input)?;
+        draw(png, &points, o.seconds).map_err(CliError::input)?;
     }
     if o.json {
         let v = json!({ "scene": path.display().to_string(), "seconds": o.seconds, "cases": out });
         println!("{}", serde_json::to_string_pretty(&v).expect("JSON"));
     }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The ablation picture: each case's time to reach (the run's length if it never did)
+/// against its final p90 (flatten) or centroid error (push), judged on the MPM truth.
+fn draw(png: &std::path::Path, points: &[(String, f64, f64)], seconds: f64) -> Result<(), String> {
+    let labelled: Vec<(String, f64, f64)> = points
+        .iter()
+        .map(|(name, t, err)| {
+            let when = if *t < seconds - 1e-9 {
+                format!("reached at {t:.1} s")
+            } else {
+                format!("not reached in {seconds:.0} s")
+            };
+            (format!("{name}: {when}, {err:.1} mm"), *t, *err)
+        })
+        .collect();
+    crate::plot::labelled_points(
+        png,
+        "closed loop: time to reach against the final error, on the MPM truth (lower left is better)",
+        "time to reach, or the run's length if never (s)",
+        "final surface p90 or centroid error (mm)",
+        &labelled,
+    )
+}
+
+/// `--replot FILE --png OUT`: the picture again from a saved `--json` report, nothing run.
+pub fn replot(from: &std::path::Path, png: &std::path::Path) -> Result<ExitCode, CliError> {
+    let text = std::fs::read_to_string(from)
+        .map_err(|e| CliError::input(format!("{}: {e}", from.display())))?;
+    let v: Value = serde_json::from_str(&text).map_err(|e| {
+        CliError::input(format!("{}: not a closed-loop report: {e}", from.display()))
+    })?;
+    let seconds = v["seconds"].as_f64().ok_or_else(|| {
+        CliError::input(format!("{}: seconds: expected a number", from.display()))
+    })?;
+    let cases = v["cases"]
+        .as_object()
+        .ok_or_else(|| CliError::input(format!("{}: cases: expected an object", from.display())))?;
+    let points: Vec<(String, f64, f64)> = cases
+        .iter()
+        .map(|(name, c)| {
+            let t = c["reached_at_s"]
+                .as_f64()
+                .or(c["first_held_s"].as_f64())
+                .unwrap_or(seconds);
+            let m = &c["metrics"];
+            let err = m["p90_mm"]
+                .as_f64()
+                .or(m["centroid_error_mm"].as_f64())
+                .unwrap_or(f64::NAN);
+            (name.clone(), t, err)
+        })
+        .collect();
+    draw(png, &points, seconds).map_err(CliError::input)?;
     Ok(ExitCode::SUCCESS)
 }

@@ -189,6 +189,9 @@ pub enum BenchCommand {
         /// Draw time to reach against the final p90 into this PNG.
         #[arg(long)]
         png: Option<PathBuf>,
+        /// Run nothing: redraw --png from the JSON a previous `--json` run printed.
+        #[arg(long, requires = "png")]
+        replot: Option<PathBuf>,
         /// Draw each case's judge picture (height maps, p90 / max over time) into this
         /// folder as CASE.png.
         #[arg(long)]
@@ -332,6 +335,14 @@ pub fn run(command: BenchCommand) -> Result<ExitCode, CliError> {
             tasks::run(&tasks::Options { set, seconds, json })
         }
         BenchCommand::ClosedLoop {
+            png,
+            replot: Some(from),
+            ..
+        } => match png {
+            Some(png) => closed_loop::replot(&from, &png),
+            None => Err(CliError::input("--replot: give --png OUT for the picture")),
+        },
+        BenchCommand::ClosedLoop {
             scene,
             seconds,
             strategies,
@@ -339,6 +350,7 @@ pub fn run(command: BenchCommand) -> Result<ExitCode, CliError> {
             png,
             judge_png,
             json,
+            replot: None,
         } => closed_loop::run(&closed_loop::Options {
             scene,
             seconds,
