@@ -29,8 +29,7 @@ pub struct RealisticFrames {
 }
 
 fn bytes_of<B: Block>(b: &B) -> Vec<u8> {
-    // SAFETY: blocks are plain data without padding (checked by knead-blocks' layout tests).
-    unsafe { core::slice::from_raw_parts(b as *const B as *const u8, size_of::<B>()) }.to_vec()
+    knead_blocks::as_bytes(b).to_vec()
 }
 
 impl RealisticFrames {
