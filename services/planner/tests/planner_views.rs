@@ -43,15 +43,21 @@ fn input<'a>(v: &'a [f64], zero: &'a [f64], ee: [f64; 3], time: f64) -> PlanInpu
     }
 }
 
+/// The first plan of a fresh planner on the settled block, the EE at the scene's start.
+fn first_plan(scene: &knead_model::Scene) -> knead_planner::PlanResult {
+    let v = rest(scene);
+    let zero = vec![0.0; v.len()];
+    Planner::new(scene)
+        .unwrap()
+        .plan(&input(&v, &zero, scene.ee_start, 0.02), Budget::Iterations)
+        .unwrap()
+}
+
 #[test]
 fn a_flat_block_far_below_is_approached_without_force() {
     let scene = scene("shared/scenes/flatten.toml");
     let v = rest(&scene);
-    let zero = vec![0.0; v.len()];
-    let mut planner = Planner::new(&scene).unwrap();
-    let r = planner
-        .plan(&input(&v, &zero, scene.ee_start, 0.02), Budget::Iterations)
-        .unwrap();
+    let r = first_plan(&scene);
     assert_eq!(r.mode, plan_mode::REPOSITION, "{r:?}");
     assert_eq!(r.mode_reason, plan_reason::FIRST_APPROACH);
     assert!(
@@ -86,12 +92,7 @@ fn a_flat_block_far_below_is_approached_without_force() {
 #[test]
 fn a_block_already_at_the_target_is_left_alone() {
     let scene = scene("tests/data/scenes/already_flat.toml");
-    let v = rest(&scene);
-    let zero = vec![0.0; v.len()];
-    let mut planner = Planner::new(&scene).unwrap();
-    let r = planner
-        .plan(&input(&v, &zero, scene.ee_start, 0.02), Budget::Iterations)
-        .unwrap();
+    let r = first_plan(&scene);
     assert!(
         r.mode == plan_mode::RETREAT || r.mode == plan_mode::DONE,
         "mode {} ({r:?})",

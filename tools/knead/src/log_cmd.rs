@@ -225,14 +225,11 @@ pub fn plot(path: &Path, png: &Path) -> Result<(), CliError> {
         ),
     };
     let panels = [
-        crate::plot::Panel {
-            title: "EE sphere centre (truth)".into(),
-            x_label: "scene time (s)",
-            y_label: "mm",
-            log_x: false,
-            log_y: false,
-            x_format: None,
-            series: vec![
+        crate::plot::Panel::linear(
+            "EE sphere centre (truth)",
+            "scene time (s)",
+            "mm",
+            vec![
                 crate::plot::Series {
                     label: "z",
                     points: &ee_z,
@@ -242,43 +239,34 @@ pub fn plot(path: &Path, png: &Path) -> Result<(), CliError> {
                     points: &ee_x,
                 },
             ],
-        },
-        crate::plot::Panel {
-            title: "contact force on the sphere (truth)".into(),
-            x_label: "scene time (s)",
-            y_label: "|F| (N)",
-            log_x: false,
-            log_y: false,
-            x_format: None,
-            series: vec![crate::plot::Series {
+        ),
+        crate::plot::Panel::linear(
+            "contact force on the sphere (truth)",
+            "scene time (s)",
+            "|F| (N)",
+            vec![crate::plot::Series {
                 label: "|F|",
                 points: &force,
             }],
-        },
-        crate::plot::Panel {
-            title: judge_title,
-            x_label: "scene time (s)",
-            y_label: "mm",
-            log_x: false,
-            log_y: false,
-            x_format: None,
-            series: vec![crate::plot::Series {
+        ),
+        crate::plot::Panel::linear(
+            judge_title,
+            "scene time (s)",
+            "mm",
+            vec![crate::plot::Series {
                 label: "judge",
                 points: &judge_series,
             }],
-        },
-        crate::plot::Panel {
-            title: "planner solve time per plan (lower is better)".into(),
-            x_label: "scene time (s)",
-            y_label: "ms",
-            log_x: false,
-            log_y: false,
-            x_format: None,
-            series: vec![crate::plot::Series {
+        ),
+        crate::plot::Panel::linear(
+            "planner solve time per plan (lower is better)",
+            "scene time (s)",
+            "ms",
+            vec![crate::plot::Series {
                 label: "solve",
                 points: &solve,
             }],
-        },
+        ),
     ];
     crate::plot::grid(png, &format!("{}", path.display()), 2, &panels).map_err(CliError::input)
 }

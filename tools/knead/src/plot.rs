@@ -61,6 +61,26 @@ pub struct Panel<'a> {
     pub series: Vec<Series<'a>>,
 }
 
+impl<'a> Panel<'a> {
+    /// A panel with linear axes and plain tick numbers.
+    pub fn linear(
+        title: impl Into<String>,
+        x_label: &'a str,
+        y_label: &'a str,
+        series: Vec<Series<'a>>,
+    ) -> Self {
+        Self {
+            title: title.into(),
+            x_label,
+            y_label,
+            log_x: false,
+            log_y: false,
+            x_format: None,
+            series,
+        }
+    }
+}
+
 /// A tick label for a value in µs: `1 µs`, `10 µs`, `1 ms`, `2.5 s`.
 pub fn duration_us(v: &f64) -> String {
     let v = *v;
@@ -245,17 +265,16 @@ pub fn panels(
 ) -> Result<(), String> {
     let grid_panels: Vec<Panel<'_>> = panels
         .iter()
-        .map(|s| Panel {
-            title: s.label.to_string(),
-            x_label,
-            y_label,
-            log_x: false,
-            log_y: false,
-            x_format: None,
-            series: vec![Series {
-                label: s.label,
-                points: s.points,
-            }],
+        .map(|s| {
+            Panel::linear(
+                s.label,
+                x_label,
+                y_label,
+                vec![Series {
+                    label: s.label,
+                    points: s.points,
+                }],
+            )
         })
         .collect();
     grid(path, title, 3, &grid_panels)
