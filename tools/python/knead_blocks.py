@@ -131,6 +131,7 @@ class DeformableState(ctypes.Structure):
         ("vertex_count", ctypes.c_uint64),
         ("point_count", ctypes.c_uint64),
         ("flags", ctypes.c_uint64),
+        ("occluded", ctypes.c_uint64),
         ("quality", ctypes.c_double),
         ("positions", ctypes.c_double * 192),
         ("velocities", ctypes.c_double * 192),
@@ -141,7 +142,7 @@ class DeformableState(ctypes.Structure):
         return "knead_msgs/msg/DeformableState"
 
 
-assert ctypes.sizeof(DeformableState) == 3200
+assert ctypes.sizeof(DeformableState) == 3208
 
 class Plan(ctypes.Structure):
     """A plan: knot k is at scene time `first_knot_time_ns + k · knot_dt_ns`."""
@@ -242,7 +243,7 @@ BLOCKS = [
     (RobotState, "robot/state", 0xce01ef1c63e52080, "/knead/robot/state", 2048),
     (RobotCommand, "robot/command", 0x243d38a7cf3a4704, "/knead/robot/command", 2048),
     (PointCloud, "camera/points", 0x5eb72560a591bbe1, "/knead/camera/points", 8),
-    (DeformableState, "estimate/deformable", 0x35bcb1ecde615cba, "/knead/estimate/deformable", 128),
+    (DeformableState, "estimate/deformable", 0x0b5c33a2b4f76860, "/knead/estimate/deformable", 128),
     (Plan, "plan", 0x58debf926b4e325e, "/knead/plan", 256),
     (BridgeStatus, "bridge/status", 0xca63ab0ade467cb0, "/knead/bridge/status", 2048),
     (SimTruth, "sim/truth", 0x8cb961fa91a1e962, "/knead/sim/truth", 128),

@@ -4,9 +4,9 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
-use knead_blocks::{Block, DeformableState, PointCloud};
+use knead_blocks::{Block, DeformableState, PointCloud, RobotState};
 use knead_bus::{BusNode, Flow, WaitLoop, Wake, clock::monotonic_ns};
-use knead_estimator::{EstimatorStats, estimate_frame, estimator_for};
+use knead_estimator::{EePoses, EstimatorStats, ee_mask, estimate_frame, estimator_for};
 
 /// Estimates the scene's network vertices from each camera/points frame.
 #[derive(Parser, Debug)]
@@ -41,6 +41,14 @@ fn run(args: &Args) -> Result<(), String> {
         .subscriber::<PointCloud>()
         .create()
         .map_err(|e| e.to_string())?;
+    // The EE's reported pose, to mask the sphere out of depth frames.
+    let states = node
+        .subscriber::<RobotState>()
+        .create()
+        .map_err(|e| e.to_string())?;
+    let ee_radius = scene.world.ee_radius;
+    let splat_radius = estimator.settings().splat_radius;
+    let mut poses = EePoses::default();
     let mut publisher = node
         .publisher::<DeformableState>()
         .create()
@@ -78,11 +86,22 @@ fn run(args: &Args) -> Result<(), String> {
             );
             return Flow::Continue;
         }
+        while let Ok(Some(state)) = states.receive() {
+            if state.validate().is_ok() {
+                poses.push(state.header.scene_time_ns, state.ee_position);
+            }
+        }
+        if last_scene_time.is_some_and(|last| cloud.header.scene_time_ns < last) {
+            poses.clear();
+        }
+        let t = cloud.header.scene_time_ns;
+        let mask = ee_mask(&cloud, poses.nearest(t), ee_radius, splat_radius);
         let start = monotonic_ns();
         let result = publisher.publish(|out| {
             estimate_frame(
                 &mut estimator,
                 &cloud,
+                mask.as_ref(),
                 &mut last_scene_time,
                 &mut stats,
                 out,
@@ -98,9 +117,11 @@ fn run(args: &Args) -> Result<(), String> {
     })
     .map_err(|e| e.to_string())?;
     eprintln!(
-        "knead-estimator: {} frames ({} with too few points), {} rejected, {} resets, {:.1} µs per frame",
+        "knead-estimator: {} frames ({} with too few points, {} with occluded vertices, {} depth frames unmasked), {} rejected, {} resets, {:.1} µs per frame",
         stats.frames,
         stats.too_few_points,
+        stats.occluded_frames,
+        stats.unmasked_frames,
         stats.rejected,
         stats.resets,
         stats.busy_ns as f64 * 1e-3 / stats.frames.max(1) as f64
@@ -109,6 +130,8 @@ fn run(args: &Args) -> Result<(), String> {
         let json = serde_json::json!({
             "frames": stats.frames,
             "too_few_points": stats.too_few_points,
+            "occluded_frames": stats.occluded_frames,
+            "unmasked_frames": stats.unmasked_frames,
             "rejected": stats.rejected,
             "resets": stats.resets,
             "frame_us": stats.busy_ns as f64 * 1e-3 / stats.frames.max(1) as f64,

@@ -330,6 +330,11 @@ impl SimWorld {
         self.last_tick
     }
 
+    /// The EE sphere's centre (m), as `robot/state` reports it.
+    pub fn ee_position(&self) -> [f64; 3] {
+        self.solver.sphere().expect("the sim has an EE").position
+    }
+
     /// Fills a `robot/state` for the current tick (header seq/stamp are the bus's).
     pub fn fill_state(&self, s: &mut RobotState, origin_ns: u64) {
         let sphere = self.solver.sphere().expect("the sim has an EE");
@@ -362,17 +367,32 @@ impl SimWorld {
         }
     }
 
-    /// Fills a `camera/points` frame.
+    /// Fills a `camera/points` frame. A depth camera sees the EE sphere as well as the dough:
+    /// it hides what lies behind it, and its surface returns points.
     pub fn fill_cloud(&mut self, c: &mut PointCloud, origin_ns: u64) {
+        self.fill_cloud_seeing(c, origin_ns, true);
+    }
+
+    /// [`SimWorld::fill_cloud`] with the EE drawn or not: without it, the idealised camera
+    /// of earlier builds, which the estimator bench keeps as its baseline.
+    pub fn fill_cloud_seeing(&mut self, c: &mut PointCloud, origin_ns: u64, ee_in_view: bool) {
         c.header.scene_time_ns = self.scene_time_ns();
         c.header.origin_stamp_ns = origin_ns;
         let p = self.solver.particles();
+        let ee = self
+            .solver
+            .sphere()
+            .filter(|_| ee_in_view)
+            .map(|s| knead_perception::Sphere {
+                centre: s.position,
+                radius: s.radius,
+            });
         match self.camera.as_mut() {
             Some(cam) => {
                 c.mode = cloud_mode::DEPTH;
                 c.camera_pose = cam.pose();
                 c.noise_sigma = cam.settings().noise_sigma;
-                c.count = cam.render(&p.x, &p.active, &mut c.points) as u64;
+                c.count = cam.render(&p.x, &p.active, ee.as_ref(), &mut c.points) as u64;
             }
             None => self.fill_particles(c, origin_ns),
         }

@@ -50,14 +50,26 @@ fn blocks_validate_and_clouds_hold_the_dough() {
             assert_eq!(cloud.mode, cloud_mode::PARTICLES);
             assert_eq!(n, 2816);
         }
-        // Every point lies on or in the dough, give or take the depth noise.
+        // Every point lies on or in the dough, give or take the depth noise, or (depth) on
+        // the EE sphere, which the camera sees too.
         let tol = if depth { 0.006 } else { 1e-9 };
+        let (ee, r) = (w.ee_position(), s.world.ee_radius);
+        let mut on_ee = 0;
         for p in cloud.points[..3 * n].chunks_exact(3) {
+            let d =
+                ((p[0] - ee[0]).powi(2) + (p[1] - ee[1]).powi(2) + (p[2] - ee[2]).powi(2)).sqrt();
+            if depth && (d - r).abs() <= tol {
+                on_ee += 1;
+                continue;
+            }
             assert!(
                 p[0].abs() <= 0.031 + tol && p[1].abs() <= 0.031 + tol,
                 "{p:?}"
             );
             assert!(p[2] >= -tol && p[2] <= 0.04 + tol, "{p:?}");
+        }
+        if depth {
+            assert!(on_ee > 50, "{on_ee} returns from the EE sphere");
         }
         assert_eq!(truth.vertex_count as usize, s.world.network.len());
         assert_eq!(truth.particle_count, 2816);

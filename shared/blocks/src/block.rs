@@ -210,6 +210,14 @@ impl Block for DeformableState {
         let n = 3 * self.vertex_count as usize;
         finite(&self.positions[..n], "positions")?;
         finite(&self.velocities[..n], "velocities")?;
+        // Occlusion bits only for vertices that exist.
+        let vertices = self.vertex_count as u32;
+        if vertices < 64 && self.occluded >> vertices != 0 {
+            return Err(Rejection {
+                field: "occluded",
+                reason: RejectReason::OutOfRange,
+            });
+        }
         non_negative(&[self.quality], "quality")
     }
 }

@@ -10,6 +10,8 @@ pub const MAX_POINTS: usize = 32768;
 /// Vertices of the nodal network in a [`DeformableState`](crate::DeformableState) or a
 /// [`SimTruth`](crate::SimTruth): a 4 × 4 × 4 lattice is the largest network a scene may use.
 pub const MAX_VERTICES: usize = 64;
+// `DeformableState::occluded` holds one bit per vertex.
+const _: () = assert!(MAX_VERTICES <= 64);
 
 /// Knots of a [`Plan`](crate::Plan): C3+ horizons up to N = 32.
 pub const MAX_HORIZON: usize = 32;

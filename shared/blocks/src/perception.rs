@@ -20,6 +20,9 @@ pub mod deformable_flags {
     pub const TOO_FEW_POINTS: u64 = 1 << 0;
     /// Velocities are not yet valid (first frame after a (re)start).
     pub const NO_VELOCITY: u64 = 1 << 1;
+    /// The EE hid some vertices from the camera (`DeformableState::occluded` says which):
+    /// their positions are the last ones seen.
+    pub const OCCLUDED: u64 = 1 << 2;
 }
 
 message! {
@@ -51,6 +54,9 @@ message! {
         pub point_count: u64,
         /// deformable_flags::* bits.
         pub flags: u64,
+        /// Bit i set: the EE hid vertex i from the camera in this frame; its position is the
+        /// last one seen, not a measurement.
+        pub occluded: u64,
         /// Quality figure: RMS distance (m) of the points to the estimated hull's faces.
         pub quality: f64,
         /// Vertex positions (m), x y z interleaved.

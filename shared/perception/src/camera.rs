@@ -1,11 +1,14 @@
 //! A synthetic depth camera: each particle is a sphere splat of radius `splat_radius`; a
 //! z-buffer keeps the nearest hit per pixel, so only the visible surface is seen. Each hit's
 //! range gets Gaussian noise along its ray, some pixels drop out, and a fraction of "flying
-//! pixels" land between the surface and the camera. The cloud holds the dough only (the table
-//! is segmented away, as a real pipeline does first).
+//! pixels" land between the surface and the camera. The table is segmented away, as a real
+//! pipeline does first; the end-effector sphere, when given, is drawn into the same z-buffer:
+//! it hides the dough behind it and its own surface returns points, as a real camera's would,
+//! so the estimator has to mask it (see [`EeMask`](crate::EeMask)).
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
+use crate::mask::Sphere;
 use crate::rng::NoiseRng;
 
 /// The camera's pose, intrinsics and noise.
@@ -159,49 +162,72 @@ impl DepthCamera {
         [p[0], p[1], p[2], q.i, q.j, q.k, q.w]
     }
 
-    /// Renders the active particles into `out` (interleaved x y z, world frame); returns the
-    /// number of points written (at most `out.len() / 3`; a denser image is subsampled evenly).
-    pub fn render(&mut self, x: &[Vector3<f64>], active: &[bool], out: &mut [f64]) -> usize {
-        let (w, h) = (self.settings.width, self.settings.height);
-        let (cx, cy) = (0.5 * w as f64, 0.5 * h as f64);
-        let r = self.settings.splat_radius;
+    /// Renders the active particles, and the end-effector sphere `ee` when given, into `out`
+    /// (interleaved x y z, world frame); returns the number of points written (at most
+    /// `out.len() / 3`; a denser image is subsampled evenly).
+    pub fn render(
+        &mut self,
+        x: &[Vector3<f64>],
+        active: &[bool],
+        ee: Option<&Sphere>,
+        out: &mut [f64],
+    ) -> usize {
         let pos = Vector3::from(self.settings.position);
         let to_camera = self.rotation.transpose();
         self.depth.fill(f64::INFINITY);
+        let r = self.settings.splat_radius;
         for (p, _) in x.iter().zip(active).filter(|(_, a)| **a) {
-            let pc = to_camera * (p - pos);
-            if pc.z <= NEAR + r {
-                continue;
-            }
-            let u0 = self.focal * pc.x / pc.z + cx;
-            let v0 = self.focal * pc.y / pc.z + cy;
-            let rpx = self.focal * r / (pc.z - r) + 1.0;
-            let (ul, uh) = (
-                (u0 - rpx).floor().max(0.0),
-                (u0 + rpx).ceil().min(w as f64 - 1.0),
-            );
-            let (vl, vh) = (
-                (v0 - rpx).floor().max(0.0),
-                (v0 + rpx).ceil().min(h as f64 - 1.0),
-            );
-            if ul > uh || vl > vh {
-                continue;
-            }
-            let c2 = pc.norm_squared() - r * r;
-            for v in vl as usize..=vh as usize {
-                for u in ul as usize..=uh as usize {
-                    let idx = v * w + u;
-                    let b = self.rays[idx].dot(&pc);
-                    let disc = b * b - c2;
-                    if disc >= 0.0 {
-                        let t = b - disc.sqrt();
-                        if t > NEAR && t < self.depth[idx] {
-                            self.depth[idx] = t;
-                        }
+            self.splat(to_camera * (p - pos), r);
+        }
+        if let Some(s) = ee {
+            self.splat(to_camera * (Vector3::from(s.centre) - pos), s.radius);
+        }
+        self.sample(out)
+    }
+
+    /// Draws a sphere of radius `r` centred at `pc` (camera frame) into the z-buffer.
+    fn splat(&mut self, pc: Vector3<f64>, r: f64) {
+        let (w, h) = (self.settings.width, self.settings.height);
+        let (cx, cy) = (0.5 * w as f64, 0.5 * h as f64);
+        if pc.z <= NEAR + r {
+            return;
+        }
+        let u0 = self.focal * pc.x / pc.z + cx;
+        let v0 = self.focal * pc.y / pc.z + cy;
+        // The silhouette's half-width, stretched off-axis by 1 + tan²θ (to first order in
+        // the angular radius), plus a pixel: pixels outside it fail the ray test below.
+        let off_axis = 1.0 + (pc.x * pc.x + pc.y * pc.y) / (pc.z * pc.z);
+        let rpx = self.focal * r / (pc.z - r) * off_axis + 1.0;
+        let (ul, uh) = (
+            (u0 - rpx).floor().max(0.0),
+            (u0 + rpx).ceil().min(w as f64 - 1.0),
+        );
+        let (vl, vh) = (
+            (v0 - rpx).floor().max(0.0),
+            (v0 + rpx).ceil().min(h as f64 - 1.0),
+        );
+        if ul > uh || vl > vh {
+            return;
+        }
+        let c2 = pc.norm_squared() - r * r;
+        for v in vl as usize..=vh as usize {
+            for u in ul as usize..=uh as usize {
+                let idx = v * w + u;
+                let b = self.rays[idx].dot(&pc);
+                let disc = b * b - c2;
+                if disc >= 0.0 {
+                    let t = b - disc.sqrt();
+                    if t > NEAR && t < self.depth[idx] {
+                        self.depth[idx] = t;
                     }
                 }
             }
         }
+    }
+
+    /// Turns the z-buffer into noisy points in `out`; returns how many.
+    fn sample(&mut self, out: &mut [f64]) -> usize {
+        let pos = Vector3::from(self.settings.position);
         let hits = self.depth.iter().filter(|d| d.is_finite()).count();
         let capacity = out.len() / 3;
         let expected =

@@ -10,12 +10,16 @@
 //!   `table_height + bottom_offset` (the lowest particle layer on the table), and its x and y
 //!   are the robust extremes of the lower half of the visible points along ±x and ±y
 //!   separately (or of all of them, when the lower half is hidden too): along the diagonal the
-//!   two visible side faces tie across the hidden edge.
+//!   two visible side faces tie across the hidden edge;
+//! * the EE sphere is in the picture ([`VertexEstimator::update_masked`]): its points are
+//!   removed by its reported pose, and a vertex it hides from the camera keeps its last seen
+//!   position and is flagged occluded — never estimated from the dough beside the shadow.
 
 use nalgebra::Vector3;
 
 use crate::extreme::{RobustExtractor, RobustSettings, assign, bounds_of, extreme_points, point};
 use crate::layout::VertexLayout;
+use crate::mask::EeMask;
 
 /// Estimator settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -62,6 +66,10 @@ pub struct Estimate {
     pub quality: f64,
     /// Vertices whose cell held no point (placed at their rest site in the points' box).
     pub empty_cells: usize,
+    /// Vertices the EE hid from the camera (see [`VertexEstimator::occluded`]).
+    pub occluded: usize,
+    /// Points the EE mask removed as the tool's own returns.
+    pub masked_points: usize,
 }
 
 /// Vertex estimation with its scratch and filter state.
@@ -75,6 +83,11 @@ pub struct VertexEstimator {
     cells: Vec<u16>,
     robust: RobustExtractor,
     last_time: Option<f64>,
+    /// Per vertex: hidden behind the EE in the latest frame.
+    occluded: Vec<bool>,
+    /// The cloud without the EE's points (capacity for a full block, so masking never
+    /// allocates).
+    kept: Vec<f64>,
 }
 
 impl VertexEstimator {
@@ -88,6 +101,8 @@ impl VertexEstimator {
             cells: Vec::with_capacity(1 << 15),
             robust: RobustExtractor::with_capacity(1 << 15),
             last_time: None,
+            occluded: vec![false; m],
+            kept: Vec::with_capacity(3 << 15),
             layout,
             settings,
         }
@@ -98,6 +113,11 @@ impl VertexEstimator {
         &self.layout
     }
 
+    /// The settings.
+    pub fn settings(&self) -> &EstimatorSettings {
+        &self.settings
+    }
+
     /// Latest vertex positions (m).
     pub fn positions(&self) -> &[Vector3<f64>] {
         &self.positions
@@ -106,6 +126,13 @@ impl VertexEstimator {
     /// Latest vertex velocities (m/s).
     pub fn velocities(&self) -> &[Vector3<f64>] {
         &self.velocities
+    }
+
+    /// Per vertex, whether the EE hid it from the camera in the latest frame: its position is
+    /// then the last one seen (its velocity decays toward zero) and must not be trusted as a
+    /// measurement.
+    pub fn occluded(&self) -> &[bool] {
+        &self.occluded
     }
 
     /// Forgets the filter state (a scene-time reset).
@@ -119,13 +146,47 @@ impl VertexEstimator {
     /// Estimates from `points` (interleaved x y z) taken at `time` (s); `depth` selects the
     /// camera-cloud rules over the exact particle rule.
     pub fn update(&mut self, points: &[f64], depth: bool, time: f64) -> Estimate {
+        self.update_inner(points, depth, time, None, 0)
+    }
+
+    /// [`VertexEstimator::update`] for a cloud that may see the EE: the points `mask` covers
+    /// are dropped first, and a vertex the sphere hides — its last position, or its new one
+    /// within one further margin of the shadow, where the extreme was cut off by it — keeps
+    /// its last position and is flagged in [`VertexEstimator::occluded`].
+    pub fn update_masked(
+        &mut self,
+        points: &[f64],
+        depth: bool,
+        time: f64,
+        mask: &EeMask,
+    ) -> Estimate {
+        let mut kept = std::mem::take(&mut self.kept);
+        kept.resize(points.len(), 0.0);
+        let n = mask.retain_dough(points, &mut kept);
+        let masked = points.len() / 3 - n;
+        let e = self.update_inner(&kept[..3 * n], depth, time, Some(mask), masked);
+        self.kept = kept;
+        e
+    }
+
+    fn update_inner(
+        &mut self,
+        points: &[f64],
+        depth: bool,
+        time: f64,
+        mask: Option<&EeMask>,
+        masked_points: usize,
+    ) -> Estimate {
         let n = points.len() / 3;
+        self.occluded.iter_mut().for_each(|o| *o = false);
         if n < self.settings.min_points || !points.iter().all(|p| p.is_finite()) {
             return Estimate {
                 too_few_points: true,
                 no_velocity: self.last_time.is_none(),
                 quality: f64::NAN,
                 empty_cells: self.layout.len(),
+                occluded: 0,
+                masked_points,
             };
         }
         let empty_cells = if depth {
@@ -142,7 +203,19 @@ impl VertexEstimator {
                 no_velocity: self.last_time.is_none(),
                 quality: f64::NAN,
                 empty_cells: self.layout.len(),
+                occluded: 0,
+                masked_points,
             };
+        }
+        let mut occluded = 0;
+        if let Some(m) = mask {
+            for v in 0..self.layout.len() {
+                if m.hides(&self.positions[v]) || m.hides_within(&self.scratch[v], m.margin) {
+                    self.scratch[v] = self.positions[v];
+                    self.occluded[v] = true;
+                    occluded += 1;
+                }
+            }
         }
         let no_velocity = match self.last_time {
             Some(t0) if time > t0 => {
@@ -167,6 +240,8 @@ impl VertexEstimator {
             no_velocity,
             quality: self.box_rms(points),
             empty_cells,
+            occluded,
+            masked_points,
         }
     }
 

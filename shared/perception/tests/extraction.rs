@@ -131,7 +131,7 @@ fn depth_error(sigma: f64, outliers: f64, seed: u64) -> f64 {
     extreme_points(&layout, &flat(&pts), &mut truth, &mut Vec::new());
     let mut cam = camera(sigma, outliers, seed);
     let mut cloud = vec![0.0; 3 * 32768];
-    let n = cam.render(&pts, &vec![true; pts.len()], &mut cloud);
+    let n = cam.render(&pts, &vec![true; pts.len()], None, &mut cloud);
     assert!(n > 2000, "{n} points");
     let settings = EstimatorSettings {
         bottom_offset: 0.04 / 11.0 / 2.0,

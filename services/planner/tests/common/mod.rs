@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use knead_blocks::{DeformableState, PointCloud, boxed_zeroed};
-use knead_estimator::{EstimatorStats, estimate_frame, estimator_for};
+use knead_estimator::{EstimatorStats, ee_mask, estimate_frame, estimator_for};
 use knead_sim::{Preset, SimWorld};
 
 /// A shipped scene.
@@ -18,6 +18,7 @@ pub struct Dough {
     estimator: knead_perception::VertexEstimator,
     last: Option<i64>,
     stats: EstimatorStats,
+    ee_radius: f64,
 }
 
 impl Dough {
@@ -29,6 +30,7 @@ impl Dough {
             estimator: estimator_for(scene).unwrap(),
             last: None,
             stats: EstimatorStats::default(),
+            ee_radius: scene.world.ee_radius,
         }
     }
 
@@ -44,9 +46,16 @@ impl Dough {
         let mut cloud: Box<PointCloud> = boxed_zeroed();
         let mut est: Box<DeformableState> = boxed_zeroed();
         self.world.fill_cloud(&mut cloud, 0);
+        let mask = ee_mask(
+            &cloud,
+            Some(self.world.ee_position()),
+            self.ee_radius,
+            self.estimator.settings().splat_radius,
+        );
         estimate_frame(
             &mut self.estimator,
             &cloud,
+            mask.as_ref(),
             &mut self.last,
             &mut self.stats,
             &mut est,

@@ -6,7 +6,7 @@
 use std::time::Instant;
 
 use knead_blocks::{DeformableState, PointCloud, boxed_zeroed};
-use knead_estimator::{EstimatorStats, estimate_frame, estimator_for};
+use knead_estimator::{EstimatorStats, ee_mask, estimate_frame, estimator_for};
 use knead_planner::{Budget, PlanInput, Planner};
 use knead_sim::{Preset, SimWorld};
 use serde_json::{Value, json};
@@ -30,7 +30,20 @@ pub fn run(
         world.step();
     }
     world.fill_cloud(&mut cloud, 0);
-    estimate_frame(&mut estimator, &cloud, &mut last, &mut stats, &mut estimate);
+    let mask = ee_mask(
+        &cloud,
+        Some(world.ee_position()),
+        scene.world.ee_radius,
+        estimator.settings().splat_radius,
+    );
+    estimate_frame(
+        &mut estimator,
+        &cloud,
+        mask.as_ref(),
+        &mut last,
+        &mut stats,
+        &mut estimate,
+    );
     let mut planner = Planner::new(scene).map_err(|e| e.to_string())?;
     if let Some(s) = samples {
         planner.set_samples(s);
