@@ -195,7 +195,10 @@ pub fn run(o: &Options) -> Result<ExitCode, CliError> {
     }
     if o.json {
         let v = json!({ "scene": path.display().to_string(), "seconds": o.seconds, "cases": out });
-        println!("{}", serde_json::to_string_pretty(&v).expect("JSON"));
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&super::machine::stamped(v)).expect("JSON")
+        );
     }
     Ok(ExitCode::SUCCESS)
 }

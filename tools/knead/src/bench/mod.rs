@@ -9,6 +9,7 @@ mod fuzz;
 mod latency;
 mod lcp;
 mod load;
+pub mod machine;
 mod mpm;
 mod peer;
 mod planner;
@@ -247,7 +248,7 @@ pub fn run(command: BenchCommand) -> Result<ExitCode, CliError> {
             })
             .map_err(CliError::input)?;
             if json {
-                println!("{report}");
+                println!("{}", machine::stamped(report));
             } else {
                 bus::print(&report);
             }
@@ -288,7 +289,7 @@ pub fn run(command: BenchCommand) -> Result<ExitCode, CliError> {
             })
             .map_err(CliError::input)?;
             if json {
-                println!("{report}");
+                println!("{}", machine::stamped(report));
             } else {
                 mpm::print(&report);
             }
@@ -307,7 +308,7 @@ pub fn run(command: BenchCommand) -> Result<ExitCode, CliError> {
             let report = bridge::run(&scene.unwrap_or_else(mpm::default_scene), seconds)
                 .map_err(CliError::input)?;
             if json {
-                println!("{report}");
+                println!("{}", machine::stamped(report));
             } else {
                 bridge::print(&report);
             }
@@ -325,7 +326,7 @@ pub fn run(command: BenchCommand) -> Result<ExitCode, CliError> {
             }
             let report = fuzz::run(seconds, target.as_deref()).map_err(CliError::input)?;
             if json {
-                println!("{report}");
+                println!("{}", machine::stamped(report));
             } else {
                 fuzz::print(&report);
             }
@@ -374,7 +375,10 @@ pub fn run(command: BenchCommand) -> Result<ExitCode, CliError> {
             let scene =
                 knead_model::load_scene(&path).map_err(|e| CliError::input(e.to_string()))?;
             let report = planner::run(&scene, cycles, samples).map_err(CliError::input)?;
-            println!("{}", serde_json::to_string_pretty(&report).expect("JSON"));
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&machine::stamped(report)).expect("JSON")
+            );
             Ok(ExitCode::SUCCESS)
         }
         BenchCommand::Soak { minutes, json } => {
@@ -385,7 +389,7 @@ pub fn run(command: BenchCommand) -> Result<ExitCode, CliError> {
             }
             let report = soak::run(minutes).map_err(CliError::input)?;
             if json {
-                println!("{report}");
+                println!("{}", machine::stamped(report));
             } else {
                 soak::print(&report);
             }
@@ -395,7 +399,7 @@ pub fn run(command: BenchCommand) -> Result<ExitCode, CliError> {
             let report = estimator::run(&scene.unwrap_or_else(mpm::default_scene))
                 .map_err(CliError::input)?;
             if json {
-                println!("{report}");
+                println!("{}", machine::stamped(report));
             } else {
                 estimator::print(&report);
             }
@@ -428,7 +432,7 @@ pub fn run(command: BenchCommand) -> Result<ExitCode, CliError> {
             let report =
                 lcp::run(repeats, case.as_deref(), python.as_deref()).map_err(CliError::input)?;
             if json {
-                println!("{report}");
+                println!("{}", machine::stamped(report));
             } else {
                 lcp::print(&report);
             }
@@ -466,7 +470,7 @@ pub fn run(command: BenchCommand) -> Result<ExitCode, CliError> {
                 report["sweep"] = c3::sweep_json(&points);
             }
             if json {
-                println!("{report}");
+                println!("{}", machine::stamped(report));
             } else if let Some(cases) = report["cases"].as_object() {
                 println!("{:<32} {:>11} {:>11}", "case", "median_us", "p99_us");
                 for (name, c) in cases {

@@ -115,7 +115,10 @@ pub fn run(o: &Options) -> Result<ExitCode, CliError> {
             "success_rate": rate,
             "cases": cases,
         });
-        println!("{}", serde_json::to_string_pretty(&v).expect("JSON"));
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&super::machine::stamped(v)).expect("JSON")
+        );
     } else {
         println!(
             "success: {reached} of {} ({:.0} %)",
