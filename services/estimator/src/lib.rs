@@ -80,8 +80,14 @@ pub struct EePoses {
     next: usize,
 }
 
-/// States kept: 64 ms at 1 kHz, more than a camera frame's age when it arrives.
-const EE_POSES: usize = 64;
+/// States kept: 64 ms at 1 kHz, more than a camera frame's age when it arrives (the
+/// service's `robot/state` subscriber buffers as many).
+pub const EE_POSES: usize = 64;
+
+/// How far from the frame's scene time the pose it is masked by may be: two robot periods
+/// (the EE moves ≤ 2 mm in them at 1 m/s, inside [`mask_margin`]'s allowance with the
+/// splat radius).
+pub const POSE_WITHIN_NS: u64 = 2_000_000;
 
 impl Default for EePoses {
     fn default() -> Self {
@@ -104,11 +110,14 @@ impl EePoses {
         self.len = (self.len + 1).min(EE_POSES);
     }
 
-    /// The position whose scene time is nearest `scene_time_ns`; `None` before any state.
-    pub fn nearest(&self, scene_time_ns: i64) -> Option<[f64; 3]> {
+    /// The position whose scene time is nearest `scene_time_ns`, if one lies within
+    /// `within_ns` of it; `None` otherwise (no state yet, or none recent: a stale pose would
+    /// mask the wrong place).
+    pub fn nearest(&self, scene_time_ns: i64, within_ns: u64) -> Option<[f64; 3]> {
         self.ring[..self.len]
             .iter()
             .min_by_key(|(t, _)| t.abs_diff(scene_time_ns))
+            .filter(|(t, _)| t.abs_diff(scene_time_ns) <= within_ns)
             .map(|(_, p)| *p)
     }
 
@@ -162,13 +171,9 @@ pub fn estimate_frame(
     );
     let e = match mask {
         Some(m) => estimator.update_masked(points, depth, time, m),
-        None => {
-            if depth {
-                stats.unmasked_frames += 1;
-            }
-            estimator.update(points, depth, time)
-        }
+        None => estimator.update(points, depth, time),
     };
+    let unmasked = mask.is_none() && depth;
     stats.frames += 1;
     let mut flags = 0;
     if e.too_few_points {
@@ -187,6 +192,10 @@ pub fn estimate_frame(
     if occluded != 0 {
         flags |= deformable_flags::OCCLUDED;
         stats.occluded_frames += 1;
+    }
+    if unmasked {
+        flags |= deformable_flags::UNMASKED;
+        stats.unmasked_frames += 1;
     }
     out.occluded = occluded;
     out.header.scene_time_ns = t;

@@ -44,6 +44,7 @@ fn run(args: &Args) -> Result<(), String> {
     // The EE's reported pose, to mask the sphere out of depth frames.
     let states = node
         .subscriber::<RobotState>()
+        .buffer(knead_estimator::EE_POSES)
         .create()
         .map_err(|e| e.to_string())?;
     let ee_radius = scene.world.ee_radius;
@@ -86,16 +87,18 @@ fn run(args: &Args) -> Result<(), String> {
             );
             return Flow::Continue;
         }
+        // A restarted sim: forget the old run's poses before taking the new ones.
+        if last_scene_time.is_some_and(|last| cloud.header.scene_time_ns < last) {
+            poses.clear();
+        }
         while let Ok(Some(state)) = states.receive() {
             if state.validate().is_ok() {
                 poses.push(state.header.scene_time_ns, state.ee_position);
             }
         }
-        if last_scene_time.is_some_and(|last| cloud.header.scene_time_ns < last) {
-            poses.clear();
-        }
         let t = cloud.header.scene_time_ns;
-        let mask = ee_mask(&cloud, poses.nearest(t), ee_radius, splat_radius);
+        let pose = poses.nearest(t, knead_estimator::POSE_WITHIN_NS);
+        let mask = ee_mask(&cloud, pose, ee_radius, splat_radius);
         let start = monotonic_ns();
         let result = publisher.publish(|out| {
             estimate_frame(

@@ -1,13 +1,15 @@
 //! The service's frame step on the simulator's depth camera while the EE presses the default
 //! scene's dough: the sphere's returns are masked by its reported pose, the vertices it hides
-//! are flagged (`OCCLUDED`, one bit each), and a frame without a pose is counted as unmasked.
+//! are flagged (`OCCLUDED`, one bit each), and a frame without a pose is flagged `UNMASKED`.
 
 use std::path::PathBuf;
 
 use knead_blocks::{
     Block, DeformableState, PointCloud, boxed_zeroed, perception::deformable_flags,
 };
-use knead_estimator::{EePoses, EstimatorStats, ee_mask, estimate_frame, estimator_for};
+use knead_estimator::{
+    EePoses, EstimatorStats, POSE_WITHIN_NS, ee_mask, estimate_frame, estimator_for,
+};
 use knead_mpm::ImpedanceTarget;
 use knead_sim::{Preset, SimWorld};
 
@@ -83,7 +85,8 @@ fn a_pressing_sphere_is_masked_and_the_vertices_it_hides_are_flagged() {
     poses.push(t - 5_000_000, [9.0; 3]);
     poses.push(t, world.ee_position());
     poses.push(t + 7_000_000, [9.0; 3]);
-    let mask = ee_mask(&cloud, poses.nearest(t), r, splat).expect("a depth frame with a pose");
+    let mask = ee_mask(&cloud, poses.nearest(t, POSE_WITHIN_NS), r, splat)
+        .expect("a depth frame with a pose");
     assert_eq!(mask.sphere.centre, world.ee_position());
 
     stats = EstimatorStats::default();
@@ -128,21 +131,31 @@ fn a_pressing_sphere_is_masked_and_the_vertices_it_hides_are_flagged() {
     let (mut stats, mut last) = (EstimatorStats::default(), None);
     estimate_frame(&mut blind, &cloud, None, &mut last, &mut stats, &mut out);
     assert_eq!((stats.unmasked_frames, out.occluded), (1, 0));
+    assert!(
+        out.flags & deformable_flags::UNMASKED != 0,
+        "an unmasked frame must say so"
+    );
     assert_eq!(out.point_count, cloud.count);
 }
 
 #[test]
 fn the_pose_nearest_the_frame_is_used_and_bad_ones_are_ignored() {
     let mut poses = EePoses::default();
-    assert_eq!(poses.nearest(0), None);
+    assert_eq!(poses.nearest(0, u64::MAX), None);
     for i in 0..100i64 {
         poses.push(i * 1_000_000, [i as f64, 0.0, 0.0]);
     }
     // The ring keeps the latest 64: 36 … 99 ms.
-    assert_eq!(poses.nearest(50_400_000), Some([50.0, 0.0, 0.0]));
-    assert_eq!(poses.nearest(0), Some([36.0, 0.0, 0.0]));
+    assert_eq!(
+        poses.nearest(50_400_000, POSE_WITHIN_NS),
+        Some([50.0, 0.0, 0.0])
+    );
+    assert_eq!(poses.nearest(0, u64::MAX), Some([36.0, 0.0, 0.0]));
+    // Too far from every state: no pose (a stale one would mask the wrong place).
+    assert_eq!(poses.nearest(0, POSE_WITHIN_NS), None);
+    assert_eq!(poses.nearest(110_000_000, POSE_WITHIN_NS), None);
     poses.push(200_000_000, [f64::NAN, 0.0, 0.0]);
-    assert_eq!(poses.nearest(200_000_000), Some([99.0, 0.0, 0.0]));
+    assert_eq!(poses.nearest(200_000_000, u64::MAX), Some([99.0, 0.0, 0.0]));
     poses.clear();
-    assert_eq!(poses.nearest(0), None);
+    assert_eq!(poses.nearest(0, u64::MAX), None);
 }

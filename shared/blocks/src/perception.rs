@@ -23,6 +23,9 @@ pub mod deformable_flags {
     /// The EE hid some vertices from the camera (`DeformableState::occluded` says which):
     /// their positions are the last ones seen.
     pub const OCCLUDED: u64 = 1 << 2;
+    /// A depth frame with no EE pose within 2 ms of it to mask the sphere by: the EE's own
+    /// returns may be in the estimate, which must not be planned on.
+    pub const UNMASKED: u64 = 1 << 3;
 }
 
 message! {

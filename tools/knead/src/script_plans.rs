@@ -59,7 +59,10 @@ pub fn run(args: ScriptPlansArgs) -> Result<(), CliError> {
         };
         // A bad or flagged estimate gets no plan (the bridge then holds on a stale plan).
         if knead_blocks::Block::validate(&*est).is_err()
-            || est.flags & knead_blocks::perception::deformable_flags::TOO_FEW_POINTS != 0
+            || est.flags
+                & (knead_blocks::perception::deformable_flags::TOO_FEW_POINTS
+                    | knead_blocks::perception::deformable_flags::UNMASKED)
+                != 0
         {
             rejected += 1;
             return Flow::Continue;
