@@ -17,7 +17,7 @@ use knead_blocks::{
 };
 use knead_model::scene_sim::BridgeSpec;
 
-use crate::interp::sample;
+use knead_blocks::plan_sample::sample;
 
 /// The bridge's gains, limits and safety settings.
 #[derive(Debug, Clone, Copy, PartialEq)]

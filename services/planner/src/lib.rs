@@ -8,6 +8,7 @@
 //!
 //! - [`planner`]: one cycle, estimate and robot state → plan;
 //! - [`network_model`]: the network in the estimator's frame, and each estimate's model state;
+//! - [`latency`]: the start state predicted at the first knot's time, along the previous plan;
 //! - [`plastic_state`]: the documented rule that re-initialises unobservable slips;
 //! - [`candidates`]: the candidate EE states of a cycle;
 //! - [`prune`]: what one candidate's LCS models (contacts, plastic joints);
@@ -19,6 +20,7 @@
 //! The bus loop is the `knead-planner` binary (`src/main.rs`).
 
 pub mod candidates;
+pub mod latency;
 pub mod local;
 pub mod modes;
 pub mod network_model;

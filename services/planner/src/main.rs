@@ -2,9 +2,11 @@
 //!
 //! For each `estimate/deformable` (one per planner period of scene time) with the newest
 //! `robot/state`: one cycle of the sampling C3+ planner, published on `plan`. The first
-//! knot's scene time is the estimate's plus the expected latency (the filtered cycle time)
-//! — or, under `--lockstep`, plus `planner.budget` with the solves counted in ADMM
-//! iterations, so a run (and its replay) is deterministic.
+//! knot's scene time is the estimate's plus the expected latency — the estimate's age by the
+//! newest robot state plus the filtered cycle time — or, under `--lockstep`, plus
+//! `planner.budget` with the solves counted in ADMM iterations, so a run (and its replay) is
+//! deterministic. C3+ starts from the state the model predicts at that first knot, along the
+//! previous plan (`planner.latency_compensation`, `knead_planner::latency`).
 //! Estimates that are flagged, non-finite or older than `planner.stale_estimate` against the
 //! newest robot state get no plan, and each such reason is counted; a scene-time reset (a
 //! restarted sim) re-initialises the planner instead of planning across it.
@@ -147,7 +149,7 @@ fn run(args: &Args) -> Result<(), String> {
         if next_ns.is_some_and(|n| t < n - half_frame_ns) {
             return Flow::Continue;
         }
-        if est.flags & deformable_flags::TOO_FEW_POINTS != 0 {
+        if est.flags & (deformable_flags::TOO_FEW_POINTS | deformable_flags::UNMASKED) != 0 {
             refusals.flagged += 1;
             return Flow::Continue;
         }
@@ -167,10 +169,12 @@ fn run(args: &Args) -> Result<(), String> {
             vertex_velocities: &est.velocities[..3 * n],
             ee: robot.ee_position,
             ee_velocity: robot.ee_linear_velocity,
+            // Real time: the estimate's age when the cycle starts (camera → estimator →
+            // planner, in scene time by the newest robot state) plus the filtered cycle time.
             latency: if args.lockstep {
                 budget.as_secs_f64()
             } else {
-                expected_latency
+                (robot.header.scene_time_ns - t).max(0) as f64 * 1e-9 + expected_latency
             },
         };
         let result = planner.plan(

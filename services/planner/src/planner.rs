@@ -17,9 +17,14 @@ use knead_blocks::{
     capacity::{MAX_CANDIDATES, MAX_HORIZON, MODE_WORDS},
     plan::{plan_mode, plan_phase, plan_reason, plan_status},
 };
-use knead_model::{Scene, scene_task::Task, world::ContactSet};
+use knead_model::{
+    Scene,
+    scene_task::{LatencyCompensation, Task},
+    world::ContactSet,
+};
 
 use crate::candidates::{Candidate, CandidateKind, SampleSpace, draw_samples};
+use crate::latency::StartPredictor;
 use crate::local::{LocalPlan, LocalSettings};
 use crate::modes::{Mode, ModeMachine, ModeSettings, Observation};
 use crate::network_model::NetworkModel;
@@ -127,6 +132,9 @@ pub struct PlanResult {
     pub clipped: bool,
     /// Measured time of the whole cycle.
     pub solve_time: Duration,
+    /// The state C3+ started from (vertex positions, then the EE): the measured one, or its
+    /// prediction at the first knot's time (see [`crate::latency`]).
+    pub start: Vec<f64>,
     /// LCS sizes: n_x, m.
     pub nx: usize,
     /// See `nx`.
@@ -150,6 +158,8 @@ pub struct PlannerCounters {
     pub failed_candidates: u64,
     /// Cycles per mode (C3, reposition, retreat, done).
     pub modes: [u64; 4],
+    /// Cycles whose latency prediction failed (they started from the measured state).
+    pub prediction_failures: u64,
 }
 
 /// The planner of one scene.
@@ -170,6 +180,8 @@ pub struct Planner {
     prediction: Vec<f64>,
     last_plans: Vec<Result<LocalPlan, PlanError>>,
     last_candidates: Vec<Candidate>,
+    predictor: StartPredictor,
+    compensation: LatencyCompensation,
 }
 
 impl Planner {
@@ -229,6 +241,8 @@ impl Planner {
             prediction: Vec::new(),
             last_plans: Vec::new(),
             last_candidates: Vec::new(),
+            predictor: StartPredictor::new(),
+            compensation: p.latency_compensation,
             cost,
             scene: scene.clone(),
         })
@@ -282,6 +296,23 @@ impl Planner {
         self.acted = false;
         self.cycle = 0;
         self.prediction.clear();
+        self.predictor.reset();
+    }
+
+    /// Sets what is predicted over the latency (the scene's `planner.latency_compensation`;
+    /// the closed-loop bench compares them).
+    pub fn set_latency_compensation(&mut self, mode: LatencyCompensation) {
+        self.compensation = mode;
+    }
+
+    /// What each candidate's LCS models (from the scene's `[planner]`).
+    pub fn prune_settings(&self) -> &PruneSettings {
+        &self.local.prune
+    }
+
+    /// Where the last plan commands the EE at scene time `t_ns`, as the bridge samples it.
+    pub fn commanded(&self, t_ns: i64) -> Option<([f64; 3], [f64; 3])> {
+        self.predictor.commanded(t_ns)
     }
 
     /// The candidates of this cycle.
@@ -398,9 +429,41 @@ impl Planner {
         goal: Option<([f64; 3], f64)>,
     ) -> Result<PlanResult, PlanError> {
         let start = Instant::now();
-        let state = self.model.observe(input).inspect_err(|_| {
+        let measured = self.model.observe(input).inspect_err(|_| {
             self.counters.model_failures += 1;
         })?;
+        let time_ns = (input.time * 1e9).round() as i64;
+        let latency_ns = (input.latency * 1e9).round() as i64;
+        let state = if self.compensation != LatencyCompensation::Off {
+            let world = self.model.world();
+            let network = self.compensation == LatencyCompensation::Full;
+            self.predictor
+                .predict(
+                    world,
+                    &self.local.prune,
+                    &measured,
+                    time_ns,
+                    input.latency,
+                    network,
+                )
+                .unwrap_or_else(|_| {
+                    self.counters.prediction_failures += 1;
+                    measured.clone()
+                })
+        } else {
+            measured
+        };
+        // From here on the cycle sees the start state: the prediction at the first knot.
+        let n = self.model.world().vertices();
+        let predicted = PlanInput {
+            time: input.time,
+            vertices: &state.q[..3 * n],
+            vertex_velocities: &state.v[..3 * n],
+            ee: std::array::from_fn(|k| state.q[3 * n + k]),
+            ee_velocity: std::array::from_fn(|k| state.v[3 * n + k]),
+            latency: input.latency,
+        };
+        let input = &predicted;
         let candidates = if goal.is_some() {
             vec![Candidate {
                 position: input.ee,
@@ -572,9 +635,11 @@ impl Planner {
             target,
             clipped,
             solve_time: start.elapsed(),
+            start: state.q.clone(),
             nx: base.map_or(0, |b| b.nx),
             m: base.map_or(0, |b| b.m),
         };
+        self.predictor.published(&result, time_ns + latency_ns);
         self.last_candidates = candidates;
         self.last_plans = plans;
         Ok(result)

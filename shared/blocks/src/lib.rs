@@ -24,6 +24,7 @@ pub mod header;
 pub mod kind;
 pub mod perception;
 pub mod plan;
+pub mod plan_sample;
 pub mod python;
 pub mod robot;
 pub mod schema;

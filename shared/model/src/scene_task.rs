@@ -196,6 +196,25 @@ pub struct PlannerSpec {
     /// plan; default 0.1.
     #[serde(default = "d_stale")]
     pub stale_estimate: f64,
+    /// What of the start state C3+ plans from is predicted at the first knot's time, along
+    /// the previous plan, rather than taken as measured; default `"ee"`.
+    #[serde(default)]
+    pub latency_compensation: LatencyCompensation,
+}
+
+/// `planner.latency_compensation`: what is predicted over the latency.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LatencyCompensation {
+    /// Nothing: C3+ starts from the measured state.
+    Off,
+    /// The EE, moved by what the previous plan commands over the latency; the network as
+    /// measured. The default: on the flatten scene it halves the EE's start error, while the
+    /// network's own prediction over 15 ms is worse than the measurement.
+    #[default]
+    Ee,
+    /// The EE, and the network moved by the model's response to that motion.
+    Full,
 }
 
 fn d_period() -> f64 {
@@ -288,6 +307,7 @@ impl Default for PlannerSpec {
             stall_progress: d_stall_progress(),
             hold_time: d_hold_time(),
             force_limit: d_force_limit(),
+            latency_compensation: LatencyCompensation::default(),
             stale_estimate: d_stale(),
         }
     }

@@ -74,6 +74,12 @@ pub struct LoopReport {
     pub failed: u64,
     /// One-horizon prediction errors of the vertices (m, RMS over vertices, per C3 plan).
     pub prediction_error: Vec<f64>,
+    /// Per plan, at its first knot's time: the RMS error over the vertices (m) of the start
+    /// state C3+ used (the latency-compensated prediction) against the truth, and of the
+    /// measured state it came from.
+    pub start_error: Vec<(f64, f64)>,
+    /// The same for the EE position (m).
+    pub ee_start_error: Vec<(f64, f64)>,
     /// LCS sizes seen (n_x, m).
     pub nx: usize,
     /// See `nx`.
@@ -129,6 +135,11 @@ pub fn run(scene: &Scene, options: &LoopOptions) -> Result<LoopReport, String> {
     let raster_d = 2.0 * (raster_k * scene.spec.end_effector.mass).sqrt();
     // Pending predictions: (due scene time ns, predicted vertex positions).
     let mut pending: Vec<(i64, Vec<f64>)> = Vec::new();
+    // Pending start states: (first knot's scene time ns, the start C3+ used, the measured
+    // state), vertices then the EE.
+    let mut starts: Vec<(i64, Vec<f64>, Vec<f64>)> = Vec::new();
+    let (mut start_error, mut ee_start_error) = (Vec::new(), Vec::new());
+    let latency_ns = latency.as_nanos() as i64;
     let ticks = (options.seconds / knead_sim::PERIOD_S).round() as u64;
     let mut seq = 0u64;
     let mut next_progress = options.progress;
@@ -151,6 +162,32 @@ pub fn run(scene: &Scene, options: &LoopOptions) -> Result<LoopReport, String> {
             world.apply_command(&command);
         }
         let report = world.step();
+        if let Some(i) = starts
+            .iter()
+            .position(|(due, ..)| *due <= world.scene_time_ns())
+        {
+            let (_, start, measured) = starts.swap_remove(i);
+            let ee = world.ee_position();
+            let truth = world.truth_extremes();
+            let rms = |x: &[f64]| {
+                let sq: f64 = (0..n)
+                    .map(|v| {
+                        (0..3)
+                            .map(|k| (x[3 * v + k] - truth[v][k]).powi(2))
+                            .sum::<f64>()
+                    })
+                    .sum();
+                (sq / n as f64).sqrt()
+            };
+            let ee_err = |x: &[f64]| {
+                (0..3)
+                    .map(|k| (x[3 * n + k] - ee[k]).powi(2))
+                    .sum::<f64>()
+                    .sqrt()
+            };
+            start_error.push((rms(&start), rms(&measured)));
+            ee_start_error.push((ee_err(&start), ee_err(&measured)));
+        }
         let f = report.contact_force;
         peak_force = peak_force.max((f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt());
         if !world.camera_due() {
@@ -245,14 +282,27 @@ pub fn run(scene: &Scene, options: &LoopOptions) -> Result<LoopReport, String> {
                 plan.header.scene_time_ns = estimate.header.scene_time_ns;
                 plan.first_knot_time_ns = estimate.header.scene_time_ns + latency.as_nanos() as i64;
                 have_plan = true;
+                if matches!(options.strategy, Strategy::Sampling | Strategy::NoSampling)
+                    && r.start.len() == 3 * n + 3
+                {
+                    let measured = input.vertices.iter().chain(&input.ee).copied().collect();
+                    starts.push((
+                        estimate.header.scene_time_ns + latency_ns,
+                        r.start.clone(),
+                        measured,
+                    ));
+                }
                 if r.phase == plan_phase::DONE && done_at.is_none() {
                     done_at = Some(input.time);
                 }
                 if matches!(options.strategy, Strategy::Sampling | Strategy::NoSampling)
                     && let Some(p) = planner.last_prediction()
                 {
+                    // The horizon starts at the first knot: the start state is predicted
+                    // there (latency compensation).
                     pending.push((
-                        t_ns + (r.dt * r.positions.len().saturating_sub(1) as f64 * 1e9) as i64,
+                        t_ns + latency_ns
+                            + (r.dt * r.positions.len().saturating_sub(1) as f64 * 1e9) as i64,
                         p.to_vec(),
                     ));
                 }
@@ -286,6 +336,8 @@ pub fn run(scene: &Scene, options: &LoopOptions) -> Result<LoopReport, String> {
         over_budget,
         failed,
         prediction_error,
+        start_error,
+        ee_start_error,
         nx,
         m,
         done_at,

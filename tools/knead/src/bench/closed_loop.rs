@@ -68,11 +68,27 @@ pub fn summarise(r: &LoopReport) -> Value {
         "failed_plans": r.failed,
         "over_budget": r.over_budget,
         "prediction_error_mm": percentile(&r.prediction_error, 0.5) * 1e3,
+        "start_error_mm": start_errors(&r.start_error),
+        "ee_start_error_mm": start_errors(&r.ee_start_error),
         "nx": r.nx,
         "m": r.m,
         "done_at_s": r.done_at,
         "modes": {"c3": r.modes[0], "reposition": r.modes[1], "retreat": r.modes[2], "done": r.modes[3]},
         "wall_s": r.wall_s,
+    })
+}
+
+/// p50 and p99 (mm) of the start state C3+ used (latency-compensated) and of the measured
+/// state it came from, each against the truth at the first knot's time.
+fn start_errors(pairs: &[(f64, f64)]) -> Value {
+    let predicted: Vec<f64> = pairs.iter().map(|p| p.0 * 1e3).collect();
+    let measured: Vec<f64> = pairs.iter().map(|p| p.1 * 1e3).collect();
+    json!({
+        "plans": pairs.len(),
+        "predicted_p50": percentile(&predicted, 0.5),
+        "predicted_p99": percentile(&predicted, 0.99),
+        "measured_p50": percentile(&measured, 0.5),
+        "measured_p99": percentile(&measured, 0.99),
     })
 }
 

@@ -142,6 +142,7 @@ impl ScriptedPhases {
             target: goal,
             clipped: false,
             solve_time: std::time::Duration::ZERO,
+            start: Vec::new(),
             nx: 0,
             m: 0,
         }

@@ -1,8 +1,10 @@
 //! Plan interpolation: cubic Hermite on knot positions and velocities (exact for cubic
 //! trajectories sampled with their velocities), linear on the planned force, both in the
 //! plan's scene time. Before the first knot the plan's start is held; after the last, its end.
+//! What a plan commands at an instant: the bridge follows it at 1 kHz, and the planner
+//! predicts its start state along it.
 
-use knead_blocks::Plan;
+use crate::Plan;
 
 /// The plan at one instant.
 #[derive(Debug, Clone, Copy, PartialEq)]
