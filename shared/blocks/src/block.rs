@@ -189,7 +189,7 @@ impl Block for PointCloud {
     const SERVICE: &'static str = "camera/points";
     const QOS: Qos = Qos {
         max_subscribers: 5,
-        ..Qos::stream(8, 30.0)
+        ..Qos::stream(8, 50.0)
     };
     header_access!();
     fn validate(&self) -> Result<(), Rejection> {
@@ -203,7 +203,7 @@ impl Block for PointCloud {
 
 impl Block for DeformableState {
     const SERVICE: &'static str = "estimate/deformable";
-    const QOS: Qos = Qos::stream(128, 30.0);
+    const QOS: Qos = Qos::stream(128, 50.0);
     header_access!();
     fn validate(&self) -> Result<(), Rejection> {
         at_most(self.vertex_count, MAX_VERTICES, "vertex_count")?;
@@ -282,7 +282,7 @@ impl Block for BridgeStatus {
 
 impl Block for SimTruth {
     const SERVICE: &'static str = "sim/truth";
-    const QOS: Qos = Qos::stream(128, 30.0);
+    const QOS: Qos = Qos::stream(128, 50.0);
     header_access!();
     fn validate(&self) -> Result<(), Rejection> {
         at_most(self.vertex_count, MAX_VERTICES, "vertex_count")?;

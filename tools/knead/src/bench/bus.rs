@@ -200,20 +200,20 @@ fn recorder_ramp(
             cpu_at_nominal = Some(100.0 * cpu / elapsed);
             lost_at_nominal = Some(lost);
         }
-        if lost > 0 {
+        // A level counts only when nothing was lost (received = sent, no sequence gap) and
+        // the publisher kept its schedule: otherwise the load it claims was not offered.
+        if lost > 0 || missed > 0 || !keeps_schedule {
             break;
         }
         best = Some((rate, mb_s, multiplier));
-        if !keeps_schedule {
-            // The publisher, not the recorder, is the limit from here on.
-            break;
-        }
     }
     let (max_rate_hz, max_mb_s, max_multiple) = best.unwrap_or((0.0, 0.0, 0));
     Ok(json!({
         "max_rate_hz": max_rate_hz,
         "max_mb_s": max_mb_s,
         "max_multiple_of_nominal": max_multiple,
+        // The rate actually offered at that level, over the nominal.
+        "achieved_multiple_of_nominal": max_rate_hz / nominal_hz,
         "lost": lost_at_nominal.unwrap_or(0),
         "nominal_rate_hz": nominal_hz,
         "nominal_mb_s": nominal_bytes / 1e6,
@@ -299,6 +299,7 @@ pub fn run(options: &BusBenchOptions) -> Result<Value, String> {
     let mut recorder_realistic = recorder_ramp(&prefix, dir.path(), level, Some(&frames))?;
     recorder_realistic["depth_points_per_cloud"] =
         json!({"min": frames.depth_points.0, "max": frames.depth_points.1});
+    recorder_realistic["frames_in_contact"] = json!(frames.pressed_frames);
 
     let mut ratios = serde_json::Map::new();
     for name in ["RobotState", "PointCloud"] {

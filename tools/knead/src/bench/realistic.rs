@@ -1,6 +1,6 @@
 //! Realistic block contents for the recorder's load ramp: every kind's bytes as the running
 //! stack produces them, recorded once from the simulator on the default scene while its
-//! sphere presses the dough — depth-camera clouds with the camera's noise, dropout and
+//! sphere presses the dough (60 frames, ≥ 1 of them in contact) — depth-camera clouds with the camera's noise, dropout and
 //! flying pixels (so counts vary frame to frame), every particle for `sim/particles`, robot
 //! states along the press, the truth, and estimates, commands, statuses and plans with
 //! moving numbers. The ramp cycles through them: what the recorder compresses and writes is
@@ -18,14 +18,16 @@ use knead_mpm::ImpedanceTarget;
 
 use super::ports::KindSender;
 
-/// Frames per kind: one second of the press at the camera's 30 Hz.
-const FRAMES: usize = 30;
+/// Robot ticks recorded: the 1 s descent into the press, then 0.2 s held 1.5 cm deep.
+const TICKS: u64 = 1200;
 
 /// Each kind's frames as raw block bytes, in `BlockKind::ALL` order.
 pub struct RealisticFrames {
     per_kind: Vec<Vec<Vec<u8>>>,
     /// Points per depth cloud, smallest and largest.
     pub depth_points: (u64, u64),
+    /// Frames recorded with the sphere in contact.
+    pub pressed_frames: usize,
 }
 
 fn bytes_of<B: Block>(b: &B) -> Vec<u8> {
@@ -34,7 +36,8 @@ fn bytes_of<B: Block>(b: &B) -> Vec<u8> {
 
 impl RealisticFrames {
     /// Records the frames from `scene` (the default scene) with its camera in depth mode,
-    /// 1 % flying pixels, while the sphere presses 1.5 cm into the dough.
+    /// 1 % flying pixels, while the sphere presses 1.5 cm into the dough: every camera frame
+    /// of the 1.2 s (60 at the shipped scenes' 50 Hz). Fails if the sphere never touched.
     pub fn record(scene: &Path) -> Result<Self, String> {
         let mut scene = knead_model::load_scene(scene).map_err(|e| e.to_string())?;
         scene.spec.camera.mode = "depth".into();
@@ -53,8 +56,8 @@ impl RealisticFrames {
         let mut per_kind: Vec<Vec<Vec<u8>>> = vec![Vec::new(); BlockKind::ALL.len()];
         let (mut lo, mut hi) = (u64::MAX, 0);
         let mut k = 0u64;
-        let mut frames = 0;
-        while frames < FRAMES {
+        let mut pressed_frames = 0;
+        while world.tick() < TICKS {
             // Down from the start to 1.5 cm into the dough over the second.
             let s = (world.tick() as f64 / 1000.0).min(1.0);
             let z = start[2] + s * (top + scene.world.ee_radius - 0.015 - start[2]);
@@ -70,7 +73,8 @@ impl RealisticFrames {
                 continue;
             }
             k += 1;
-            frames += 1;
+            pressed_frames +=
+                usize::from(world.last_tick().contact_force.iter().any(|f| *f != 0.0));
             let mut push = |kind: BlockKind, bytes: Vec<u8>| per_kind[kind as usize].push(bytes);
             let mut cloud = boxed_zeroed::<PointCloud>();
             world.fill_cloud(&mut cloud, k);
@@ -127,7 +131,11 @@ impl RealisticFrames {
             }
             push(BlockKind::Plan, bytes_of(&*plan));
         }
+        if pressed_frames == 0 {
+            return Err("the realistic frames never pressed the dough (no contact force)".into());
+        }
         Ok(Self {
+            pressed_frames,
             per_kind,
             depth_points: (lo, hi),
         })
