@@ -83,8 +83,10 @@ fn case(scene: &knead_model::Scene, depth: bool, ee_in_view: bool) -> Result<Val
             continue;
         }
         world.fill_cloud_seeing(&mut cloud, 0, ee_in_view);
+        // Thinned evenly over the image to at most 8192 points, as the renderer thins (a
+        // prefix would keep only the image's top rows).
         let n = if depth {
-            (cloud.count as usize).min(DEPTH_POINTS)
+            thin_evenly(&mut cloud.points, cloud.count as usize, DEPTH_POINTS)
         } else {
             cloud.count as usize
         };
@@ -154,6 +156,18 @@ fn case(scene: &knead_model::Scene, depth: bool, ee_in_view: bool) -> Result<Val
         "frames": frame_ns.len(),
         "refused": refused,
     }))
+}
+
+/// Keeps every k-th of the first `count` points (interleaved x y z), the smallest k that
+/// leaves at most `max`, in place; returns how many are kept.
+fn thin_evenly(points: &mut [f64], count: usize, max: usize) -> usize {
+    let stride = count.div_ceil(max.max(1)).max(1);
+    let mut kept = 0;
+    for i in (0..count).step_by(stride) {
+        points.copy_within(3 * i..3 * i + 3, 3 * kept);
+        kept += 1;
+    }
+    kept
 }
 
 /// A table for people.
