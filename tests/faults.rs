@@ -68,7 +68,9 @@ fn start(bus: &TestBus, file: &Path) -> (Guarded, mpsc::Receiver<String>) {
         Command::new(workspace_bin("knead"))
             .arg("launch")
             .arg(file)
-            .args(["--duration", "wall:90s"])
+            // A cap against a hung set, not a pace: a loaded machine's lockstep set may need
+            // several times the 16 s an idle one takes to reach the tests' scene times.
+            .args(["--duration", "wall:600s"])
             .env(PREFIX_ENV, &bus.prefix)
             .stdout(Stdio::piped())
             .stderr(Stdio::piped()),
@@ -437,7 +439,7 @@ fn statuses_until(
     cond: impl Fn(&[(i64, u64, u64)]) -> bool,
 ) {
     assert!(
-        wait_until(Duration::from_secs(180), || {
+        wait_until(Duration::from_secs(540), || {
             while let Some(s) = statuses.receive().unwrap() {
                 seen.push((s.header.scene_time_ns, s.mode, s.hold_reason));
             }
