@@ -147,6 +147,22 @@ pub struct EstimatorStats {
     pub busy_ns: u64,
 }
 
+/// [`estimate_frame`] with the EE at a known `ee_position`: the in-process loops (bench,
+/// tests), which read the pose from the simulator where the service reads `robot/state`.
+pub fn estimate_frame_with_ee(
+    estimator: &mut VertexEstimator,
+    cloud: &PointCloud,
+    ee_position: [f64; 3],
+    ee_radius: f64,
+    last_scene_time: &mut Option<i64>,
+    stats: &mut EstimatorStats,
+    out: &mut DeformableState,
+) {
+    let splat = estimator.settings().splat_radius;
+    let mask = ee_mask(cloud, Some(ee_position), ee_radius, splat);
+    estimate_frame(estimator, cloud, mask.as_ref(), last_scene_time, stats, out);
+}
+
 /// One frame: estimates `cloud` into `out` (header inputs are the caller's), masking the EE
 /// when `mask` is given.
 pub fn estimate_frame(

@@ -20,7 +20,7 @@ use knead_blocks::{
     DeformableState, Plan, PointCloud, RobotCommand, RobotState, boxed_zeroed, plan::plan_phase,
 };
 use knead_bridge::core::{BridgeCore, BridgeSettings};
-use knead_estimator::{EstimatorStats, ee_mask, estimate_frame, estimator_for};
+use knead_estimator::{EstimatorStats, estimate_frame_with_ee, estimator_for};
 use knead_judge::{Judge, Verdict};
 use knead_model::{Scene, scene_sim::ScriptSpec};
 use knead_mpm::ImpedanceTarget;
@@ -221,16 +221,11 @@ pub fn run(scene: &Scene, options: &LoopOptions) -> Result<LoopReport, String> {
         }
         world.fill_cloud(&mut cloud, 0);
         cloud.header.seq = seq;
-        let mask = ee_mask(
-            &cloud,
-            Some(world.ee_position()),
-            scene.world.ee_radius,
-            estimator.settings().splat_radius,
-        );
-        estimate_frame(
+        estimate_frame_with_ee(
             &mut estimator,
             &cloud,
-            mask.as_ref(),
+            world.ee_position(),
+            scene.world.ee_radius,
             &mut last_est_time,
             &mut est_stats,
             &mut estimate,

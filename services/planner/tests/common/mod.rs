@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use knead_blocks::{DeformableState, PointCloud, boxed_zeroed};
-use knead_estimator::{EstimatorStats, ee_mask, estimate_frame, estimator_for};
+use knead_estimator::{EstimatorStats, estimate_frame_with_ee, estimator_for};
 use knead_sim::{Preset, SimWorld};
 
 /// A shipped scene.
@@ -46,16 +46,11 @@ impl Dough {
         let mut cloud: Box<PointCloud> = boxed_zeroed();
         let mut est: Box<DeformableState> = boxed_zeroed();
         self.world.fill_cloud(&mut cloud, 0);
-        let mask = ee_mask(
-            &cloud,
-            Some(self.world.ee_position()),
-            self.ee_radius,
-            self.estimator.settings().splat_radius,
-        );
-        estimate_frame(
+        estimate_frame_with_ee(
             &mut self.estimator,
             &cloud,
-            mask.as_ref(),
+            self.world.ee_position(),
+            self.ee_radius,
             &mut self.last,
             &mut self.stats,
             &mut est,

@@ -6,7 +6,7 @@
 use std::time::Instant;
 
 use knead_blocks::{DeformableState, PointCloud, boxed_zeroed};
-use knead_estimator::{EstimatorStats, ee_mask, estimate_frame, estimator_for};
+use knead_estimator::{EstimatorStats, estimate_frame_with_ee, estimator_for};
 use knead_planner::{Budget, PlanInput, Planner};
 use knead_sim::{Preset, SimWorld};
 use serde_json::{Value, json};
@@ -30,16 +30,11 @@ pub fn run(
         world.step();
     }
     world.fill_cloud(&mut cloud, 0);
-    let mask = ee_mask(
-        &cloud,
-        Some(world.ee_position()),
-        scene.world.ee_radius,
-        estimator.settings().splat_radius,
-    );
-    estimate_frame(
+    estimate_frame_with_ee(
         &mut estimator,
         &cloud,
-        mask.as_ref(),
+        world.ee_position(),
+        scene.world.ee_radius,
         &mut last,
         &mut stats,
         &mut estimate,
