@@ -1,4 +1,4 @@
-//! `knead-planner --scene FILE [--lockstep] [--stats-json FILE]`
+//! `knead-planner --scene FILE [--lockstep] [--threads N] [--stats-json FILE]`
 //!
 //! For each `estimate/deformable` (one per planner period of scene time) with the newest
 //! `robot/state`: one cycle of the sampling C3+ planner, published on `plan`. The first
@@ -35,6 +35,9 @@ struct Args {
     /// planner.budget.
     #[arg(long)]
     lockstep: bool,
+    /// Solver threads (default: planner.threads of the scene). Plans do not depend on it.
+    #[arg(long)]
+    threads: Option<usize>,
     /// Write the run's counters and solve-time percentiles as JSON to this file at exit.
     #[arg(long)]
     stats_json: Option<PathBuf>,
@@ -69,14 +72,24 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 }
 
 fn run(args: &Args) -> Result<(), String> {
-    let scene = knead_model::load_scene(&args.scene).map_err(|e| e.to_string())?;
+    let mut scene = knead_model::load_scene(&args.scene).map_err(|e| e.to_string())?;
+    if let Some(t) = args.threads {
+        if !(1..=knead_model::scene_task::MAX_PLANNER_THREADS).contains(&t) {
+            return Err(format!(
+                "--threads: expected 1 ..= {}, got {t}",
+                knead_model::scene_task::MAX_PLANNER_THREADS
+            ));
+        }
+        scene.spec.planner.threads = t;
+    }
+    // Before the solver pool starts, so its threads inherit the CPU affinity.
+    knead_rt::apply_from_env("knead-planner", "planner");
     let mut planner = Planner::new(&scene).map_err(|e| e.to_string())?;
     let spec = scene.spec.planner.clone();
     let period_ns = (spec.period * 1e9).round() as i64;
     let half_frame_ns = (scene.spec.camera.period * 0.5e9).round() as i64;
     let stale_ns = (spec.stale_estimate * 1e9).round() as i64;
     let budget = Duration::from_secs_f64(spec.budget);
-    knead_rt::apply_from_env("knead-planner", "planner");
     let node = BusNode::create("knead-planner").map_err(|e| e.to_string())?;
     let mut notifier = knead_rt::SystemdNotifier::from_env();
     node.cleanup_dead_nodes();

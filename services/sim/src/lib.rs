@@ -7,4 +7,4 @@ pub mod service;
 pub mod world;
 
 pub use service::{LoopOptions, LoopStats, Ports, run_loop};
-pub use world::{PERIOD_S, Preset, SimError, SimWorld, Watchdog, block_box};
+pub use world::{PERIOD_S, Pacing, Preset, SimError, SimWorld, Watchdog, block_box};

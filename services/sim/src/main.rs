@@ -1,4 +1,5 @@
-//! `knead-sim --scene FILE [--seconds T] [--lockstep] [--realtime] [--preset fine]`
+//! `knead-sim --scene FILE [--seconds T] [--lockstep] [--realtime [--pace X]]
+//! [--preset default|fine|realtime] [--camera particles|depth]`
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -10,8 +11,20 @@ use knead_sim::{LoopOptions, Ports, Preset, SimWorld, run_loop};
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
 enum PresetArg {
+    /// `mpm.dx`.
     Default,
+    /// `mpm.fine_dx` (validation).
     Fine,
+    /// `mpm.realtime_dx`, or `mpm.dx` when the scene has none.
+    Realtime,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum CameraArg {
+    /// Every particle (perfect perception).
+    Particles,
+    /// The scene's synthetic depth camera (noise, dropout, the EE sphere drawn).
+    Depth,
 }
 
 /// Simulates the scene's dough and end effector; publishes robot/state at 1 kHz of scene time,
@@ -31,9 +44,16 @@ struct Args {
     /// Wall-clock budget of one lockstep wait (ms).
     #[arg(long, default_value_t = 1000)]
     lockstep_timeout_ms: u64,
-    /// Pace scene time to the wall clock (default: as fast as it can).
+    /// Pace scene time to the wall clock (default: as fast as it can). Periods the MPM
+    /// cannot finish in time are counted as overruns, never skipped.
     #[arg(long)]
     realtime: bool,
+    /// With --realtime: scene seconds per wall second (1: real time).
+    #[arg(long, default_value_t = 1.0, requires = "realtime")]
+    pace: f64,
+    /// Override the scene's camera.mode.
+    #[arg(long, value_enum)]
+    camera: Option<CameraArg>,
     /// Resolution preset of the scene's [mpm] section.
     #[arg(long, value_enum, default_value_t = PresetArg::Default)]
     preset: PresetArg,
@@ -62,44 +82,76 @@ fn run(args: &Args) -> Result<(), String> {
     {
         return Err(format!("--seconds: expected a positive duration, got {s}"));
     }
-    let scene = knead_model::load_scene(&args.scene).map_err(|e| e.to_string())?;
+    if !(args.pace.is_finite() && args.pace > 0.0 && args.pace <= 1000.0) {
+        return Err(format!(
+            "--pace: expected scene seconds per wall second in (0, 1000], got {}",
+            args.pace
+        ));
+    }
+    let mut scene = knead_model::load_scene(&args.scene).map_err(|e| e.to_string())?;
+    if let Some(c) = args.camera {
+        scene.spec.camera.mode = match c {
+            CameraArg::Particles => "particles",
+            CameraArg::Depth => "depth",
+        }
+        .to_string();
+    }
     let preset = match args.preset {
         PresetArg::Default => Preset::Default,
         PresetArg::Fine => Preset::Fine,
+        PresetArg::Realtime => Preset::Realtime,
     };
+    // Before the MPM thread team starts, so its threads inherit the CPU affinity.
+    knead_rt::apply_from_env("knead-sim", "sim-loop");
     let mut world = SimWorld::new(&scene, preset, args.threads).map_err(|e| e.to_string())?;
     let m = &scene.spec.mpm;
     world.settle(m.settle_seconds, m.settle_damping);
-    knead_rt::apply_from_env("knead-sim", "sim-loop");
     let node = BusNode::create("knead-sim").map_err(|e| e.to_string())?;
     node.cleanup_dead_nodes();
     let mut ports = Ports::open(&node)?;
     eprintln!(
-        "knead-sim: ready: {} particles, Δx {:.2} mm, {} substep(s)/ms, {} thread(s)",
+        "knead-sim: ready: {} particles, Δx {:.2} mm, {} substep(s)/ms, {} thread(s), camera {}, {}",
         world.solver().particles().len(),
         world.solver().settings().dx * 1e3,
         world.solver().substeps_for(knead_sim::PERIOD_S),
-        world.solver().settings().threads
+        world.solver().settings().threads,
+        scene.spec.camera.mode,
+        match (args.realtime, args.lockstep) {
+            (true, _) => format!("paced ×{}", args.pace),
+            (false, true) => "lockstep".to_string(),
+            (false, false) => "free-running".to_string(),
+        }
     );
     let options = LoopOptions {
         seconds: args.seconds,
         lockstep: args.lockstep,
         lockstep_timeout: Duration::from_millis(args.lockstep_timeout_ms),
-        realtime: args.realtime,
+        pace: args.realtime.then_some(args.pace),
         planner_period_ns: (scene.spec.planner.period * 1e9).round() as i64,
         half_frame_ns: (scene.spec.camera.period * 0.5e9).round() as i64,
     };
     knead_rt::SystemdNotifier::from_env().ready();
     let stats = run_loop(&node, &mut ports, &mut world, &options)?;
     eprintln!(
-        "knead-sim: {:.3} s of scene time in {:.3} s (real-time factor {:.2}), {} frames, {} commands ({} rejected), {} reflexes",
+        "knead-sim: {:.3} s of scene time in {:.3} s (real-time factor {:.2}), {} frames, {} commands ({} rejected), {} reflexes{}",
         stats.ticks as f64 * knead_sim::PERIOD_S,
         stats.wall_s,
         stats.realtime_factor,
         stats.frames,
         stats.commands,
         stats.rejected_commands,
-        stats.reflexes
+        stats.reflexes,
+        if args.realtime {
+            format!(
+                "; {} overruns of {} periods ({} frames), max lag {:.1} ms",
+                stats.overruns,
+                stats.ticks,
+                stats.overrun_frames,
+                stats.max_lag_s * 1e3
+            )
+        } else {
+            String::new()
+        }
     );
     if let Some(path) = &args.stats_json {
         let text = serde_json::to_string_pretty(&stats.to_json()).expect("JSON");

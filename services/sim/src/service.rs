@@ -1,9 +1,15 @@
 //! `knead-sim`'s bus loop: each millisecond of scene time it applies the newest valid command,
 //! advances the world, publishes `robot/state`; each camera period `camera/points` and
 //! `sim/truth`. Free-running by default (as fast as it can, its real-time factor reported);
-//! `--realtime` paces it to the wall clock; `--lockstep` waits for each tick's command and each
-//! frame's estimate and plan, with a wall-clock timeout after which scene time goes on and the
-//! silence counts (so the reflexes still fire).
+//! `--realtime` paces it to the wall clock (`--pace` scene seconds per wall second); `--lockstep`
+//! waits for each tick's command and each frame's estimate and plan, with a wall-clock timeout
+//! after which scene time goes on and the silence counts (so the reflexes still fire).
+//!
+//! Paced, a robot period whose state is published after the wall time it stands for (start +
+//! scene time / pace) is an **overrun**: counted, its lateness kept, both reported in
+//! `sim/truth` and the run's statistics. The loop never skips scene time to catch up — it runs
+//! the late periods back to back, so the dough's physics stays the same at any speed and the
+//! lag shows instead of hiding.
 
 use std::time::{Duration, Instant};
 
@@ -12,7 +18,7 @@ use knead_blocks::{
 };
 use knead_bus::{BusNode, Publisher, Subscriber, clock::monotonic_ns};
 
-use crate::world::{PERIOD_S, SimWorld};
+use crate::world::{PERIOD_S, Pacing, SimWorld};
 
 /// How the loop runs.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -23,8 +29,9 @@ pub struct LoopOptions {
     pub lockstep: bool,
     /// Wall-clock budget of one lockstep wait.
     pub lockstep_timeout: Duration,
-    /// Pace scene time to the wall clock.
-    pub realtime: bool,
+    /// Pace scene time to the wall clock at this many scene seconds per wall second (1: real
+    /// time); `None`: unpaced.
+    pub pace: Option<f64>,
     /// The planner's period (ns of scene time): under lockstep a frame waits for a plan only
     /// when the planner is due to plan from it (it plans one estimate per period, the first
     /// at or after half a frame before its due time — the planner's own rule).
@@ -54,6 +61,12 @@ pub struct LoopStats {
     pub lockstep_timeouts_plan: u64,
     /// Scene time / wall time.
     pub realtime_factor: f64,
+    /// Paced: robot periods published after their wall time (see the module docs).
+    pub overruns: u64,
+    /// Paced: camera frames among them.
+    pub overrun_frames: u64,
+    /// Paced: the largest lateness (s).
+    pub max_lag_s: f64,
     /// MPM particle·substeps per wall second.
     pub particle_steps_per_s: f64,
     /// Particles retired for leaving the domain.
@@ -77,6 +90,9 @@ impl LoopStats {
                 "plan": self.lockstep_timeouts_plan,
             },
             "realtime_factor": self.realtime_factor,
+            "overruns": self.overruns,
+            "overrun_frames": self.overrun_frames,
+            "max_lag_ms": self.max_lag_s * 1e3,
             "particle_steps_per_s": self.particle_steps_per_s,
             "lost_particles": self.lost_particles,
             "wall_s": self.wall_s,
@@ -169,6 +185,13 @@ pub fn run_loop(
     let mut state_seq = publish_state(ports, world)?;
     let mut next_plan_ns: Option<i64> = None;
     let mut notifier = knead_rt::SystemdNotifier::from_env();
+    let mut pacing = Pacing {
+        pace: options.pace.unwrap_or(0.0),
+        ..Pacing::default()
+    };
+    world.set_pacing(pacing);
+    // The wall time that scene time `tick` stands for.
+    let due = |tick: u64, pace: f64| start + Duration::from_secs_f64(tick as f64 * PERIOD_S / pace);
     loop {
         notifier.keep_alive();
         if node.termination_requested() || end_tick.is_some_and(|t| world.tick() >= t) {
@@ -196,6 +219,16 @@ pub fn run_loop(
             take_commands(ports, world, None, &mut false);
         }
         world.step();
+        let mut late = false;
+        if let Some(pace) = options.pace {
+            let lag = Instant::now().saturating_duration_since(due(world.tick(), pace));
+            if !lag.is_zero() {
+                late = true;
+                pacing.overruns += 1;
+                pacing.max_lag_ns = pacing.max_lag_ns.max(lag.as_nanos() as i64);
+                world.set_pacing(pacing);
+            }
+        }
         if world.watchdog().tripped && world.watchdog().trips > stats.reflexes {
             stats.reflexes = world.watchdog().trips;
             eprintln!(
@@ -210,6 +243,7 @@ pub fn run_loop(
             world.set_realtime_factor(world.tick() as f64 * PERIOD_S / elapsed.max(1e-9));
             let cloud_seq = publish_frame(ports, world)?;
             stats.frames += 1;
+            stats.overrun_frames += u64::from(late);
             if options.lockstep {
                 lockstep_frame(
                     node,
@@ -223,11 +257,10 @@ pub fn run_loop(
             }
         }
         stats.ticks = world.tick();
-        if options.realtime {
-            let due = start + Duration::from_secs_f64(world.tick() as f64 * PERIOD_S);
-            if let Some(wait) = due.checked_duration_since(Instant::now()) {
-                std::thread::sleep(wait);
-            }
+        if let Some(pace) = options.pace
+            && let Some(wait) = due(world.tick(), pace).checked_duration_since(Instant::now())
+        {
+            std::thread::sleep(wait);
         }
     }
     let wall = start.elapsed().as_secs_f64();
@@ -235,6 +268,8 @@ pub fn run_loop(
     stats.commands = world.commands();
     stats.rejected_commands = ports.command.rejected();
     stats.realtime_factor = world.tick() as f64 * PERIOD_S / wall.max(1e-9);
+    stats.overruns = pacing.overruns;
+    stats.max_lag_s = pacing.max_lag_ns as f64 * 1e-9;
     stats.particle_steps_per_s =
         (world.solver().total_particle_steps() - steps0) as f64 / wall.max(1e-9);
     stats.lost_particles = world.solver().lost_particles() as u64;

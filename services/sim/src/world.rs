@@ -28,6 +28,8 @@ pub enum Preset {
     Default,
     /// `mpm.fine_dx`, for validation.
     Fine,
+    /// `mpm.realtime_dx` (or `mpm.dx` without one), for the real-time launch.
+    Realtime,
 }
 
 /// A scene the simulator cannot build.
@@ -83,6 +85,17 @@ pub struct Watchdog {
     pub trips: u64,
 }
 
+/// The paced loop's timing, as `sim/truth` reports it (all zero when unpaced).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Pacing {
+    /// Scene seconds per wall second (1: real time); 0: unpaced.
+    pub pace: f64,
+    /// Robot periods published after the wall time they stand for.
+    pub overruns: u64,
+    /// The largest lateness (ns).
+    pub max_lag_ns: i64,
+}
+
 /// The world.
 pub struct SimWorld {
     solver: MpmSolver,
@@ -100,6 +113,7 @@ pub struct SimWorld {
     cells: Vec<u16>,
     heights: Vec<f64>,
     realtime_factor: f64,
+    pacing: Pacing,
 }
 
 fn damping_for(k: f64, mass: f64) -> f64 {
@@ -115,6 +129,7 @@ impl SimWorld {
         let dx = match preset {
             Preset::Default => m.dx,
             Preset::Fine => m.fine_dx,
+            Preset::Realtime => m.realtime_dx.unwrap_or(m.dx),
         };
         let (lo, size) = block_box(scene);
         let margin = m.domain_margin;
@@ -231,6 +246,7 @@ impl SimWorld {
             cells: Vec::with_capacity(n),
             heights: Vec::with_capacity(n),
             realtime_factor: 0.0,
+            pacing: Pacing::default(),
         })
     }
 
@@ -277,6 +293,11 @@ impl SimWorld {
     /// Reported in `sim/truth`.
     pub fn set_realtime_factor(&mut self, rtf: f64) {
         self.realtime_factor = rtf;
+    }
+
+    /// How the loop is keeping to the wall clock; reported in `sim/truth`.
+    pub fn set_pacing(&mut self, pacing: Pacing) {
+        self.pacing = pacing;
     }
 
     /// Applies a (validated) command: the EE follows its impedance law from the next tick on.
@@ -459,6 +480,9 @@ impl SimWorld {
         t.ee_position = s.position;
         t.ee_contact_force = self.last_tick.contact_force;
         t.realtime_factor = self.realtime_factor;
+        t.pace = self.pacing.pace;
+        t.overruns = self.pacing.overruns;
+        t.max_lag_ns = self.pacing.max_lag_ns;
         t.fault_flags = self.error_flags();
     }
 

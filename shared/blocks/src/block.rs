@@ -297,7 +297,8 @@ impl Block for SimTruth {
         )?;
         finite(&self.ee_position, "ee_position")?;
         finite(&self.ee_contact_force, "ee_contact_force")?;
-        finite(&[self.realtime_factor], "realtime_factor")
+        finite(&[self.realtime_factor], "realtime_factor")?;
+        finite(&[self.pace], "pace")
     }
 }
 

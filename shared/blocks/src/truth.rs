@@ -28,6 +28,14 @@ message! {
         pub ee_contact_force: [f64; 3],
         /// Real-time factor of the simulator since start (scene time / wall time).
         pub realtime_factor: f64,
+        /// Scene seconds per wall second the sim is paced to (1: real time); 0 when it runs
+        /// unpaced (free-running or lockstep), where `overruns` and `max_lag_ns` are 0.
+        pub pace: f64,
+        /// Robot periods since start whose state was published after the wall time it stands
+        /// for (start + scene time / pace): the MPM (or the machine) could not keep up.
+        pub overruns: u64,
+        /// The largest such lateness so far (ns); 0 when none was late.
+        pub max_lag_ns: i64,
         /// robot_error::* bits the simulated robot has raised.
         pub fault_flags: u64,
     }

@@ -5,6 +5,7 @@
 //! [mpm]
 //! dx = 0.0075                 # grid spacing (m)
 //! fine_dx = 0.00375           # the validation preset's spacing (`--preset fine`)
+//! realtime_dx = 0.01          # the real-time preset's spacing (`--preset realtime`; default dx)
 //! particles_per_cell_axis = 2 # 8 particles per cell
 //! cfl = 0.5                   # Δt ≤ cfl·Δx/(c + |v|max)
 //! threads = 2                 # worker threads (deterministic for a fixed count)
@@ -86,6 +87,10 @@ pub struct MpmSpec {
     /// The fine validation preset's Δx (m).
     #[serde(default = "d_fine_dx")]
     pub fine_dx: f64,
+    /// The real-time preset's Δx (m): what the scene needs for the MPM to keep to the wall
+    /// clock beside the planner; `None`: `dx`.
+    #[serde(default)]
+    pub realtime_dx: Option<f64>,
     /// Particles per axis per cell.
     #[serde(default = "d_ppc")]
     pub particles_per_cell_axis: usize,
@@ -109,11 +114,23 @@ pub struct MpmSpec {
     pub domain_margin: f64,
 }
 
+impl MpmSpec {
+    /// Every grid spacing of the presets, with its field name.
+    pub fn spacings(&self) -> Vec<(&'static str, f64)> {
+        let mut v = vec![("mpm.dx", self.dx), ("mpm.fine_dx", self.fine_dx)];
+        if let Some(r) = self.realtime_dx {
+            v.push(("mpm.realtime_dx", r));
+        }
+        v
+    }
+}
+
 impl Default for MpmSpec {
     fn default() -> Self {
         Self {
             dx: d_dx(),
             fine_dx: d_fine_dx(),
+            realtime_dx: None,
             particles_per_cell_axis: d_ppc(),
             cfl: d_cfl(),
             threads: d_threads(),
@@ -471,7 +488,7 @@ fn validate_bridge(b: &BridgeSpec, check: &Check<'_>) -> Result<(), SceneError> 
 /// Checks the simulator sections.
 pub(crate) fn validate(spec: &SceneSpec, check: &Check<'_>) -> Result<(), SceneError> {
     let m = &spec.mpm;
-    for (name, v) in [("mpm.dx", m.dx), ("mpm.fine_dx", m.fine_dx)] {
+    for (name, v) in m.spacings() {
         if !(v.is_finite() && (5e-4..=0.05).contains(&v)) {
             return Err(check.field(
                 name,
@@ -678,7 +695,7 @@ pub(crate) fn validate_mpm_size(
         "network.vertices"
     };
     let m = &spec.mpm;
-    for (name, dx) in [("mpm.dx", m.dx), ("mpm.fine_dx", m.fine_dx)] {
+    for (name, dx) in m.spacings() {
         let spacing = dx / m.particles_per_cell_axis as f64;
         let particles: f64 = size
             .iter()

@@ -30,7 +30,7 @@ pub enum SimCommand {
         /// Output MCAP file.
         #[arg(long)]
         out: PathBuf,
-        /// Resolution preset of the scene's [mpm] section.
+        /// Resolution preset of the scene's [mpm] section: default, fine or realtime.
         #[arg(long, default_value = "default")]
         preset: String,
         /// MPM worker threads (default: mpm.threads).
@@ -73,9 +73,10 @@ fn sim_run(
     let preset = match preset {
         "default" => Preset::Default,
         "fine" => Preset::Fine,
+        "realtime" => Preset::Realtime,
         other => {
             return Err(CliError::input(format!(
-                "--preset: expected `default` or `fine`, got `{other}`"
+                "--preset: expected `default`, `fine` or `realtime`, got `{other}`"
             )));
         }
     };

@@ -83,12 +83,15 @@ fn demo() -> Result<(), Fail> {
     prerequisites()?;
     run(cargo().args(["build", "--release", "--workspace", "--bins", "--locked"]))?;
     println!(
-        "knead demo: the process set of shared/launch/sim.toml on the default flatten scene —\n\
-         knead-sim (MPM dough, lockstep), knead-estimator, knead-planner (sampling C3+ on the\n\
-         18-vertex network: it chooses where and when the sphere touches), knead-bridge and\n\
-         knead-recorder — flattening the 4 cm block toward 2.5 cm over 60 s of scene time,\n\
+        "knead demo: the process set of shared/launch/sim.toml on the default flatten scene, in\n\
+         real time (scene time = wall time) — knead-sim (MPM dough paced to the wall clock, its\n\
+         overruns counted; the synthetic depth camera, σ 1 mm, the EE sphere in view),\n\
+         knead-estimator (masks the sphere), knead-planner (sampling C3+ on the 18-vertex\n\
+         network against its deadline: it chooses where and when the sphere touches),\n\
+         knead-bridge and knead-recorder — flattening the 4 cm block toward 2.5 cm over 60 s,\n\
          recorded to MCAP, checked, judged on the simulator's particles in the log\n\
-         (`knead task judge`); then per-stage latency.\n"
+         (`knead task judge`); then per-stage latency. (Deterministic lockstep:\n\
+         shared/launch/sim-lockstep.toml.)\n"
     );
     run(Command::new(release_bin("knead"))
         .args([

@@ -127,7 +127,13 @@ pub fn run(args: LaunchArgs) -> Result<bool, CliError> {
             p.binary.contains("knead-planner") && p.args.iter().any(|a| a == "--lockstep")
         });
         match report::report(&mcap, scene_model.as_ref(), planner_deadline) {
-            Ok(r) => {
+            Ok(mut r) => {
+                let shares: serde_json::Map<String, serde_json::Value> = summary
+                    .processes
+                    .iter()
+                    .map(|p| (p.name.clone(), serde_json::json!(p.cpu_share)))
+                    .collect();
+                r["realtime"]["cpu_share"] = serde_json::Value::Object(shares);
                 report::print(&r);
                 run_report = r;
             }
@@ -166,13 +172,17 @@ fn print_summary(s: &RunSummary) {
         s.startup_s, s.shutdown_s
     );
     println!(
-        "{:<12} {:<12} {:>8} {:>9}",
-        "process", "exit", "restarts", "CPU s"
+        "{:<12} {:<12} {:>8} {:>9} {:>10}",
+        "process", "exit", "restarts", "CPU s", "CPU share"
     );
     for p in &s.processes {
         println!(
-            "{:<12} {:<12} {:>8} {:>9.2}",
-            p.name, p.exit, p.restarts, p.cpu_s
+            "{:<12} {:<12} {:>8} {:>9.2} {:>9.0}%",
+            p.name,
+            p.exit,
+            p.restarts,
+            p.cpu_s,
+            p.cpu_share * 100.0
         );
     }
     for r in &s.rt {

@@ -2,7 +2,10 @@
 //! (so it judges what was recorded, not what a process believed): the task result by
 //! `knead task judge` on the simulator's particles in the log ([`crate::judge_cmd`]), the
 //! planner's cycle times, modes and missed budgets from `plan`, lost samples from the header
-//! sequence numbers, the `knead latency` object, and the sim's real-time factor.
+//! sequence numbers, the `knead latency` object, and the `realtime` object: the sim's
+//! real-time factor and overruns (its own count from `sim/truth`, and the count the log's
+//! `robot/state` stamps give against scene time, so the claim is checked), the planner's
+//! deadline misses and missed periods; the launcher adds each process's CPU share.
 //!
 //! The `task` object is the judge's (`task`, `reached`, `reached_at_s`, `metrics`, …); the
 //! mean height of the network's top extreme points stays beside it as a diagnostic of the
@@ -11,7 +14,7 @@
 use std::path::Path;
 
 use crate::stats::percentile;
-use knead_blocks::{BlockKind, Plan, SimTruth, from_bytes, plan::plan_status};
+use knead_blocks::{BlockKind, Header, Plan, SimTruth, from_bytes, plan::plan_status};
 use knead_model::{Scene, scene_task::TaskKind};
 use serde_json::{Value, json};
 
@@ -28,9 +31,17 @@ pub fn report(mcap: &Path, scene: Option<&Scene>, planner_deadline: bool) -> Res
     // commands that carry a plan in their second input slot (the tick it arrived).
     let mut plan_origin: std::collections::BTreeMap<u64, u64> = Default::default();
     let mut first_use: Vec<(u64, u64)> = Vec::new();
+    // robot/state (publish stamp, scene time): the sim's pacing as the log saw it.
+    let mut states: Vec<(u64, i64)> = Vec::new();
+    let mut plan_times: Vec<i64> = Vec::new();
     knead_log::read_blocks(mcap, |s| match s.kind {
+        BlockKind::RobotState => {
+            if let Some(h) = Header::read_from(s.body) {
+                states.push((h.stamp_ns, h.scene_time_ns));
+            }
+        }
         BlockKind::RobotCommand => {
-            if let Some(h) = knead_blocks::Header::read_from(s.body)
+            if let Some(h) = Header::read_from(s.body)
                 && h.inputs[1].seq != 0
             {
                 first_use.push((h.inputs[1].seq, h.stamp_ns));
@@ -47,6 +58,7 @@ pub fn report(mcap: &Path, scene: Option<&Scene>, planner_deadline: bool) -> Res
         BlockKind::Plan => {
             if let Some(p) = from_bytes::<Plan>(s.body) {
                 plan_origin.insert(p.header.seq, p.header.origin_stamp_ns);
+                plan_times.push(p.header.scene_time_ns);
                 solve_us.push(p.solve_ns as f64 * 1e-3);
                 over_budget += u64::from(p.status == plan_status::OVER_BUDGET);
                 if p.phase == knead_blocks::plan::plan_phase::DONE && done_at.is_none() {
@@ -122,7 +134,77 @@ pub fn report(mcap: &Path, scene: Option<&Scene>, planner_deadline: bool) -> Res
             "count": e2e.len(),
         },
         "realtime_factor": last_truth.as_ref().map(|t| t.realtime_factor),
+        "realtime": realtime_json(
+            last_truth.as_deref(),
+            &states,
+            &plan_times,
+            scene.map(|s| s.spec.planner.period),
+            planner_deadline.then_some(over_budget),
+        ),
     }))
+}
+
+/// Late `robot/state` samples by their stamps: (count, max lateness ns). State n is due at
+/// the first state's stamp + (its scene time − the first's) / `pace`.
+pub fn late_states(states: &[(u64, i64)], pace: f64) -> (u64, i64) {
+    let Some(&(stamp0, scene0)) = states.first() else {
+        return (0, 0);
+    };
+    let mut late = 0;
+    let mut max_lag = 0i64;
+    for &(stamp, scene) in states {
+        let due = stamp0 as f64 + (scene - scene0) as f64 / pace;
+        let lag = stamp as f64 - due;
+        if lag > 0.0 {
+            late += 1;
+            max_lag = max_lag.max(lag as i64);
+        }
+    }
+    (late, max_lag)
+}
+
+/// Planner periods with no plan: over consecutive plans' scene times, the whole periods
+/// skipped between them.
+fn missed_periods(plan_times: &[i64], period_s: f64) -> u64 {
+    let period = period_s * 1e9;
+    plan_times
+        .windows(2)
+        .map(|w| ((w[1] - w[0]) as f64 / period).round().max(1.0) as u64 - 1)
+        .sum()
+}
+
+/// The `realtime` object (see the module docs).
+fn realtime_json(
+    truth: Option<&SimTruth>,
+    states: &[(u64, i64)],
+    plan_times: &[i64],
+    planner_period: Option<f64>,
+    deadline_misses: Option<u64>,
+) -> Value {
+    let pace = truth.map_or(0.0, |t| t.pace);
+    let paced = pace > 0.0;
+    let periods = states.len().saturating_sub(1) as u64;
+    let (late, late_max) = if paced {
+        late_states(states, pace)
+    } else {
+        (0, 0)
+    };
+    let fraction = |n: u64, of: u64| (of > 0).then(|| n as f64 / of as f64);
+    json!({
+        "paced": paced,
+        "pace": paced.then_some(pace),
+        "realtime_factor": truth.map(|t| t.realtime_factor),
+        "sim_periods": periods,
+        "sim_overruns": paced.then(|| truth.map_or(0, |t| t.overruns)),
+        "sim_overrun_fraction": if paced { fraction(truth.map_or(0, |t| t.overruns), periods) } else { None },
+        "sim_max_lag_ms": paced.then(|| truth.map_or(0, |t| t.max_lag_ns) as f64 * 1e-6),
+        "late_states_in_log": paced.then_some(late),
+        "late_states_max_lag_ms": paced.then_some(late_max as f64 * 1e-6),
+        "planner_plans": plan_times.len(),
+        "planner_deadline_misses": deadline_misses,
+        "planner_deadline_miss_fraction": deadline_misses.and_then(|n| fraction(n, plan_times.len() as u64)),
+        "planner_missed_periods": planner_period.map(|p| missed_periods(plan_times, p)),
+    })
 }
 
 /// Prints the report's headline lines.
@@ -164,4 +246,60 @@ pub fn print(v: &Value) {
             .as_f64()
             .map_or("n/a".to_string(), |r| format!("{r:.2}"))
     );
+    let r = &v["realtime"];
+    if r["paced"].as_bool() == Some(true) {
+        println!(
+            "real time (pace ×{}): sim overruns {} of {} periods (max lag {:.1} ms; the log's stamps: {} late, max {:.1} ms); planner deadline misses {} of {} plans, {} periods without a plan",
+            r["pace"].as_f64().unwrap_or(0.0),
+            r["sim_overruns"],
+            r["sim_periods"],
+            r["sim_max_lag_ms"].as_f64().unwrap_or(0.0),
+            r["late_states_in_log"],
+            r["late_states_max_lag_ms"].as_f64().unwrap_or(0.0),
+            r["planner_deadline_misses"],
+            r["planner_plans"],
+            r["planner_missed_periods"]
+        );
+    }
+    if let Some(shares) = r["cpu_share"].as_object() {
+        let list: Vec<String> = shares
+            .iter()
+            .map(|(k, s)| format!("{k} {:.0} %", s.as_f64().unwrap_or(0.0) * 100.0))
+            .collect();
+        println!("CPU share of one core: {}", list.join(", "));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{late_states, missed_periods};
+
+    const MS: u64 = 1_000_000;
+
+    #[test]
+    fn a_state_after_its_wall_time_is_late_by_the_difference() {
+        // Scene 0, 1, 2, 3 ms published at 0, 0.9, 2.5, 2.9 ms: only the third is late, by
+        // 0.5 ms.
+        let states = [
+            (10 * MS, 0),
+            (10 * MS + 900_000, MS as i64),
+            (10 * MS + 2_500_000, 2 * MS as i64),
+            (10 * MS + 2_900_000, 3 * MS as i64),
+        ];
+        assert_eq!(late_states(&states, 1.0), (1, 500_000));
+        // Twice as fast: due at 0, 0.5, 1, 1.5 ms: all but the first are late.
+        assert_eq!(late_states(&states, 2.0), (3, 1_500_000));
+        assert_eq!(late_states(&[], 1.0), (0, 0));
+    }
+
+    #[test]
+    fn periods_without_a_plan_are_the_whole_periods_skipped() {
+        let p = 50 * MS as i64;
+        // Plans at 0, 50, 150, 160 (a late one, not a skip) and 300 ms of scene time.
+        assert_eq!(
+            missed_periods(&[0, p, 3 * p, 3 * p + p / 5, 6 * p], 0.05),
+            3
+        );
+        assert_eq!(missed_periods(&[0], 0.05), 0);
+    }
 }

@@ -94,6 +94,8 @@ pub struct ProcessSummary {
     pub restarts: usize,
     /// User + system CPU time of all its runs (s).
     pub cpu_s: f64,
+    /// `cpu_s` over the set's wall time: the share of one core it used (2.0 = two cores).
+    pub cpu_share: f64,
 }
 
 /// The launcher's report.
@@ -107,6 +109,8 @@ pub struct RunSummary {
     pub startup_s: f64,
     /// Seconds of the shutdown.
     pub shutdown_s: f64,
+    /// Seconds from the first start to the end of the shutdown.
+    pub wall_s: f64,
     /// The run folder.
     pub run_dir: PathBuf,
     /// Real-time settings as checked through /proc.
@@ -568,6 +572,7 @@ pub fn run(
         p.last_status = Some(status_text(status));
     }
     let shutdown_s = shutdown_start.elapsed().as_secs_f64();
+    let wall_s = start.elapsed().as_secs_f64();
     knead_bus::cleanup_dead_nodes(&config);
     Ok(RunSummary {
         ended_by,
@@ -581,10 +586,12 @@ pub fn run(
                     .unwrap_or_else(|| "not started".into()),
                 restarts: p.restarts.len(),
                 cpu_s: p.cpu.as_secs_f64(),
+                cpu_share: p.cpu.as_secs_f64() / wall_s.max(1e-9),
             })
             .collect(),
         startup_s,
         shutdown_s,
+        wall_s,
         run_dir,
         rt: rt_report,
     })

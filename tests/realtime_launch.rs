@@ -1,0 +1,123 @@
+//! The shipped real-time set (`shared/launch/sim.toml`: the sim paced to the wall clock, the
+//! depth camera, the planner against its deadline) under `knead launch`, with the sim held to
+//! 50 scene seconds per wall second so that no machine keeps up: the run must end normally at
+//! its duration, lose no sample, and *report* its overruns — the sim's own count and the late
+//! `robot/state` stamps the log shows — with the planner's deadline misses and each process's
+//! CPU share. And the lockstep set (`sim-lockstep.toml`) must not claim any of it.
+
+use std::path::Path;
+use std::process::Command;
+
+use knead_bus::PREFIX_ENV;
+use knead_tests::{TestBus, workspace_bin, workspace_root};
+
+/// `file` from shared/launch with its run folder in `dir`, the scene by absolute path and
+/// `sim_extra` appended to the sim's arguments; the summary.json of a `seconds` run.
+fn run_shipped(file: &str, dir: &Path, sim_extra: &str, seconds: f64) -> serde_json::Value {
+    let root = workspace_root();
+    let text = std::fs::read_to_string(root.join("shared/launch").join(file)).unwrap();
+    let scene = root.join("shared/scenes/flatten.toml");
+    let mut text = text
+        .replace(
+            "run_dir = \"runs/{stamp}\"",
+            &format!("run_dir = \"{}\"", dir.join("run").display()),
+        )
+        .replace(
+            "scene = \"shared/scenes/flatten.toml\"",
+            &format!("scene = \"{}\"", scene.display()),
+        );
+    if !sim_extra.is_empty() {
+        let marker = "\"--realtime\",";
+        assert!(text.contains(marker), "{file}: the sim is not paced");
+        text = text.replace(marker, &format!("{marker} {sim_extra},"));
+    }
+    let launch = dir.join(file);
+    std::fs::write(&launch, text).unwrap();
+    let bus = TestBus::new(&format!("rt{}", file.len()));
+    let out = Command::new(workspace_bin("knead"))
+        .arg("launch")
+        .arg(&launch)
+        .args(["--duration", &format!("{seconds}s"), "--json"])
+        .env(PREFIX_ENV, &bus.prefix)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{file}: launch failed:\n{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary = std::fs::read_to_string(dir.join("run/summary.json")).unwrap();
+    serde_json::from_str(&summary).unwrap()
+}
+
+#[test]
+fn a_realtime_launch_that_cannot_keep_up_reports_its_overruns() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = run_shipped("sim.toml", dir.path(), r#""--pace", "50""#, 1.0);
+    assert!(
+        s["launch"]["ended_by"]
+            .as_str()
+            .unwrap()
+            .contains("duration"),
+        "{}",
+        s["launch"]
+    );
+    for p in s["launch"]["processes"].as_array().unwrap() {
+        assert_eq!(p["exit"], "exit 0", "{p}");
+    }
+    assert_eq!(s["log"]["complete"], true);
+    assert_eq!(
+        s["log"]["lost_samples"], 0,
+        "a late sim must not lose samples"
+    );
+    let r = &s["realtime"];
+    assert_eq!(r["paced"], true, "{r}");
+    assert_eq!(r["pace"], 50.0);
+    let periods = r["sim_periods"].as_u64().unwrap();
+    assert!(periods >= 990, "{r}");
+    // Each 1 ms of scene time had 20 µs of wall time: the sim says it was late, and the
+    // log's own stamps say so independently.
+    let overruns = r["sim_overruns"].as_u64().unwrap();
+    let late = r["late_states_in_log"].as_u64().unwrap();
+    assert!(overruns > 0 && overruns <= periods, "{r}");
+    assert!(late > 0 && late <= periods + 1, "{r}");
+    assert!(r["sim_max_lag_ms"].as_f64().unwrap() > 0.0, "{r}");
+    assert!(r["late_states_max_lag_ms"].as_f64().unwrap() > 0.0, "{r}");
+    let rtf = r["realtime_factor"].as_f64().unwrap();
+    assert!(rtf.is_finite() && rtf > 0.0, "{r}");
+    // The planner ran against its deadline: its misses are counted, not null.
+    let plans = r["planner_plans"].as_u64().unwrap();
+    assert!(plans > 0, "{r}");
+    assert!(
+        r["planner_deadline_misses"].as_u64().unwrap() <= plans,
+        "{r}"
+    );
+    assert!(r["planner_missed_periods"].is_u64(), "{r}");
+    let shares = r["cpu_share"].as_object().unwrap();
+    for name in ["recorder", "estimator", "planner", "bridge", "sim"] {
+        let share = shares[name].as_f64().unwrap();
+        assert!(share.is_finite() && share >= 0.0, "{name}: {share}");
+    }
+    // The sim's own statistics file says the same as sim/truth's last count or more (the
+    // last frame is published before the run's final periods).
+    let sim: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("run/sim.json")).unwrap())
+            .unwrap();
+    assert!(sim["overruns"].as_u64().unwrap() >= overruns, "{sim}");
+}
+
+#[test]
+fn a_lockstep_launch_claims_no_pacing() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = run_shipped("sim-lockstep.toml", dir.path(), "", 0.5);
+    let r = &s["realtime"];
+    assert_eq!(r["paced"], false, "{r}");
+    assert!(r["sim_overruns"].is_null(), "{r}");
+    assert!(r["late_states_in_log"].is_null(), "{r}");
+    assert!(
+        r["planner_deadline_misses"].is_null(),
+        "lockstep has no deadline: {r}"
+    );
+    assert!(r["cpu_share"]["sim"].as_f64().unwrap() > 0.0, "{r}");
+}
