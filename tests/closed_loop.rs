@@ -18,7 +18,7 @@ use knead_tests::{
     Guarded, SimSet, TestBus, assert_plans_complementary, workspace_bin, workspace_root,
 };
 
-/// The simulated set of shared/launch/sim.toml, every binary by absolute path, the run
+/// The simulated set of shared/launch/sim-lockstep.toml, every binary by absolute path, the run
 /// folder in `dir`.
 fn launch_file(dir: &Path, scene: &Path) -> PathBuf {
     SimSet {

@@ -8,6 +8,7 @@
 use std::path::Path;
 use std::process::Command;
 
+use knead_blocks::{BlockKind, PointCloud, from_bytes, perception::cloud_mode};
 use knead_bus::PREFIX_ENV;
 use knead_tests::{TestBus, workspace_bin, workspace_root};
 
@@ -76,29 +77,61 @@ fn a_realtime_launch_that_cannot_keep_up_reports_its_overruns() {
     assert_eq!(r["pace"], 50.0);
     let periods = r["sim_periods"].as_u64().unwrap();
     assert!(periods >= 990, "{r}");
-    // Each 1 ms of scene time had 20 µs of wall time: the sim says it was late, and the
-    // log's own stamps say so independently.
+    assert_eq!(
+        r["sim_reported_pace"], 50.0,
+        "sim/truth carries the pace: {r}"
+    );
+    // Each 1 ms of scene time had 20 µs of wall time, a tenth or less of what one MPM period
+    // takes on any machine: (nearly) every period is late, by the sim's own count and,
+    // independently, by the log's robot/state stamps against scene time.
     let overruns = r["sim_overruns"].as_u64().unwrap();
+    let fraction = r["sim_overrun_fraction"].as_f64().unwrap();
+    assert!(fraction > 0.9 && fraction <= 1.0, "{r}");
     let late = r["late_states_in_log"].as_u64().unwrap();
-    assert!(overruns > 0 && overruns <= periods, "{r}");
-    assert!(late > 0 && late <= periods + 1, "{r}");
+    assert!(late as f64 > 0.9 * periods as f64, "{r}");
+    assert!(r["sim_slow_periods"].as_u64().unwrap() > 0, "{r}");
     assert!(r["sim_max_lag_ms"].as_f64().unwrap() > 0.0, "{r}");
     assert!(r["late_states_max_lag_ms"].as_f64().unwrap() > 0.0, "{r}");
     let rtf = r["realtime_factor"].as_f64().unwrap();
-    assert!(rtf.is_finite() && rtf > 0.0, "{r}");
-    // The planner ran against its deadline: its misses are counted, not null.
-    let plans = r["planner_plans"].as_u64().unwrap();
-    assert!(plans > 0, "{r}");
-    assert!(
-        r["planner_deadline_misses"].as_u64().unwrap() <= plans,
-        "{r}"
-    );
+    assert!(rtf.is_finite() && rtf > 0.0 && rtf < 50.0, "{r}");
+    // The planner ran against its deadline: its misses are counted (a number, not the null
+    // of a lockstep run).
+    assert!(r["planner_deadline_misses"].is_u64(), "{r}");
     assert!(r["planner_missed_periods"].is_u64(), "{r}");
     let shares = r["cpu_share"].as_object().unwrap();
     for name in ["recorder", "estimator", "planner", "bridge", "sim"] {
         let share = shares[name].as_f64().unwrap();
         assert!(share.is_finite() && share >= 0.0, "{name}: {share}");
     }
+    assert!(shares["sim"].as_f64().unwrap() > 0.0, "{r}");
+    // The shipped set runs the depth camera, at the scene's real-time resolution.
+    let (mut depth, mut frames) = (0, 0);
+    let mut particles = std::collections::BTreeSet::new();
+    knead_log::read_blocks(&dir.path().join("run/run.mcap"), |b| {
+        let Some(c) = from_bytes::<PointCloud>(b.body) else {
+            return;
+        };
+        match b.kind {
+            BlockKind::PointCloud => {
+                frames += 1;
+                depth += u64::from(c.mode == cloud_mode::DEPTH);
+            }
+            BlockKind::SimParticles => {
+                particles.insert(c.count);
+            }
+            _ => {}
+        }
+    })
+    .unwrap();
+    assert!(
+        frames > 0 && depth == frames,
+        "camera/points: {depth} of {frames} frames from the depth camera"
+    );
+    assert_eq!(
+        particles,
+        [1152].into(),
+        "sim/particles: mpm.realtime_dx 10 mm"
+    );
     // The sim's own statistics file says the same as sim/truth's last count or more (the
     // last frame is published before the run's final periods).
     let sim: serde_json::Value =

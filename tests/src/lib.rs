@@ -164,7 +164,7 @@ pub fn shallowest_buffer() -> usize {
         .expect("at least one block kind")
 }
 
-/// The simulated process set of `shared/launch/sim.toml` (recorder, estimator, lockstep
+/// The simulated process set of `shared/launch/sim-lockstep.toml` (recorder, estimator, lockstep
 /// planner, bridge, lockstep sim) as a launch file for the tests, every binary by absolute
 /// path. The policy fields are TOML lines added to that process's table (a restart policy,
 /// `required = …`); the recorder's arguments are the body of its `args` array.

@@ -46,7 +46,7 @@ struct Args {
     lockstep_timeout_ms: u64,
     /// Pace scene time to the wall clock (default: as fast as it can). Periods the MPM
     /// cannot finish in time are counted as overruns, never skipped.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "lockstep")]
     realtime: bool,
     /// With --realtime: scene seconds per wall second (1: real time).
     #[arg(long, default_value_t = 1.0, requires = "realtime")]
@@ -143,11 +143,12 @@ fn run(args: &Args) -> Result<(), String> {
         stats.reflexes,
         if args.realtime {
             format!(
-                "; {} overruns of {} periods ({} frames), max lag {:.1} ms",
+                "; {} overruns of {} periods ({} frames), max lag {:.1} ms, {} slow periods",
                 stats.overruns,
                 stats.ticks,
                 stats.overrun_frames,
-                stats.max_lag_s * 1e3
+                stats.max_lag_s * 1e3,
+                stats.slow_periods
             )
         } else {
             String::new()

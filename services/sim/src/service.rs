@@ -5,9 +5,10 @@
 //! waits for each tick's command and each frame's estimate and plan, with a wall-clock timeout
 //! after which scene time goes on and the silence counts (so the reflexes still fire).
 //!
-//! Paced, a robot period whose state is published after the wall time it stands for (start +
-//! scene time / pace) is an **overrun**: counted, its lateness kept, both reported in
-//! `sim/truth` and the run's statistics. The loop never skips scene time to catch up — it runs
+//! Paced, a robot period whose state (and camera frame) is published after the wall time it
+//! stands for (start + scene time / pace) is an **overrun**: counted, its lateness kept, both
+//! reported in `sim/truth` and the run's statistics; a period whose own work took longer than
+//! its slot (period / pace) is counted as **slow** (one slow period can make several late). The loop never skips scene time to catch up — it runs
 //! the late periods back to back, so the dough's physics stays the same at any speed and the
 //! lag shows instead of hiding.
 
@@ -65,6 +66,9 @@ pub struct LoopStats {
     pub overruns: u64,
     /// Paced: camera frames among them.
     pub overrun_frames: u64,
+    /// Paced: periods whose own work took longer than the period / pace (a late period is
+    /// one that ends after its wall time; it may be late only because an earlier one was slow).
+    pub slow_periods: u64,
     /// Paced: the largest lateness (s).
     pub max_lag_s: f64,
     /// MPM particle·substeps per wall second.
@@ -92,6 +96,7 @@ impl LoopStats {
             "realtime_factor": self.realtime_factor,
             "overruns": self.overruns,
             "overrun_frames": self.overrun_frames,
+            "slow_periods": self.slow_periods,
             "max_lag_ms": self.max_lag_s * 1e3,
             "particle_steps_per_s": self.particle_steps_per_s,
             "lost_particles": self.lost_particles,
@@ -197,6 +202,7 @@ pub fn run_loop(
         if node.termination_requested() || end_tick.is_some_and(|t| world.tick() >= t) {
             break;
         }
+        let work_start = Instant::now();
         if options.lockstep && ports.command.publisher_count() > 0 {
             let mut matched = false;
             let ok = wait_for(node, options.lockstep_timeout, |check| {
@@ -219,16 +225,6 @@ pub fn run_loop(
             take_commands(ports, world, None, &mut false);
         }
         world.step();
-        let mut late = false;
-        if let Some(pace) = options.pace {
-            let lag = Instant::now().saturating_duration_since(due(world.tick(), pace));
-            if !lag.is_zero() {
-                late = true;
-                pacing.overruns += 1;
-                pacing.max_lag_ns = pacing.max_lag_ns.max(lag.as_nanos() as i64);
-                world.set_pacing(pacing);
-            }
-        }
         if world.watchdog().tripped && world.watchdog().trips > stats.reflexes {
             stats.reflexes = world.watchdog().trips;
             eprintln!(
@@ -238,23 +234,41 @@ pub fn run_loop(
             );
         }
         state_seq = publish_state(ports, world)?;
-        if world.camera_due() {
+        let frame = world.camera_due();
+        let mut cloud_seq = None;
+        if frame {
             let elapsed = start.elapsed().as_secs_f64();
             world.set_realtime_factor(world.tick() as f64 * PERIOD_S / elapsed.max(1e-9));
-            let cloud_seq = publish_frame(ports, world)?;
+            cloud_seq = Some(publish_frame(ports, world)?);
             stats.frames += 1;
-            stats.overrun_frames += u64::from(late);
-            if options.lockstep {
-                lockstep_frame(
-                    node,
-                    ports,
-                    options,
-                    cloud_seq,
-                    world.scene_time_ns(),
-                    &mut next_plan_ns,
-                    &mut stats,
-                );
+        }
+        // Paced: the period's state (and frame) is out; was it late, and did its own work
+        // (commands, MPM, camera, publishing) overrun its slot?
+        if let Some(pace) = options.pace {
+            let now = Instant::now();
+            let lag = now.saturating_duration_since(due(world.tick(), pace));
+            if !lag.is_zero() {
+                pacing.overruns += 1;
+                pacing.max_lag_ns = pacing.max_lag_ns.max(lag.as_nanos() as i64);
+                stats.overrun_frames += u64::from(frame);
             }
+            if now.saturating_duration_since(work_start).as_secs_f64() > PERIOD_S / pace {
+                pacing.slow_periods += 1;
+            }
+            world.set_pacing(pacing);
+        }
+        if let Some(cloud_seq) = cloud_seq
+            && options.lockstep
+        {
+            lockstep_frame(
+                node,
+                ports,
+                options,
+                cloud_seq,
+                world.scene_time_ns(),
+                &mut next_plan_ns,
+                &mut stats,
+            );
         }
         stats.ticks = world.tick();
         if let Some(pace) = options.pace
@@ -269,6 +283,7 @@ pub fn run_loop(
     stats.rejected_commands = ports.command.rejected();
     stats.realtime_factor = world.tick() as f64 * PERIOD_S / wall.max(1e-9);
     stats.overruns = pacing.overruns;
+    stats.slow_periods = pacing.slow_periods;
     stats.max_lag_s = pacing.max_lag_ns as f64 * 1e-9;
     stats.particle_steps_per_s =
         (world.solver().total_particle_steps() - steps0) as f64 / wall.max(1e-9);

@@ -92,6 +92,8 @@ pub struct Pacing {
     pub pace: f64,
     /// Robot periods published after the wall time they stand for.
     pub overruns: u64,
+    /// Robot periods whose own work took longer than their slot.
+    pub slow_periods: u64,
     /// The largest lateness (ns).
     pub max_lag_ns: i64,
 }
@@ -482,6 +484,7 @@ impl SimWorld {
         t.realtime_factor = self.realtime_factor;
         t.pace = self.pacing.pace;
         t.overruns = self.pacing.overruns;
+        t.slow_periods = self.pacing.slow_periods;
         t.max_lag_ns = self.pacing.max_lag_ns;
         t.fault_flags = self.error_flags();
     }

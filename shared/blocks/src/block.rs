@@ -298,7 +298,8 @@ impl Block for SimTruth {
         finite(&self.ee_position, "ee_position")?;
         finite(&self.ee_contact_force, "ee_contact_force")?;
         finite(&[self.realtime_factor], "realtime_factor")?;
-        finite(&[self.pace], "pace")
+        non_negative(&[self.pace], "pace")?;
+        non_negative(&[self.max_lag_ns as f64], "max_lag_ns")
     }
 }
 

@@ -36,6 +36,9 @@ message! {
         pub overruns: u64,
         /// The largest such lateness so far (ns); 0 when none was late.
         pub max_lag_ns: i64,
+        /// Robot periods since start whose own work (step, camera, publishing) took longer
+        /// than their slot (period / pace); one such can make the next periods late too.
+        pub slow_periods: u64,
         /// robot_error::* bits the simulated robot has raised.
         pub fault_flags: u64,
     }

@@ -9,7 +9,7 @@ mod systemd;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
-use file::load;
+use file::{LaunchFile, load};
 use run::{RunLength, RunSummary, parse_length};
 
 use crate::CliError;
@@ -126,7 +126,12 @@ pub fn run(args: LaunchArgs) -> Result<bool, CliError> {
         let planner_deadline = !file.process.iter().any(|p| {
             p.binary.contains("knead-planner") && p.args.iter().any(|a| a == "--lockstep")
         });
-        match report::report(&mcap, scene_model.as_ref(), planner_deadline) {
+        match report::report(
+            &mcap,
+            scene_model.as_ref(),
+            planner_deadline,
+            sim_pace(&file),
+        ) {
             Ok(mut r) => {
                 let shares: serde_json::Map<String, serde_json::Value> = summary
                     .processes
@@ -188,6 +193,24 @@ fn print_summary(s: &RunSummary) {
     for r in &s.rt {
         println!("real-time: {r}");
     }
+}
+
+/// The sim's pace by its launch arguments: `--pace X` (1 without) when `--realtime` is given.
+fn sim_pace(file: &LaunchFile) -> Option<f64> {
+    let sim = file
+        .process
+        .iter()
+        .find(|p| p.binary.contains("knead-sim"))?;
+    if !sim.args.iter().any(|a| a == "--realtime") {
+        return None;
+    }
+    let pace = sim
+        .args
+        .iter()
+        .position(|a| a == "--pace")
+        .and_then(|i| sim.args.get(i + 1)?.parse().ok())
+        .unwrap_or(1.0);
+    Some(pace)
 }
 
 /// When the recorder was restarted (files `run-0.mcap`, `run-1.mcap`, … in the run folder):

@@ -21,7 +21,14 @@ use serde_json::{Value, json};
 /// The report of `mcap` for `scene` (None: the launch file names no scene).
 /// `planner_deadline`: the planner ran against a deadline (not `--lockstep`); without one,
 /// `planner.over_budget` is null.
-pub fn report(mcap: &Path, scene: Option<&Scene>, planner_deadline: bool) -> Result<Value, String> {
+/// `sim_pace`: the sim's `--pace` when its launch arguments pace it (`--realtime`).
+pub fn report(
+    mcap: &Path,
+    scene: Option<&Scene>,
+    planner_deadline: bool,
+    sim_pace: Option<f64>,
+) -> Result<Value, String> {
+    let mut truth_pacing: Vec<TruthPacing> = Vec::new();
     let mut first_truth: Option<Box<SimTruth>> = None;
     let mut last_truth: Option<Box<SimTruth>> = None;
     let mut solve_us: Vec<f64> = Vec::new();
@@ -49,6 +56,14 @@ pub fn report(mcap: &Path, scene: Option<&Scene>, planner_deadline: bool) -> Res
         }
         BlockKind::SimTruth => {
             if let Some(t) = from_bytes::<SimTruth>(s.body) {
+                truth_pacing.push(TruthPacing {
+                    scene_time_ns: t.header.scene_time_ns,
+                    pace: t.pace,
+                    overruns: t.overruns,
+                    slow_periods: t.slow_periods,
+                    max_lag_ns: t.max_lag_ns,
+                    realtime_factor: t.realtime_factor,
+                });
                 if first_truth.is_none() {
                     first_truth = Some(t.clone());
                 }
@@ -135,7 +150,8 @@ pub fn report(mcap: &Path, scene: Option<&Scene>, planner_deadline: bool) -> Res
         },
         "realtime_factor": last_truth.as_ref().map(|t| t.realtime_factor),
         "realtime": realtime_json(
-            last_truth.as_deref(),
+            sim_pace,
+            &truth_pacing,
             &states,
             &plan_times,
             scene.map(|s| s.spec.planner.period),
@@ -144,60 +160,106 @@ pub fn report(mcap: &Path, scene: Option<&Scene>, planner_deadline: bool) -> Res
     }))
 }
 
-/// Late `robot/state` samples by their stamps: (count, max lateness ns). State n is due at
-/// the first state's stamp + (its scene time − the first's) / `pace`.
+/// Splits samples at every point where scene time goes back (a restarted sim).
+fn runs<T>(samples: &[T], scene: impl Fn(&T) -> i64) -> Vec<&[T]> {
+    let mut out = Vec::new();
+    let mut begin = 0;
+    for i in 1..samples.len() {
+        if scene(&samples[i]) < scene(&samples[i - 1]) {
+            out.push(&samples[begin..i]);
+            begin = i;
+        }
+    }
+    if begin < samples.len() {
+        out.push(&samples[begin..]);
+    }
+    out
+}
+
+/// Late `robot/state` samples by their stamps: (count, max lateness ns). In each run of the
+/// sim (scene time restarting splits them), state n is due at the run's first state's stamp
+/// + (its scene time − the first's) / `pace`. `pace` must be positive.
 pub fn late_states(states: &[(u64, i64)], pace: f64) -> (u64, i64) {
-    let Some(&(stamp0, scene0)) = states.first() else {
-        return (0, 0);
-    };
+    assert!(pace > 0.0, "pace {pace}: expected > 0");
     let mut late = 0;
     let mut max_lag = 0i64;
-    for &(stamp, scene) in states {
-        let due = stamp0 as f64 + (scene - scene0) as f64 / pace;
-        let lag = stamp as f64 - due;
-        if lag > 0.0 {
-            late += 1;
-            max_lag = max_lag.max(lag as i64);
+    for run in runs(states, |s| s.1) {
+        let (stamp0, scene0) = run[0];
+        for &(stamp, scene) in run {
+            let due = stamp0 as f64 + (scene - scene0) as f64 / pace;
+            let lag = stamp as f64 - due;
+            if lag > 0.0 {
+                late += 1;
+                max_lag = max_lag.max(lag as i64);
+            }
         }
     }
     (late, max_lag)
 }
 
-/// Planner periods with no plan: over consecutive plans' scene times, the whole periods
-/// skipped between them.
+/// Planner periods with no plan: over consecutive plans' scene times (within one run of the
+/// sim), the whole periods skipped between them.
 fn missed_periods(plan_times: &[i64], period_s: f64) -> u64 {
     let period = period_s * 1e9;
-    plan_times
-        .windows(2)
+    runs(plan_times, |t| *t)
+        .iter()
+        .flat_map(|run| run.windows(2))
         .map(|w| ((w[1] - w[0]) as f64 / period).round().max(1.0) as u64 - 1)
         .sum()
 }
 
-/// The `realtime` object (see the module docs).
+/// One `sim/truth`'s pacing figures.
+#[derive(Debug, Clone, Copy)]
+struct TruthPacing {
+    scene_time_ns: i64,
+    pace: f64,
+    overruns: u64,
+    slow_periods: u64,
+    max_lag_ns: i64,
+    realtime_factor: f64,
+}
+
+/// The `realtime` object (see the module docs). `pace`: the sim's pacing by its launch
+/// arguments (`None`: unpaced); the sim's own counts are summed over its runs, each run's
+/// last `sim/truth` covering the periods up to that frame.
 fn realtime_json(
-    truth: Option<&SimTruth>,
+    pace: Option<f64>,
+    truths: &[TruthPacing],
     states: &[(u64, i64)],
     plan_times: &[i64],
     planner_period: Option<f64>,
     deadline_misses: Option<u64>,
 ) -> Value {
-    let pace = truth.map_or(0.0, |t| t.pace);
-    let paced = pace > 0.0;
-    let periods = states.len().saturating_sub(1) as u64;
-    let (late, late_max) = if paced {
-        late_states(states, pace)
-    } else {
-        (0, 0)
+    let paced = pace.is_some_and(|p| p > 0.0);
+    let state_runs = runs(states, |s| s.1);
+    let periods: u64 = state_runs.iter().map(|r| r.len() as u64 - 1).sum();
+    let (late, late_max) = match pace {
+        Some(p) if p > 0.0 => late_states(states, p),
+        _ => (0, 0),
     };
+    let last: Vec<&TruthPacing> = runs(truths, |t| t.scene_time_ns)
+        .iter()
+        .filter_map(|r| r.last())
+        .collect();
+    let overruns: u64 = last.iter().map(|t| t.overruns).sum();
+    let slow: u64 = last.iter().map(|t| t.slow_periods).sum();
+    let covered: u64 = last
+        .iter()
+        .map(|t| (t.scene_time_ns / 1_000_000) as u64)
+        .sum();
+    let max_lag = last.iter().map(|t| t.max_lag_ns).max().unwrap_or(0);
     let fraction = |n: u64, of: u64| (of > 0).then(|| n as f64 / of as f64);
     json!({
         "paced": paced,
-        "pace": paced.then_some(pace),
-        "realtime_factor": truth.map(|t| t.realtime_factor),
+        "pace": pace.filter(|_| paced),
+        "sim_reported_pace": truths.last().map(|t| t.pace),
+        "realtime_factor": truths.last().map(|t| t.realtime_factor),
         "sim_periods": periods,
-        "sim_overruns": paced.then(|| truth.map_or(0, |t| t.overruns)),
-        "sim_overrun_fraction": if paced { fraction(truth.map_or(0, |t| t.overruns), periods) } else { None },
-        "sim_max_lag_ms": paced.then(|| truth.map_or(0, |t| t.max_lag_ns) as f64 * 1e-6),
+        "sim_overruns": paced.then_some(overruns),
+        "sim_overrun_fraction": if paced { fraction(overruns, covered) } else { None },
+        "sim_slow_periods": paced.then_some(slow),
+        "sim_max_lag_ms": paced.then_some(max_lag as f64 * 1e-6),
+        "sim_runs": state_runs.len(),
         "late_states_in_log": paced.then_some(late),
         "late_states_max_lag_ms": paced.then_some(late_max as f64 * 1e-6),
         "planner_plans": plan_times.len(),
@@ -249,12 +311,14 @@ pub fn print(v: &Value) {
     let r = &v["realtime"];
     if r["paced"].as_bool() == Some(true) {
         println!(
-            "real time (pace ×{}): sim overruns {} of {} periods (max lag {:.1} ms; the log's stamps: {} late, max {:.1} ms); planner deadline misses {} of {} plans, {} periods without a plan",
+            "real time (pace ×{}): sim overruns {} ({:.1} % of periods, {} slow; max lag {:.1} ms; the log's stamps: {} of {} late, max {:.1} ms); planner deadline misses {} of {} plans, {} periods without a plan",
             r["pace"].as_f64().unwrap_or(0.0),
             r["sim_overruns"],
-            r["sim_periods"],
+            r["sim_overrun_fraction"].as_f64().unwrap_or(0.0) * 100.0,
+            r["sim_slow_periods"],
             r["sim_max_lag_ms"].as_f64().unwrap_or(0.0),
             r["late_states_in_log"],
+            r["sim_periods"],
             r["late_states_max_lag_ms"].as_f64().unwrap_or(0.0),
             r["planner_deadline_misses"],
             r["planner_plans"],
@@ -290,6 +354,14 @@ mod tests {
         // Twice as fast: due at 0, 0.5, 1, 1.5 ms: all but the first are late.
         assert_eq!(late_states(&states, 2.0), (3, 1_500_000));
         assert_eq!(late_states(&[], 1.0), (0, 0));
+        // A restarted sim (scene time back to 0) starts a new reference: on time again.
+        let restarted = [
+            states[0],
+            states[1],
+            (50 * MS, 0),
+            (50 * MS + 900_000, MS as i64),
+        ];
+        assert_eq!(late_states(&restarted, 1.0), (0, 0));
     }
 
     #[test]
@@ -301,5 +373,7 @@ mod tests {
             3
         );
         assert_eq!(missed_periods(&[0], 0.05), 0);
+        // Across a restart nothing counts as skipped.
+        assert_eq!(missed_periods(&[0, p, 0, p], 0.05), 0);
     }
 }

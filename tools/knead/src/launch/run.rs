@@ -244,6 +244,20 @@ fn thread_settings(pid: i32, name: &str) -> Option<(i32, i32, i32, String)> {
     None
 }
 
+/// The CPUs of a `Cpus_allowed_list` ("0-2,5"), ascending.
+fn cpu_list(text: &str) -> Option<Vec<usize>> {
+    let mut cpus = Vec::new();
+    for part in text.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+        match part.split_once('-') {
+            Some((a, b)) => cpus.extend(a.parse::<usize>().ok()?..=b.parse::<usize>().ok()?),
+            None => cpus.push(part.parse().ok()?),
+        }
+    }
+    cpus.sort_unstable();
+    cpus.dedup();
+    Some(cpus)
+}
+
 fn locked_kb(pid: i32) -> Option<u64> {
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
     status
@@ -280,9 +294,12 @@ fn verify_rt(p: &Proc) -> Option<String> {
         });
     }
     if !rt.cpus.is_empty() {
-        let want: Vec<String> = rt.cpus.iter().map(|c| c.to_string()).collect();
+        let mut wanted = rt.cpus.clone();
+        wanted.sort_unstable();
+        wanted.dedup();
+        let want: Vec<String> = wanted.iter().map(|c| c.to_string()).collect();
         let want = want.join(",");
-        parts.push(if cpus == want {
+        parts.push(if cpu_list(&cpus).as_ref() == Some(&wanted) {
             format!("CPUs {cpus} ✓")
         } else {
             format!("CPUs {want} NOT in effect (allowed: {cpus})")
@@ -640,4 +657,17 @@ pub fn utc_stamp() -> String {
 /// Unused-path guard for the doc: the run folder is created before the processes start.
 pub fn ensure_dir(dir: &Path) -> Result<(), String> {
     std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::cpu_list;
+
+    #[test]
+    fn cpu_lists_expand_their_ranges() {
+        assert_eq!(cpu_list("1"), Some(vec![1]));
+        assert_eq!(cpu_list("0-2,5"), Some(vec![0, 1, 2, 5]));
+        assert_eq!(cpu_list("3,1-2"), Some(vec![1, 2, 3]));
+        assert_eq!(cpu_list("x"), None);
+    }
 }
