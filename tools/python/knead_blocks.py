@@ -230,6 +230,7 @@ class SimTruth(ctypes.Structure):
         ("pace", ctypes.c_double),
         ("overruns", ctypes.c_uint64),
         ("max_lag_ns", ctypes.c_int64),
+        ("slow_periods", ctypes.c_uint64),
         ("fault_flags", ctypes.c_uint64),
     ]
 
@@ -238,7 +239,7 @@ class SimTruth(ctypes.Structure):
         return "knead_msgs/msg/SimTruth"
 
 
-assert ctypes.sizeof(SimTruth) == 1776
+assert ctypes.sizeof(SimTruth) == 1784
 # Every block service, in BlockKind::ALL order: (block type, service below the `knead/`
 # namespace, layout hash, MCAP topic, deepest subscriber buffer the service allows).
 # A type may travel on more than one service (PointCloud: camera/points, sim/particles).
@@ -249,6 +250,6 @@ BLOCKS = [
     (DeformableState, "estimate/deformable", 0x0b5c33a2b4f76860, "/knead/estimate/deformable", 128),
     (Plan, "plan", 0x58debf926b4e325e, "/knead/plan", 256),
     (BridgeStatus, "bridge/status", 0xca63ab0ade467cb0, "/knead/bridge/status", 2048),
-    (SimTruth, "sim/truth", 0x8448c3ce2f2046c4, "/knead/sim/truth", 128),
+    (SimTruth, "sim/truth", 0x8fd93f95069d2647, "/knead/sim/truth", 128),
     (PointCloud, "sim/particles", 0x5eb72560a591bbe1, "/knead/sim/particles", 8),
 ]

@@ -51,10 +51,13 @@ fn blocks_validate_and_clouds_hold_the_dough() {
             assert_eq!(n, 2816);
         }
         // Every point lies on or in the dough, give or take the depth noise, or (depth) on
-        // the EE sphere, which the camera sees too.
+        // the EE sphere, which the camera sees too — but for the camera's flying pixels
+        // (camera.outlier_fraction of the returns, pulled toward the camera): at most twice
+        // that fraction may lie elsewhere.
         let tol = if depth { 0.006 } else { 1e-9 };
         let (ee, r) = (w.ee_position(), s.world.ee_radius);
         let mut on_ee = 0;
+        let mut elsewhere = 0;
         for p in cloud.points[..3 * n].chunks_exact(3) {
             let d =
                 ((p[0] - ee[0]).powi(2) + (p[1] - ee[1]).powi(2) + (p[2] - ee[2]).powi(2)).sqrt();
@@ -62,12 +65,20 @@ fn blocks_validate_and_clouds_hold_the_dough() {
                 on_ee += 1;
                 continue;
             }
-            assert!(
-                p[0].abs() <= 0.031 + tol && p[1].abs() <= 0.031 + tol,
-                "{p:?}"
-            );
-            assert!(p[2] >= -tol && p[2] <= 0.04 + tol, "{p:?}");
+            let inside = p[0].abs() <= 0.031 + tol
+                && p[1].abs() <= 0.031 + tol
+                && p[2] >= -tol
+                && p[2] <= 0.04 + tol;
+            if !inside {
+                assert!(depth, "{p:?}: a particle outside the dough");
+                elsewhere += 1;
+            }
         }
+        let allowed = 2.0 * s.spec.camera.outlier_fraction * n as f64;
+        assert!(
+            elsewhere as f64 <= allowed,
+            "{elsewhere} of {n} points off the dough and the sphere (at most {allowed:.0})"
+        );
         if depth {
             assert!(on_ee > 50, "{on_ee} returns from the EE sphere");
         }
