@@ -162,6 +162,7 @@ impl LocalSolver {
                         qp: QpPath::Riccati,
                         projection: Projection::C3Plus,
                         scale_lcs: true,
+                        linalg: knead_c3::Linalg::default(),
                     },
                 ))
             }

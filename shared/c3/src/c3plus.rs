@@ -21,6 +21,7 @@ use std::time::{Duration, Instant};
 
 use nalgebra::DVector;
 
+use crate::dense::Linalg;
 use crate::lcs::Lcs;
 use crate::miqp::{MiqpError, project_miqp};
 use crate::problem::{Projection, QpPath};
@@ -43,6 +44,8 @@ pub struct C3Settings {
     pub projection: Projection,
     /// Work on the system in λ/s, s = ‖A‖_F/‖D‖_F (the reference's default: on).
     pub scale_lcs: bool,
+    /// The Riccati path's dense kernels (default [`Linalg::Auto`]: the faster on this CPU).
+    pub linalg: Linalg,
 }
 
 impl Default for C3Settings {
@@ -54,6 +57,7 @@ impl Default for C3Settings {
             qp: QpPath::Riccati,
             projection: Projection::C3Plus,
             scale_lcs: true,
+            linalg: Linalg::Auto,
         }
     }
 }
@@ -445,12 +449,13 @@ impl C3Plus {
                     self.lcs.nu(),
                     self.lcs.horizon(),
                 );
+                let linalg = self.settings.linalg;
                 if !self
                     .riccati
                     .as_ref()
-                    .is_some_and(|ws| ws.fits(n, m, p, big_n))
+                    .is_some_and(|ws| ws.fits(n, m, p, big_n) && ws.linalg() == linalg)
                 {
-                    let ws = RiccatiWorkspace::new(n, m, p, big_n);
+                    let ws = RiccatiWorkspace::new(n, m, p, big_n).with_linalg(linalg);
                     self.last_qp = ws.solution();
                     self.riccati = Some(ws);
                 }

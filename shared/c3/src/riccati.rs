@@ -5,10 +5,11 @@
 //! Cholesky factorisation, regularised (and reported) when G leaves it singular.
 //!
 //! [`RiccatiWorkspace`] holds every buffer of the recursion, sized once per problem size. Its
-//! matrix products go to knead's allocation-free GEMM ([`crate::gemm`], as fast as
-//! nalgebra's matrixmultiply here or faster, which allocates packing buffers per call), so a
-//! solve into a preallocated [`QpSolution`] allocates nothing (`tests/riccati_no_alloc.rs`
-//! proves it with a counting allocator). For a time-invariant LCS with the same G at every
+//! matrix products, Cholesky factorisations and triangular solves go to [`crate::dense`]:
+//! knead's allocation-free GEMM ([`crate::gemm`], as fast as nalgebra's matrixmultiply here or
+//! faster, which allocates packing buffers per call) by default, or faer
+//! ([`RiccatiWorkspace::with_linalg`]); either way a solve into a preallocated [`QpSolution`]
+//! allocates nothing (`tests/riccati_no_alloc.rs` proves it with a counting allocator). For a time-invariant LCS with the same G at every
 //! stage (the planner's case) the stage's quadratic terms are formed once per QP; products
 //! with transposes use transposed copies kept in the workspace, so every matrix product is a
 //! GEMM; the Cholesky solve runs on the transpose, blocked, so its bulk is GEMM too.
@@ -24,7 +25,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use crate::gemm::{Kernel, gemm};
+use crate::dense::{DenseScratch, Linalg, cholesky, mm, solve_right};
 use crate::lcs::{Lcs, Stage};
 use crate::qp::{Cost, QpError, QpSolution};
 
@@ -101,6 +102,9 @@ pub struct RiccatiWorkspace {
     x: DVector<f64>,
     xn: DVector<f64>,
     v: DVector<f64>,
+    /// The dense kernels' back end and the faer Cholesky's scratch (sized once).
+    linalg: Linalg,
+    scratch: DenseScratch,
 }
 
 impl RiccatiWorkspace {
@@ -161,7 +165,21 @@ impl RiccatiWorkspace {
             x: DVector::zeros(n),
             xn: DVector::zeros(n),
             v: DVector::zeros(nv),
+            linalg: Linalg::default(),
+            scratch: DenseScratch::new(nv),
         }
+    }
+
+    /// The same workspace on another back end of the dense kernels (one this CPU runs: see
+    /// [`Linalg::runs_here`]; a kernel it lacks panics at the first solve).
+    pub fn with_linalg(mut self, linalg: Linalg) -> Self {
+        self.linalg = linalg;
+        self
+    }
+
+    /// The back end of the dense kernels.
+    pub fn linalg(&self) -> Linalg {
+        self.linalg
     }
 
     /// Whether this workspace is sized for the problem.
@@ -181,6 +199,7 @@ impl RiccatiWorkspace {
     /// G-weighted products with penalty `gk`.
     fn form_products(&mut self, st: &Stage, gk: &DVector<f64>) {
         let (n, m, p) = (self.n, self.m, self.p);
+        let la = self.linalg;
         st.a.transpose_to(&mut self.at);
         self.bbar.view_mut((0, 0), (n, m)).copy_from(&st.d);
         self.bbar.view_mut((0, m), (n, p)).copy_from(&st.b);
@@ -232,13 +251,13 @@ impl RiccatiWorkspace {
             self.ge_f.row_mut(j).scale_mut(w);
             self.ge_h.row_mut(j).scale_mut(w);
         }
-        gemm(&mut self.p_ee, 1.0, &self.et, &self.ge_e, 0.0);
-        gemm(&mut self.p_ff, 1.0, &self.ft, &self.ge_f, 0.0);
-        gemm(&mut self.p_fh, 1.0, &self.ft, &self.ge_h, 0.0);
-        gemm(&mut self.p_hf, 1.0, &self.ht, &self.ge_f, 0.0);
-        gemm(&mut self.p_hh, 1.0, &self.ht, &self.ge_h, 0.0);
-        gemm(&mut self.p_fe, 1.0, &self.ft, &self.ge_e, 0.0);
-        gemm(&mut self.p_he, 1.0, &self.ht, &self.ge_e, 0.0);
+        mm(la, &mut self.p_ee, 1.0, &self.et, &self.ge_e, 0.0);
+        mm(la, &mut self.p_ff, 1.0, &self.ft, &self.ge_f, 0.0);
+        mm(la, &mut self.p_fh, 1.0, &self.ft, &self.ge_h, 0.0);
+        mm(la, &mut self.p_hf, 1.0, &self.ht, &self.ge_f, 0.0);
+        mm(la, &mut self.p_hh, 1.0, &self.ht, &self.ge_h, 0.0);
+        mm(la, &mut self.p_fe, 1.0, &self.ft, &self.ge_e, 0.0);
+        mm(la, &mut self.p_he, 1.0, &self.ht, &self.ge_e, 0.0);
         self.products_g.copy_from(gk);
         match &mut self.products_stage {
             Some(kept) if kept.a.shape() == st.a.shape() => {
@@ -354,6 +373,7 @@ impl RiccatiWorkspace {
             });
         }
         let nv = m + p;
+        let la = self.linalg;
         let mut report = RiccatiReport::default();
         // Backward pass from P_N = 2 Q_N, p_N = −2 Q_N x_des.
         self.pm.copy_from(&cost.qn);
@@ -399,11 +419,11 @@ impl RiccatiWorkspace {
                 qu.gemv(2.0, &self.ht, &self.gce, 1.0);
             }
             // The cost-to-go through the dynamics x' = A x + B̄ v + d.
-            gemm(&mut self.pa, 1.0, &self.pm, &st.a, 0.0);
+            mm(la, &mut self.pa, 1.0, &self.pm, &st.a, 0.0);
             self.lin.copy_from(&self.pv);
             self.lin.gemv(1.0, &self.pm, &st.d0, 1.0);
             self.txx.copy_from(&self.qxx);
-            gemm(&mut self.txx, 1.0, &self.at, &self.pa, 1.0);
+            mm(la, &mut self.txx, 1.0, &self.at, &self.pa, 1.0);
             // B̄ᵀ P B̄ and B̄ᵀ P A through B̄'s nonzero rows only: B̃ᵀ (P_rr B̃), B̃ᵀ (P A)_r.
             let r = self.r;
             let compressed = 4 * r < 3 * n;
@@ -432,16 +452,18 @@ impl RiccatiWorkspace {
                 let bct = self.bct.view((0, 0), (nv, r));
                 {
                     let mut m1 = self.m1.view_mut((0, 0), (r, nv));
-                    gemm(&mut m1, 1.0, &self.prr.view((0, 0), (r, r)), &bc, 0.0);
+                    mm(la, &mut m1, 1.0, &self.prr.view((0, 0), (r, r)), &bc, 0.0);
                 }
-                gemm(
+                mm(
+                    la,
                     &mut self.tvv,
                     1.0,
                     &bct,
                     &self.m1.view((0, 0), (r, nv)),
                     1.0,
                 );
-                gemm(
+                mm(
+                    la,
                     &mut self.tvx,
                     1.0,
                     &bct,
@@ -449,9 +471,9 @@ impl RiccatiWorkspace {
                     1.0,
                 );
             } else {
-                gemm(&mut self.pb, 1.0, &self.pm, &self.bbar, 0.0);
-                gemm(&mut self.tvv, 1.0, &self.bbart, &self.pb, 1.0);
-                gemm(&mut self.tvx, 1.0, &self.bbart, &self.pa, 1.0);
+                mm(la, &mut self.pb, 1.0, &self.pm, &self.bbar, 0.0);
+                mm(la, &mut self.tvv, 1.0, &self.bbart, &self.pb, 1.0);
+                mm(la, &mut self.tvx, 1.0, &self.bbart, &self.pa, 1.0);
             }
             let zt = &mut self.zt[k];
             {
@@ -476,7 +498,7 @@ impl RiccatiWorkspace {
             // Symmetrise T_vv and factor it (a shift, reported, when G leaves it singular).
             symmetrise(&mut self.tvv);
             self.tvv_copy.copy_from(&self.tvv);
-            if !cholesky_in_place(&mut self.tvv) {
+            if !cholesky(la, &mut self.tvv, &mut self.scratch) {
                 report.regularised_stages += 1;
                 let shift = 1e-12 * self.tvv_copy.diagonal().amax().max(1e-300);
                 let mut ok = false;
@@ -485,7 +507,7 @@ impl RiccatiWorkspace {
                     for i in 0..nv {
                         self.tvv[(i, i)] += shift * scale;
                     }
-                    if cholesky_in_place(&mut self.tvv) {
+                    if cholesky(la, &mut self.tvv, &mut self.scratch) {
                         ok = true;
                         break;
                     }
@@ -497,10 +519,10 @@ impl RiccatiWorkspace {
                 }
             }
             self.tvv.transpose_to(&mut self.ut);
-            cholesky_solve_right(&self.tvv, &self.ut, zt);
+            solve_right(la, &self.tvv, &self.ut, zt);
             // With Z = [T_vx t_v]ᵀ T_vv⁻¹: P = T_xx − Z_x T_vx, p = t_x − Z_x t_v.
             let zx = zt.view((0, 0), (n, nv));
-            gemm(&mut self.txx, -1.0, &zx, &self.tvx, 1.0);
+            mm(la, &mut self.txx, -1.0, &zx, &self.tvx, 1.0);
             self.pm.copy_from(&self.txx);
             symmetrise(&mut self.pm);
             self.pv.copy_from(&self.qx);
@@ -552,152 +574,6 @@ fn symmetrise(a: &mut DMatrix<f64>) {
             a[(i, j)] = s;
             a[(j, i)] = s;
         }
-    }
-}
-
-/// Lower Cholesky factor of the symmetric `a` in place (left-looking, column updates on
-/// contiguous columns; the strict upper triangle is left as it was). False when `a` is not
-/// positive definite (numerically). Its column updates are axpys: compiled for the vector
-/// unit the GEMM kernels use (runtime dispatch, as [`crate::gemm`] does).
-fn cholesky_in_place(a: &mut DMatrix<f64>) -> bool {
-    match Kernel::detect() {
-        // SAFETY: `detect` returns a variant only when the CPU has its instruction set.
-        #[cfg(target_arch = "x86_64")]
-        Kernel::Avx512 => unsafe { cholesky_avx512(a) },
-        // SAFETY: as above.
-        #[cfg(target_arch = "x86_64")]
-        Kernel::Avx2 => unsafe { cholesky_avx2(a) },
-        Kernel::Portable => cholesky_body(a),
-    }
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn cholesky_avx512(a: &mut DMatrix<f64>) -> bool {
-    cholesky_body(a)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn cholesky_avx2(a: &mut DMatrix<f64>) -> bool {
-    cholesky_body(a)
-}
-
-#[inline(always)]
-fn cholesky_body(a: &mut DMatrix<f64>) -> bool {
-    let n = a.nrows();
-    let data = a.as_mut_slice();
-    for j in 0..n {
-        let (done, rest) = data.split_at_mut(j * n);
-        let col = &mut rest[..n];
-        for k in 0..j {
-            let ljk = done[k * n + j];
-            if ljk != 0.0 {
-                for (c, x) in col[j..].iter_mut().zip(&done[k * n + j..(k + 1) * n]) {
-                    *c -= ljk * x;
-                }
-            }
-        }
-        let d = col[j];
-        if !(d > 0.0 && d.is_finite()) {
-            return false;
-        }
-        let s = d.sqrt();
-        col[j] = s;
-        let inv = 1.0 / s;
-        for c in &mut col[j + 1..] {
-            *c *= inv;
-        }
-    }
-    true
-}
-
-/// Overwrites Z (r × nv, column-major) with Z (L Lᵀ)⁻¹: L the lower Cholesky factor in the
-/// lower triangle of `l`, `ut` its transpose (for the GEMM of the forward block update).
-/// Blocked: a block of columns is updated by all finished columns in one GEMM; only the
-/// triangle inside a block is substituted column by column (axpys, dispatched as in
-/// [`cholesky_in_place`]).
-fn cholesky_solve_right(l: &DMatrix<f64>, ut: &DMatrix<f64>, z: &mut DMatrix<f64>) {
-    match Kernel::detect() {
-        // SAFETY: `detect` returns a variant only when the CPU has its instruction set.
-        #[cfg(target_arch = "x86_64")]
-        Kernel::Avx512 => unsafe { solve_right_avx512(l, ut, z) },
-        // SAFETY: as above.
-        #[cfg(target_arch = "x86_64")]
-        Kernel::Avx2 => unsafe { solve_right_avx2(l, ut, z) },
-        Kernel::Portable => solve_right_body(l, ut, z),
-    }
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn solve_right_avx512(l: &DMatrix<f64>, ut: &DMatrix<f64>, z: &mut DMatrix<f64>) {
-    solve_right_body(l, ut, z)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn solve_right_avx2(l: &DMatrix<f64>, ut: &DMatrix<f64>, z: &mut DMatrix<f64>) {
-    solve_right_body(l, ut, z)
-}
-
-#[inline(always)]
-fn solve_right_body(l: &DMatrix<f64>, ut: &DMatrix<f64>, z: &mut DMatrix<f64>) {
-    const BLOCK: usize = 16;
-    let nv = l.nrows();
-    let r = z.nrows();
-    // W Lᵀ = Z: W[:, i] = (Z[:, i] − Σ_{j<i} L[i, j] W[:, j]) / L[i, i].
-    let mut i0 = 0;
-    while i0 < nv {
-        let i1 = (i0 + BLOCK).min(nv);
-        if i0 > 0 {
-            let (done, mut blk) = z.columns_range_pair_mut(0..i0, i0..i1);
-            gemm(&mut blk, -1.0, &done, &ut.view((0, i0), (i0, i1 - i0)), 1.0);
-        }
-        let data = z.as_mut_slice();
-        for i in i0..i1 {
-            let (head, rest) = data.split_at_mut(i * r);
-            let col = &mut rest[..r];
-            for j in i0..i {
-                let lij = l[(i, j)];
-                for (c, w) in col.iter_mut().zip(&head[j * r..(j + 1) * r]) {
-                    *c -= lij * w;
-                }
-            }
-            let d = 1.0 / l[(i, i)];
-            col.iter_mut().for_each(|c| *c *= d);
-        }
-        i0 = i1;
-    }
-    // X L = W: X[:, i] = (W[:, i] − Σ_{j>i} L[j, i] X[:, j]) / L[i, i].
-    let mut i1 = nv;
-    while i1 > 0 {
-        let i0 = i1.saturating_sub(BLOCK);
-        if i1 < nv {
-            let (mut blk, later) = z.columns_range_pair_mut(i0..i1, i1..nv);
-            gemm(
-                &mut blk,
-                -1.0,
-                &later,
-                &l.view((i1, i0), (nv - i1, i1 - i0)),
-                1.0,
-            );
-        }
-        let data = z.as_mut_slice();
-        for i in (i0..i1).rev() {
-            let (head, later) = data.split_at_mut((i + 1) * r);
-            let col = &mut head[i * r..];
-            for j in i + 1..i1 {
-                let lji = l[(j, i)];
-                let k = j - i - 1;
-                for (c, x) in col.iter_mut().zip(&later[k * r..(k + 1) * r]) {
-                    *c -= lji * x;
-                }
-            }
-            let d = 1.0 / l[(i, i)];
-            col.iter_mut().for_each(|c| *c *= d);
-        }
-        i1 = i0;
     }
 }
 

@@ -1,7 +1,9 @@
 //! `knead bench c3`: C3+ solve time at the dough scene's size — a synthetic LCS with
 //! n_x = 54, n_u = 3, m = 72, N = 10 laid out like the model's (27 positions and 27
 //! velocities of 8 vertices and the EE; λ acting only through the velocities, so rank D ≤ 27;
-//! the same LCS at every stage) — for admm_iter 3 and 10, Riccati against clarabel.
+//! the same LCS at every stage) — for admm_iter 3 and 10, Riccati against clarabel; and the
+//! Riccati path on every back end of its dense kernels (knead's own on each kernel the CPU
+//! runs, AVX2 forced on an AVX-512 machine; faer), interleaved in the same run.
 
 use std::time::Instant;
 
@@ -147,10 +149,12 @@ pub fn run(solves: usize) -> Result<Value, String> {
             );
         }
     }
-    flatten_scene_cases(solves, &mut cases)?;
+    let flatten = flatten_scene_cases(solves, &mut cases)?;
+    let backends = backend_cases(&dough, &x0, &flatten, solves)?;
     let versus = miqp_cases(&mut cases)?;
     Ok(json!({
         "cases": cases,
+        "riccati_backends": backends,
         "c3plus_vs_miqp": versus,
         "gemm_vs_matrixmultiply": gemm_versus_matrixmultiply(),
     }))
@@ -261,7 +265,98 @@ fn miqp_cases(cases: &mut Map<String, Value>) -> Result<Value, String> {
 /// the network re-based at rest, the EE just above the highest top vertex, the modelled
 /// contacts and plastic joints selected and the rest frozen, the state layout and the
 /// task's cost of the scene, the same stage at every knot.
-fn flatten_scene_cases(solves: usize, cases: &mut Map<String, Value>) -> Result<(), String> {
+/// The default flatten scene's C3+ problem (a candidate's LCS at rest) and its start.
+struct FlattenProblem {
+    problem: Problem,
+    x0: DVector<f64>,
+    rho_scale: f64,
+}
+
+/// Rounds the backend comparison interleaves (each backend runs solves / ROUNDS per round, so
+/// a slow spell of the shared machine falls on all of them alike).
+const ROUNDS: usize = 5;
+
+/// The Riccati path on every back end of its dense kernels this CPU runs (knead's own on
+/// each kernel, faer), on the dough-size and the flatten scene's problems at admm_iter 3 and
+/// 10, interleaved in rounds: per case each back end's median and p99 and faer's median over
+/// knead's on each of its kernels.
+fn backend_cases(
+    dough: &Problem,
+    dough_x0: &DVector<f64>,
+    flatten: &FlattenProblem,
+    solves: usize,
+) -> Result<Value, String> {
+    let backends = knead_c3::Linalg::available();
+    let mut out = Map::new();
+    out.insert("auto".into(), json!(knead_c3::Linalg::Auto.name()));
+    for (name, problem, x0, rho_scale) in [
+        ("dough_size", dough, dough_x0, 2.0),
+        (
+            "flatten_scene",
+            &flatten.problem,
+            &flatten.x0,
+            flatten.rho_scale,
+        ),
+    ] {
+        for admm_iter in [3, 10] {
+            let mut controllers: Vec<C3Plus> = backends
+                .iter()
+                .map(|&linalg| {
+                    problem.controller(C3Settings {
+                        admm_iter,
+                        rho_scale,
+                        warm_start: true,
+                        linalg,
+                        ..C3Settings::default()
+                    })
+                })
+                .collect();
+            let mut times = vec![Vec::with_capacity(solves); backends.len()];
+            let per_round = solves.div_ceil(ROUNDS);
+            for _ in 0..ROUNDS {
+                for (c3, t) in controllers.iter_mut().zip(&mut times) {
+                    let mut x = x0.clone();
+                    for k in 0..per_round {
+                        let start = Instant::now();
+                        c3.solve(&x).map_err(|e| e.to_string())?;
+                        t.push(start.elapsed().as_secs_f64() * 1e6);
+                        let i = k % x.len();
+                        x[i] += 1e-4;
+                    }
+                }
+            }
+            let mut case = Map::new();
+            let mut medians = Vec::new();
+            for (linalg, t) in backends.iter().zip(&mut times) {
+                t.sort_by(f64::total_cmp);
+                let median = percentile(t, 0.5);
+                medians.push(median);
+                case.insert(
+                    linalg.name(),
+                    json!({"median_us": median, "p99_us": percentile(t, 0.99), "solves": t.len()}),
+                );
+            }
+            let faer = medians[backends.len() - 1];
+            for (linalg, m) in backends.iter().zip(&medians) {
+                if *linalg != knead_c3::Linalg::Faer {
+                    case.insert(format!("faer_over_{}", linalg.name()), json!(faer / m));
+                }
+            }
+            let (nx, m, nu) = (problem.lcs.nx(), problem.lcs.nlambda(), problem.lcs.nu());
+            case.insert(
+                "size".into(),
+                json!({"nx": nx, "m": m, "nu": nu, "N": problem.lcs.horizon()}),
+            );
+            out.insert(format!("{name}_admm{admm_iter}"), Value::Object(case));
+        }
+    }
+    Ok(Value::Object(out))
+}
+
+fn flatten_scene_cases(
+    solves: usize,
+    cases: &mut Map<String, Value>,
+) -> Result<FlattenProblem, String> {
     let scene = knead_model::load_scene(&super::mpm::default_scene()).map_err(|e| e.to_string())?;
     let world = &scene.world;
     let n = world.vertices();
@@ -328,7 +423,11 @@ fn flatten_scene_cases(solves: usize, cases: &mut Map<String, Value>) -> Result<
             );
         }
     }
-    Ok(())
+    Ok(FlattenProblem {
+        problem,
+        x0,
+        rho_scale: p.rho_scale,
+    })
 }
 
 /// One point of the speed-against-error sweep.

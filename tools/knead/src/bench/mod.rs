@@ -481,6 +481,28 @@ pub fn run(command: BenchCommand) -> Result<ExitCode, CliError> {
                         c["p99_us"].as_f64().unwrap_or(f64::NAN)
                     );
                 }
+                if let Some(backends) = report["riccati_backends"].as_object() {
+                    println!("Riccati back ends (median µs of a C3+ solve; faer / knead):");
+                    for (case, b) in backends {
+                        if let Some(auto) = b.as_str() {
+                            println!("  {case:<20} {auto}");
+                            continue;
+                        }
+                        let cols: Vec<String> = b
+                            .as_object()
+                            .into_iter()
+                            .flatten()
+                            .filter_map(|(k, v)| {
+                                if let Some(m) = v["median_us"].as_f64() {
+                                    Some(format!("{k} {m:.0}"))
+                                } else {
+                                    v.as_f64().map(|r| format!("{k} {r:.2}"))
+                                }
+                            })
+                            .collect();
+                        println!("  {case:<20} {}", cols.join(", "));
+                    }
+                }
                 let v = &report["c3plus_vs_miqp"];
                 println!(
                     "C3+ / MIQP projection on {} small problems: cost ratio median {:.3} (max {:.3}), time ratio median {:.4}",

@@ -1,0 +1,93 @@
+//! The Riccati recursion gives the same solution on every back end of its dense kernels:
+//! faer, and knead's own on each kernel this CPU runs, against the default (knead's own on
+//! the fastest kernel, the path the recursion always took before faer), to 1e-12 of the
+//! solution's size — on the dough-size QP (time-invariant: the G-scaled products and B̄'s
+//! compressed rows; time-varying: every stage formed afresh) and on the 40 small random QPs
+//! of `riccati_vs_clarabel` (the unblocked small-product path).
+
+mod common;
+
+use common::{Qp, dough_size_qp, random_qp};
+use knead_c3::Linalg;
+use knead_c3::riccati::{RiccatiReport, RiccatiWorkspace};
+use knead_c3::{QpError, QpSolution};
+
+fn solve(qp: &Qp, linalg: Linalg) -> Result<(QpSolution, RiccatiReport), QpError> {
+    let (lcs, cost, g, target, x0) = qp;
+    let mut ws =
+        RiccatiWorkspace::new(lcs.nx(), lcs.nlambda(), lcs.nu(), lcs.horizon()).with_linalg(linalg);
+    let mut out = ws.solution();
+    let report = ws.solve(lcs, cost, x0, g, target, &mut out)?;
+    Ok((out, report))
+}
+
+/// max |a − b| over every stage and the terminal state, and the solution's size max |a|.
+fn difference(a: &QpSolution, b: &QpSolution) -> (f64, f64) {
+    let mut diff = (&a.x_terminal - &b.x_terminal).amax();
+    let mut size = a.x_terminal.amax();
+    for (za, zb) in a.stages.iter().zip(&b.stages) {
+        diff = diff.max((za - zb).amax());
+        size = size.max(za.amax());
+    }
+    (diff, size)
+}
+
+fn assert_backends_agree(name: &str, qp: &Qp) -> f64 {
+    let (reference, report) = solve(qp, Linalg::Knead).unwrap();
+    let mut worst: f64 = 0.0;
+    for linalg in Linalg::available() {
+        let (out, r) = solve(qp, linalg).unwrap();
+        assert_eq!(
+            r.regularised_stages,
+            report.regularised_stages,
+            "{name}: {}",
+            linalg.name()
+        );
+        let (diff, size) = difference(&out, &reference);
+        let relative = diff / (1.0 + size);
+        assert!(
+            relative <= 1e-12,
+            "{name}: {} differs from the default by {diff:.3e} (solution size {size:.3e})",
+            linalg.name()
+        );
+        worst = worst.max(relative);
+    }
+    worst
+}
+
+#[test]
+fn every_back_end_solves_the_dough_size_qp_alike() {
+    for time_varying in [false, true] {
+        let worst = assert_backends_agree(
+            &format!("dough size, time-varying {time_varying}"),
+            &dough_size_qp(time_varying),
+        );
+        eprintln!("dough size, time-varying {time_varying}: worst relative difference {worst:.2e}");
+    }
+}
+
+#[test]
+fn every_back_end_solves_the_random_qps_alike() {
+    let mut rng = knead_lcp::generate::Rng::new(9);
+    let mut worst: f64 = 0.0;
+    for trial in 0..40 {
+        worst = worst.max(assert_backends_agree(
+            &format!("random trial {trial}"),
+            &random_qp(trial, &mut rng),
+        ));
+    }
+    eprintln!("random QPs: worst relative difference {worst:.2e}");
+}
+
+#[test]
+fn faer_is_not_the_default_path() {
+    // A check that could not fail would prove nothing: the two back ends must actually
+    // differ in their rounding somewhere on the dough-size QP (they share no kernel).
+    let qp = dough_size_qp(false);
+    let (a, _) = solve(&qp, Linalg::Knead).unwrap();
+    let (b, _) = solve(&qp, Linalg::Faer).unwrap();
+    assert_ne!(
+        a, b,
+        "faer gave knead's result bit for bit: is it really called?"
+    );
+}
