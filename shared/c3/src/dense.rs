@@ -7,10 +7,13 @@
 //!   kernel is the fastest the CPU has, or a given one ([`Linalg::KneadWith`]), so the AVX2
 //!   path can be timed on an AVX-512 machine.
 //! - **faer 0.24**: `matmul`, LLᵀ in place (scratch from a [`MemBuffer`] sized once, never
-//!   per solve), lower and upper triangular solves in place. Its matmul picks AVX-512 or AVX2
-//!   at run time (private-gemm-x86; nano-gemm below its size threshold); its factorisation and
-//!   solves run on pulp, whose AVX-512 paths need faer's `nightly` feature, so on stable Rust
-//!   they stop at AVX2 + FMA. Neither can be forced from faer's API.
+//!   per solve), lower and upper triangular solves in place. Products above 4096
+//!   multiply-adds (also the block updates inside its LLᵀ and solves) go to private-gemm-x86,
+//!   which picks AVX-512 or AVX2 at run time and keeps a thread-local packing buffer (≈ 2 × L3)
+//!   that it allocates on a thread's first such product — not caller memory, and the one
+//!   allocation faer makes here; smaller products (nano-gemm) and the unblocked parts run on
+//!   pulp, whose AVX-512 paths need faer's `nightly` feature, so on stable Rust they stop at
+//!   AVX2 + FMA. faer's API cannot hold it to AVX2.
 //!
 //! Neither allocates per call (`tests/riccati_no_alloc.rs` counts, on both).
 
@@ -31,10 +34,11 @@ use crate::gemm::{Kernel, gemm_with};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Linalg {
     /// The faster where it was measured (the default; `knead bench c3`, README "C3+"):
-    /// knead's own kernel where the CPU has AVX-512 (faer takes 1.03–1.46× its time there) or
-    /// AVX2 + FMA (not yet measured against faer on an AVX2-only CPU: faer's matmul cannot be
-    /// held to AVX2 on an AVX-512 one); faer where knead has only its portable kernel (faer
-    /// takes 0.22–0.34× its time).
+    /// knead's own kernel where the CPU has AVX-512 (faer took 1.03–1.46× its time in 11 of
+    /// 12 cases there) or AVX2 + FMA (not yet measured against faer on an AVX2-only CPU:
+    /// faer's products cannot be held to AVX2 on an AVX-512 one); faer where knead has only
+    /// its portable kernel (faer took 0.20–0.37× its time — faer on this AVX-512 machine's
+    /// vector units, so only an indication for a machine without them).
     #[default]
     Auto,
     /// knead's own, on the fastest kernel this CPU has (the path before faer).
@@ -84,11 +88,15 @@ impl Linalg {
         }
     }
 
+    /// The knead kernel it runs, checked against this CPU (the kernels' target-feature
+    /// code must never run on a CPU without the feature).
     fn kernel(self) -> Kernel {
-        match self.resolved() {
+        let k = match self.resolved() {
             Linalg::KneadWith(k) => k,
             _ => Kernel::detect(),
-        }
+        };
+        assert!(k.runs_here(), "this CPU cannot run knead's {k:?} kernel");
+        k
     }
 }
 

@@ -5,8 +5,9 @@
 //! equalities to 10⁻⁸; clarabel's interior point stops at 1.7·10⁻⁸ with G = 10¹², so it is
 //! held to 10⁻⁷.
 
+use knead_c3::Linalg;
 use knead_c3::qp::{Bounds, Cost, solve_qp};
-use knead_c3::riccati::solve_qp_riccati;
+use knead_c3::riccati::{RiccatiWorkspace, solve_qp_riccati};
 use knead_c3::{Lcs, Stage};
 use knead_lcp::generate::Rng;
 use nalgebra::{DMatrix, DVector};
@@ -121,20 +122,36 @@ fn both_qp_paths_are_feasible_and_equally_optimal_on_hard_cases() {
         let c = case(&mut rng, g_scale, f_zero, q_singular, a_over_d);
         let clarabel =
             solve_qp(&c.lcs, &c.cost, &Bounds::default(), &c.x0, &c.g, &c.target).unwrap();
-        let (riccati, report) = solve_qp_riccati(&c.lcs, &c.cost, &c.x0, &c.g, &c.target).unwrap();
         let (jc, fc) = evaluate(&c, &clarabel.stages, &clarabel.x_terminal);
-        let (jr, fr) = evaluate(&c, &riccati.stages, &riccati.x_terminal);
-        eprintln!(
-            "{name}: objective riccati {jr:e} clarabel {jc:e}, feasibility {fr:e} / {fc:e}, regularised stages {}",
-            report.regularised_stages
-        );
-        assert!(
-            fr <= 1e-8 && fc <= 1e-7,
-            "{name}: feasibility riccati {fr:e}, clarabel {fc:e}"
-        );
-        assert!(
-            (jr - jc).abs() <= 1e-8 * (1.0 + jc.abs()),
-            "{name}: objective {jr} vs {jc}"
-        );
+        let (reference, _) = solve_qp_riccati(&c.lcs, &c.cost, &c.x0, &c.g, &c.target).unwrap();
+        // Every back end of the recursion's dense kernels (knead's own on each kernel this CPU
+        // runs, faer), through the regularised factorisations too.
+        for linalg in Linalg::available() {
+            let (n, m, p, big_n) = (c.lcs.nx(), c.lcs.nlambda(), c.lcs.nu(), c.lcs.horizon());
+            let mut ws = RiccatiWorkspace::new(n, m, p, big_n).with_linalg(linalg);
+            let mut riccati = ws.solution();
+            let report = ws
+                .solve(&c.lcs, &c.cost, &c.x0, &c.g, &c.target, &mut riccati)
+                .unwrap();
+            let (jr, fr) = evaluate(&c, &riccati.stages, &riccati.x_terminal);
+            let l = linalg.name();
+            eprintln!(
+                "{name}, {l}: objective riccati {jr:e} clarabel {jc:e}, feasibility {fr:e} / {fc:e}, regularised stages {}",
+                report.regularised_stages
+            );
+            assert!(
+                fr <= 1e-8 && fc <= 1e-7,
+                "{name}, {l}: feasibility riccati {fr:e}, clarabel {fc:e}"
+            );
+            assert!(
+                (jr - jc).abs() <= 1e-8 * (1.0 + jc.abs()),
+                "{name}, {l}: objective {jr} vs {jc}"
+            );
+            let (jd, _) = evaluate(&c, &reference.stages, &reference.x_terminal);
+            assert!(
+                (jr - jd).abs() <= 1e-10 * (1.0 + jd.abs()),
+                "{name}, {l}: objective {jr} vs the default path's {jd}"
+            );
+        }
     }
 }

@@ -3,7 +3,8 @@
 //! the fastest kernel, the path the recursion always took before faer), to 1e-12 of the
 //! solution's size — on the dough-size QP (time-invariant: the G-scaled products and B̄'s
 //! compressed rows; time-varying: every stage formed afresh) and on the 40 small random QPs
-//! of `riccati_vs_clarabel` (the unblocked small-product path).
+//! of `riccati_vs_clarabel` (the unblocked small-product path); and a QP whose every input
+//! block is singular, so each back end's failed factorisation is retried with a shift alike.
 
 mod common;
 
@@ -90,4 +91,41 @@ fn faer_is_not_the_default_path() {
         a, b,
         "faer gave knead's result bit for bit: is it really called?"
     );
+}
+
+#[test]
+fn every_back_end_regularises_a_singular_input_block_alike() {
+    // No consensus weight on λ or η: the stage's λ block is DᵀPD alone, of rank ≤ 27 < m 72,
+    // so every stage's factorisation fails and is retried with a diagonal shift.
+    let (lcs, cost, mut g, target, x0) = dough_size_qp(false);
+    let (nx, m, nu) = (lcs.nx(), lcs.nlambda(), lcs.nu());
+    for gk in &mut g {
+        for i in nx..nx + m {
+            gk[i] = 0.0;
+        }
+        for i in nx + m + nu..gk.len() {
+            gk[i] = 0.0;
+        }
+    }
+    let qp = (lcs, cost, g, target, x0);
+    let (reference, report) = solve(&qp, Linalg::Knead).unwrap();
+    assert!(report.regularised_stages > 0, "{report:?}");
+    for linalg in Linalg::available() {
+        let (out, r) = solve(&qp, linalg).unwrap();
+        assert_eq!(r, report, "{}", linalg.name());
+        let (diff, size) = difference(&out, &reference);
+        eprintln!(
+            "regularised, {}: difference {diff:.3e} (solution size {size:.3e})",
+            linalg.name()
+        );
+        // The shift (10⁻¹² of the block's largest diagonal, grown by 10² until it factors)
+        // leaves a condition number near 10¹²: rounding differs in the sixth digit, not the
+        // twelfth. The check is that faer's failed factorisation is reported and retried as
+        // knead's is, to a solution of the same size and shape.
+        assert!(
+            diff <= 1e-5 * (1.0 + size),
+            "{}: differs by {diff:.3e}",
+            linalg.name()
+        );
+    }
 }

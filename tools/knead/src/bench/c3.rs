@@ -272,8 +272,8 @@ struct FlattenProblem {
     rho_scale: f64,
 }
 
-/// Rounds the backend comparison interleaves (each backend runs solves / ROUNDS per round, so
-/// a slow spell of the shared machine falls on all of them alike).
+/// Rounds the backend comparison interleaves (each backend runs ⌈solves / ROUNDS⌉ per round,
+/// another one first each round, so a slow spell of the shared machine falls on all alike).
 const ROUNDS: usize = 5;
 
 /// The Riccati path on every back end of its dense kernels this CPU runs (knead's own on
@@ -313,8 +313,11 @@ fn backend_cases(
                 .collect();
             let mut times = vec![Vec::with_capacity(solves); backends.len()];
             let per_round = solves.div_ceil(ROUNDS);
-            for _ in 0..ROUNDS {
-                for (c3, t) in controllers.iter_mut().zip(&mut times) {
+            for round in 0..ROUNDS {
+                // A different back end first in each round.
+                for j in 0..backends.len() {
+                    let b = (j + round) % backends.len();
+                    let (c3, t) = (&mut controllers[b], &mut times[b]);
                     let mut x = x0.clone();
                     for k in 0..per_round {
                         let start = Instant::now();
