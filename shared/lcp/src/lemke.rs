@@ -94,6 +94,16 @@ impl Lemke {
         self.capacity
     }
 
+    /// Runs the pivots' vector updates on `kernel` (one this CPU runs: checked, it panics
+    /// otherwise, since the kernel's target-feature code must never run without its feature).
+    pub fn set_kernel(&mut self, kernel: AxpyKernel) {
+        assert!(
+            kernel.runs_here(),
+            "this CPU cannot run the {kernel:?} kernel"
+        );
+        self.kernel = kernel;
+    }
+
     /// Runs Lemke on `m` (row-major n × n), `q`, covering vector `cover` (> 0), at most
     /// `max_pivots` pivots. On [`LemkeEnd::Complementary`], [`Lemke::z_basic`] gives the basis.
     pub fn run(
@@ -312,20 +322,60 @@ fn apply_eta(kernel: AxpyKernel, eta: &[f64], r: usize, x: &mut [f64]) {
     x[r] = t;
 }
 
-/// `x −= t · y`, compiled for the widest vector unit found (checked once per workspace).
-/// Multiplies and subtracts separately (no fused multiply-add), so every CPU gets the same
-/// bits.
-#[derive(Debug, Clone, Copy)]
-enum AxpyKernel {
+/// `x −= t · y`, compiled for the widest vector unit found (checked once per workspace), or a
+/// given one ([`Lemke::set_kernel`], to time AVX2 on an AVX-512 machine). Multiplies and
+/// subtracts separately (no fused multiply-add), so every kernel gives the same bits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AxpyKernel {
+    /// 8 lanes of AVX-512.
     #[cfg(target_arch = "x86_64")]
     Avx512,
+    /// 4 lanes of AVX2.
     #[cfg(target_arch = "x86_64")]
     Avx2,
+    /// Whatever the compiler vectorises for the build's baseline.
     Portable,
 }
 
 impl AxpyKernel {
-    fn detect() -> AxpyKernel {
+    /// Whether this CPU has the kernel's instruction set.
+    pub fn runs_here(self) -> bool {
+        match self {
+            #[cfg(target_arch = "x86_64")]
+            AxpyKernel::Avx512 => std::arch::is_x86_feature_detected!("avx512f"),
+            #[cfg(target_arch = "x86_64")]
+            AxpyKernel::Avx2 => std::arch::is_x86_feature_detected!("avx2"),
+            AxpyKernel::Portable => true,
+        }
+    }
+
+    /// Every kernel this CPU runs, widest first.
+    pub fn available() -> Vec<AxpyKernel> {
+        [
+            #[cfg(target_arch = "x86_64")]
+            AxpyKernel::Avx512,
+            #[cfg(target_arch = "x86_64")]
+            AxpyKernel::Avx2,
+            AxpyKernel::Portable,
+        ]
+        .into_iter()
+        .filter(|k| k.runs_here())
+        .collect()
+    }
+
+    /// `avx512`, `avx2` or `portable`.
+    pub fn name(self) -> &'static str {
+        match self {
+            #[cfg(target_arch = "x86_64")]
+            AxpyKernel::Avx512 => "avx512",
+            #[cfg(target_arch = "x86_64")]
+            AxpyKernel::Avx2 => "avx2",
+            AxpyKernel::Portable => "portable",
+        }
+    }
+
+    /// The widest kernel this CPU runs.
+    pub fn detect() -> AxpyKernel {
         #[cfg(target_arch = "x86_64")]
         {
             if std::arch::is_x86_feature_detected!("avx512f") {

@@ -27,7 +27,7 @@ use std::time::{Duration, Instant};
 
 use crate::error::ProblemError;
 use crate::feasibility::{Feasibility, feasibility};
-use crate::lemke::{Lemke, LemkeEnd};
+use crate::lemke::{AxpyKernel, Lemke, LemkeEnd};
 use crate::lu;
 use crate::problem::{Lcp, residual, w_of};
 
@@ -50,6 +50,8 @@ pub struct LcpSettings {
     /// contacts at Δt = 10⁻⁴. Tried first where the diagonal spans more than 10³, second
     /// otherwise, before the rest of the fallback chain.
     pub scale: bool,
+    /// Lemke's vector kernel (default `None`: the widest this CPU runs).
+    pub kernel: Option<AxpyKernel>,
 }
 
 impl Default for LcpSettings {
@@ -61,6 +63,7 @@ impl Default for LcpSettings {
             certify: true,
             enumeration_max_n: 12,
             scale: true,
+            kernel: None,
         }
     }
 }
@@ -83,6 +86,9 @@ pub enum SettingsError {
     /// `enumeration_max_n` above 24 would take hours.
     #[error("enumeration_max_n must be at most 24, got {0}")]
     Enumeration(usize),
+    /// `kernel` names an instruction set this CPU lacks.
+    #[error("kernel {0:?}: this CPU lacks its instruction set")]
+    Kernel(AxpyKernel),
 }
 
 impl LcpSettings {
@@ -96,6 +102,11 @@ impl LcpSettings {
         }
         if self.enumeration_max_n > 24 {
             return Err(SettingsError::Enumeration(self.enumeration_max_n));
+        }
+        if let Some(k) = self.kernel
+            && !k.runs_here()
+        {
+            return Err(SettingsError::Kernel(k));
         }
         Ok(())
     }
@@ -227,10 +238,14 @@ impl LcpSolver {
     /// A solver for problems up to `capacity` unknowns.
     pub fn new(capacity: usize, settings: LcpSettings) -> Result<LcpSolver, SettingsError> {
         settings.validate()?;
+        let mut lemke = Lemke::with_capacity(capacity);
+        if let Some(k) = settings.kernel {
+            lemke.set_kernel(k);
+        }
         Ok(LcpSolver {
             settings,
             capacity,
-            lemke: Lemke::with_capacity(capacity),
+            lemke,
             n: 0,
             z: vec![0.0; capacity],
             w: vec![0.0; capacity],

@@ -172,21 +172,49 @@ pub fn run(repeats: usize, only: Option<&str>, vs_drake: Option<&Path>) -> Resul
         ));
     }
     let mut out = Map::new();
+    let kernels = knead_lcp::lemke::AxpyKernel::available();
     for case in &cases {
         let n = case.lcp.n;
-        let mut solver = LcpSolver::new(n, LcpSettings::default()).map_err(|e| e.to_string())?;
-        let mut times = Vec::with_capacity(repeats);
+        // One solver per Lemke kernel this CPU runs (the widest first: the default), timed
+        // interleaved, so AVX2 is timed beside AVX-512 on an AVX-512 machine.
+        let mut solvers = kernels
+            .iter()
+            .map(|&k| {
+                LcpSolver::new(
+                    n,
+                    LcpSettings {
+                        kernel: Some(k),
+                        ..LcpSettings::default()
+                    },
+                )
+                .map_err(|e| e.to_string())
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let mut per_kernel = vec![Vec::with_capacity(repeats); kernels.len()];
         let mut last = None;
         let case_start = Instant::now();
         for k in 0..repeats {
             if k >= 3 && case_start.elapsed().as_secs_f64() > CASE_BUDGET_S {
                 break;
             }
-            let t = Instant::now();
-            let report = solver.solve(&case.lcp).map_err(|e| e.to_string())?;
-            times.push(t.elapsed().as_secs_f64() * 1e6);
-            last = Some(report);
+            for (i, solver) in solvers.iter_mut().enumerate() {
+                let t = Instant::now();
+                let report = solver.solve(&case.lcp).map_err(|e| e.to_string())?;
+                per_kernel[i].push(t.elapsed().as_secs_f64() * 1e6);
+                if i == 0 {
+                    last = Some(report);
+                }
+            }
         }
+        let by_kernel: Map<String, Value> = kernels
+            .iter()
+            .zip(&mut per_kernel)
+            .map(|(k, t)| {
+                t.sort_by(f64::total_cmp);
+                (k.name().to_string(), json!(percentile(t, 0.5)))
+            })
+            .collect();
+        let mut times = per_kernel.swap_remove(0);
         let report = last.expect("at least one repeat");
         times.sort_by(f64::total_cmp);
         out.insert(
@@ -200,6 +228,7 @@ pub fn run(repeats: usize, only: Option<&str>, vs_drake: Option<&Path>) -> Resul
                 "residual": report.residual,
                 "status": report.status.to_string(),
                 "method": report.method.map(|m| m.to_string()),
+                "median_us_by_kernel": by_kernel,
             }),
         );
     }
