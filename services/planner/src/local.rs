@@ -21,7 +21,7 @@
 use std::time::Instant;
 
 use knead_blocks::capacity::MODE_WORDS;
-use knead_c3::{Bounds, C3Plus, C3Settings, Cost, Lcs, Projection, QpPath};
+use knead_c3::{Bounds, C3Plus, C3Settings, Cost, Lcs, LcsStepper, Projection, QpPath};
 use knead_model::lcs::{StateLayout, linearize_in};
 use knead_model::{State, World};
 use nalgebra::DVector;
@@ -116,6 +116,8 @@ impl LocalPlan {
 #[derive(Default)]
 pub struct LocalSolver {
     c3: Option<C3Plus>,
+    /// The rollouts' LCP solver, kept between steps and jobs (re-made when m changes).
+    stepper: Option<LcsStepper>,
 }
 
 const MODE_THRESHOLD: f64 = 1e-9;
@@ -123,7 +125,10 @@ const MODE_THRESHOLD: f64 = 1e-9;
 impl LocalSolver {
     /// A solver (its controller is built on the first job).
     pub fn new() -> Self {
-        LocalSolver { c3: None }
+        LocalSolver {
+            c3: None,
+            stepper: None,
+        }
     }
 
     /// Plans one job.
@@ -171,6 +176,13 @@ impl LocalSolver {
             .solve_until(&x0, job.deadline)
             .map_err(|e| PlanError::Qp(e.status))?;
         let violation = c3.complementarity_violation(0, &plan.z[0]);
+        if self.stepper.as_ref().is_none_or(|st| st.nlambda() != m) {
+            self.stepper = LcsStepper::new(m);
+        }
+        let stepper = self
+            .stepper
+            .as_mut()
+            .ok_or_else(|| PlanError::Qp(format!("no LCP solver for m = {m}")))?;
         // Roll the planned inputs out on the LCS.
         let n = world.vertices();
         let horizon = s.horizon;
@@ -179,7 +191,7 @@ impl LocalSolver {
         let mut rollout_ok = true;
         for k in 0..horizon {
             let u = plan.z[k].rows(nx + m, nu).clone_owned();
-            match lcs.simulate(k, &xs[k], &u) {
+            match stepper.step(&lcs, k, &xs[k], &u) {
                 Some((next, lambda)) => {
                     xs.push(next);
                     lambdas.push(lambda);
@@ -235,7 +247,7 @@ impl LocalSolver {
             }
         }
         for k in 0..horizon {
-            x = match lcs.simulate(k, &x, &zero) {
+            x = match stepper.step(&lcs, k, &x, &zero) {
                 Some((next, _)) => next,
                 None => {
                     idle_cost = (0..horizon)

@@ -179,26 +179,80 @@ impl Lcs {
     }
 
     /// One step of stage `k` from (x, u) with λ from the LCP (Lemke); None if the LCP has no
-    /// verified solution.
+    /// verified solution. Allocates a solver per call: repeated steps use [`LcsStepper`].
     pub fn simulate(
         &self,
         k: usize,
         x: &DVector<f64>,
         u: &DVector<f64>,
     ) -> Option<(DVector<f64>, DVector<f64>)> {
-        let st = self.stage(k);
-        let m = self.nlambda();
+        LcsStepper::new(self.nlambda())?.step(self, k, x, u)
+    }
+}
+
+/// [`Lcs::simulate`] with its LCP solver and buffers kept between steps, so a rollout
+/// allocates nothing per step but the returned vectors (0.89–0.92× the time on the flatten scene's
+/// LCS in `knead bench c3`, key `rollout`). Lemke starts from scratch at every step: a start
+/// from C3+'s planned λ was tried and was 1.09–1.22× slower than none (its active set is a poor
+/// guess after three ADMM iterations).
+pub struct LcsStepper {
+    m: usize,
+    solver: LcpSolver,
+    mm: Vec<f64>,
+}
+
+impl std::fmt::Debug for LcsStepper {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LcsStepper").field("m", &self.m).finish()
+    }
+}
+
+impl LcsStepper {
+    /// A stepper for LCSs with `m` complementarity pairs (None if the solver cannot be made).
+    pub fn new(m: usize) -> Option<LcsStepper> {
+        Some(LcsStepper {
+            m,
+            solver: LcpSolver::new(m.max(1), LcpSettings::default()).ok()?,
+            mm: vec![0.0; m * m],
+        })
+    }
+
+    /// The number of complementarity pairs it is sized for.
+    pub fn nlambda(&self) -> usize {
+        self.m
+    }
+
+    /// One step of stage `k` of `lcs` (with the stepper's m pairs) from (x, u): the next state
+    /// and λ. None if the LCP has no verified solution or `lcs` has another m.
+    pub fn step(
+        &mut self,
+        lcs: &Lcs,
+        k: usize,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+    ) -> Option<(DVector<f64>, DVector<f64>)> {
+        let st = lcs.stage(k);
+        let m = lcs.nlambda();
+        if m != self.m {
+            return None;
+        }
         let lambda = if m == 0 {
             DVector::zeros(0)
         } else {
             let q = &st.e * x + &st.h * u + &st.c;
-            let mm: Vec<f64> = (0..m * m).map(|i| st.f[(i / m, i % m)]).collect();
-            let mut solver = LcpSolver::new(m, LcpSettings::default()).ok()?;
-            let report = solver.solve_raw(m, &mm, q.as_slice(), None).ok()?;
+            for i in 0..m {
+                for j in 0..m {
+                    self.mm[i * m + j] = st.f[(i, j)];
+                }
+            }
+            let report = self
+                .solver
+                .solve_raw(m, &self.mm, q.as_slice(), None)
+                .ok()?;
             if report.status != LcpStatus::Solved {
                 return None;
             }
-            DVector::from_column_slice(solver.z())
+            DVector::from_column_slice(self.solver.z())
         };
         let next = &st.a * x + &st.b * u + &st.d * &lambda + &st.d0;
         Some((next, lambda))

@@ -22,6 +22,6 @@ pub mod riccati;
 pub use c3plus::{C3Plan, C3Plus, C3Settings, C3Stats, C3Status};
 pub use dare::{DareError, dare};
 pub use dense::Linalg;
-pub use lcs::{Lcs, LcsError, Stage};
+pub use lcs::{Lcs, LcsError, LcsStepper, Stage};
 pub use problem::{Problem, ProblemFileError, Projection, QpPath, load_problem, parse_problem};
 pub use qp::{Bounds, Cost, QpError, QpSolution};

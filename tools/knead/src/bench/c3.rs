@@ -151,10 +151,12 @@ pub fn run(solves: usize) -> Result<Value, String> {
     }
     let flatten = flatten_scene_cases(solves, &mut cases)?;
     let backends = backend_cases(&dough, &x0, &flatten, solves)?;
+    let rollout = rollout_case(&flatten, solves)?;
     let versus = miqp_cases(&mut cases)?;
     Ok(json!({
         "cases": cases,
         "riccati_backends": backends,
+        "rollout": rollout,
         "c3plus_vs_miqp": versus,
         "gemm_vs_matrixmultiply": gemm_versus_matrixmultiply(),
     }))
@@ -354,6 +356,55 @@ fn backend_cases(
         }
     }
     Ok(Value::Object(out))
+}
+
+/// The planner's rollout of a C3+ plan on the flatten scene's LCS (N steps, an LCP each):
+/// `Lcs::simulate` (a solver allocated per step) against `LcsStepper` (one solver kept),
+/// interleaved; and how far apart their end states are (0: the same pivots).
+fn rollout_case(flatten: &FlattenProblem, solves: usize) -> Result<Value, String> {
+    let p = &flatten.problem;
+    let mut c3 = p.controller(C3Settings {
+        admm_iter: 3,
+        rho_scale: flatten.rho_scale,
+        ..C3Settings::default()
+    });
+    let plan = c3.solve(&flatten.x0).map_err(|e| e.to_string())?;
+    let (nx, m, nu) = (p.lcs.nx(), p.lcs.nlambda(), p.lcs.nu());
+    let mut stepper = knead_c3::LcsStepper::new(m).ok_or("no LCP solver")?;
+    let (mut cold, mut warm) = (Vec::new(), Vec::new());
+    let mut apart: f64 = 0.0;
+    for _ in 0..solves {
+        let t = Instant::now();
+        let mut xc = flatten.x0.clone();
+        for k in 0..p.lcs.horizon() {
+            let u = plan.z[k].rows(nx + m, nu).clone_owned();
+            xc = p.lcs.simulate(k, &xc, &u).ok_or("cold rollout failed")?.0;
+        }
+        cold.push(t.elapsed().as_secs_f64() * 1e6);
+        let t = Instant::now();
+        let mut xw = flatten.x0.clone();
+        for k in 0..p.lcs.horizon() {
+            let u = plan.z[k].rows(nx + m, nu).clone_owned();
+            xw = stepper
+                .step(&p.lcs, k, &xw, &u)
+                .ok_or("kept-solver rollout failed")?
+                .0;
+        }
+        warm.push(t.elapsed().as_secs_f64() * 1e6);
+        apart = apart.max((&xc - &xw).amax());
+    }
+    cold.sort_by(f64::total_cmp);
+    warm.sort_by(f64::total_cmp);
+    let (c, w) = (percentile(&cold, 0.5), percentile(&warm, 0.5));
+    Ok(json!({
+        "problem": "flatten_scene",
+        "steps": p.lcs.horizon(),
+        "m": m,
+        "simulate_median_us": c,
+        "stepper_median_us": w,
+        "stepper_over_simulate": w / c,
+        "end_state_max_difference": apart,
+    }))
 }
 
 fn flatten_scene_cases(
