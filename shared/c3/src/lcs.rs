@@ -193,7 +193,7 @@ impl Lcs {
 /// [`Lcs::simulate`] with its LCP solver and buffers kept between steps, so a rollout
 /// allocates nothing per step but the returned vectors (0.89–0.92× the time on the flatten scene's
 /// LCS in `knead bench c3`, key `rollout`). Lemke starts from scratch at every step: a start
-/// from C3+'s planned λ was tried and was 1.09–1.22× slower than none (its active set is a poor
+/// from C3+'s planned λ was tried and was 1.14–1.29× slower than none (its active set is a poor
 /// guess after three ADMM iterations).
 pub struct LcsStepper {
     m: usize,
