@@ -15,7 +15,8 @@ use std::time::Duration;
 use knead_blocks::{BlockKind, Plan, SimTruth, capacity::MAX_VERTICES, from_bytes};
 use knead_bus::PREFIX_ENV;
 use knead_tests::{
-    Guarded, SimSet, TestBus, assert_plans_complementary, workspace_bin, workspace_root,
+    Guarded, SimSet, TestBus, assert_plans_complementary, launch_summary, workspace_bin,
+    workspace_root,
 };
 
 /// The simulated set of shared/launch/sim-lockstep.toml, every binary by absolute path, the run
@@ -37,22 +38,9 @@ fn launch_file(dir: &Path, scene: &Path) -> PathBuf {
 
 /// Runs the set for `seconds` of scene time; the summary.json.
 fn run_set(bus: &TestBus, dir: &Path, scene: &Path, seconds: f64) -> serde_json::Value {
-    let out = Command::new(workspace_bin("knead"))
-        .arg("launch")
-        .arg(launch_file(dir, scene))
-        .args(["--duration", &format!("{seconds}s"), "--json"])
-        .env(PREFIX_ENV, &bus.prefix)
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "launch failed:\n{stdout}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let text = std::fs::read_to_string(dir.join("run/summary.json")).unwrap();
+    let summary = launch_summary(&launch_file(dir, scene), &dir.join("run"), seconds, bus);
     assert_plans_complementary(&dir.join("run/run.mcap"));
-    serde_json::from_str(&text).unwrap()
+    summary
 }
 
 fn truths(mcap: &Path) -> Vec<SimTruth> {

@@ -6,11 +6,9 @@
 //! CPU share. And the lockstep set (`sim-lockstep.toml`) must not claim any of it.
 
 use std::path::Path;
-use std::process::Command;
 
 use knead_blocks::{BlockKind, PointCloud, from_bytes, perception::cloud_mode};
-use knead_bus::PREFIX_ENV;
-use knead_tests::{TestBus, workspace_bin, workspace_root};
+use knead_tests::{TestBus, launch_summary, workspace_root};
 
 /// `file` from shared/launch with its run folder in `dir`, the scene by absolute path and
 /// `sim_extra` appended to the sim's arguments; the summary.json of a `seconds` run.
@@ -35,21 +33,7 @@ fn run_shipped(file: &str, dir: &Path, sim_extra: &str, seconds: f64) -> serde_j
     let launch = dir.join(file);
     std::fs::write(&launch, text).unwrap();
     let bus = TestBus::new(&format!("rt{}", file.len()));
-    let out = Command::new(workspace_bin("knead"))
-        .arg("launch")
-        .arg(&launch)
-        .args(["--duration", &format!("{seconds}s"), "--json"])
-        .env(PREFIX_ENV, &bus.prefix)
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{file}: launch failed:\n{stdout}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let summary = std::fs::read_to_string(dir.join("run/summary.json")).unwrap();
-    serde_json::from_str(&summary).unwrap()
+    launch_summary(&launch, &dir.join("run"), seconds, &bus)
 }
 
 #[test]

@@ -164,6 +164,33 @@ pub fn shallowest_buffer() -> usize {
         .expect("at least one block kind")
 }
 
+/// Runs `knead launch LAUNCH --duration {seconds}s --json` on `bus` and asserts it ended
+/// cleanly; the summary.json it wrote into `run_dir` (the launch file's run folder).
+pub fn launch_summary(
+    launch: &Path,
+    run_dir: &Path,
+    seconds: f64,
+    bus: &TestBus,
+) -> serde_json::Value {
+    let out = Command::new(workspace_bin("knead"))
+        .arg("launch")
+        .arg(launch)
+        .args(["--duration", &format!("{seconds}s"), "--json"])
+        .env(knead_bus::PREFIX_ENV, &bus.prefix)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}: launch failed:\n{}\n{}",
+        launch.display(),
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let path = run_dir.join("summary.json");
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap()
+}
+
 /// The simulated process set of `shared/launch/sim-lockstep.toml` (recorder, estimator, lockstep
 /// planner, bridge, lockstep sim) as a launch file for the tests, every binary by absolute
 /// path. The policy fields are TOML lines added to that process's table (a restart policy,
