@@ -8,27 +8,13 @@
 //!   `Stepper` step of length `latency` with the EE moving minus the same step with it held,
 //!   computed here from the same observed state.
 
+mod common;
+
 use knead_model::scene_task::LatencyCompensation;
 use knead_model::{State, Stepper};
 use knead_planner::{Budget, PlanInput, Planner};
 
 const LATENCY: f64 = 0.015;
-
-fn scene() -> knead_model::Scene {
-    let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
-    knead_model::load_scene(&root.join("shared/scenes/flatten.toml")).unwrap()
-}
-
-fn rest(scene: &knead_model::Scene) -> Vec<f64> {
-    scene
-        .world
-        .network
-        .vertices
-        .iter()
-        .flatten()
-        .copied()
-        .collect()
-}
 
 fn input<'a>(
     v: &'a [f64],
@@ -57,8 +43,8 @@ fn ns(t: f64) -> i64 {
 
 #[test]
 fn with_no_latency_compensation_off_or_no_plan_yet_the_start_is_the_measured_state() {
-    let scene = scene();
-    let v = rest(&scene);
+    let scene = common::scene("flatten.toml");
+    let v = common::rest_vertices(&scene);
     let zero = vec![0.0; v.len()];
     let ee = scene.ee_start;
     for mode in [LatencyCompensation::Ee, LatencyCompensation::Full] {
@@ -86,8 +72,8 @@ fn with_no_latency_compensation_off_or_no_plan_yet_the_start_is_the_measured_sta
 
 #[test]
 fn after_a_plan_the_ee_moves_by_what_that_plan_commands() {
-    let scene = scene();
-    let v = rest(&scene);
+    let scene = common::scene("flatten.toml");
+    let v = common::rest_vertices(&scene);
     let zero = vec![0.0; v.len()];
     let ee = scene.ee_start;
     let mut p = Planner::new(&scene).unwrap();
@@ -124,8 +110,8 @@ fn after_a_plan_the_ee_moves_by_what_that_plan_commands() {
 
 #[test]
 fn full_compensation_moves_the_network_by_the_models_response() {
-    let scene = scene();
-    let v = rest(&scene);
+    let scene = common::scene("flatten.toml");
+    let v = common::rest_vertices(&scene);
     let zero = vec![0.0; v.len()];
     let n = v.len() / 3;
     let top = v.chunks_exact(3).map(|p| p[2]).fold(f64::MIN, f64::max);

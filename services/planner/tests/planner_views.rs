@@ -8,24 +8,14 @@
 //! - the same view twice to fresh planners: the same plan (iteration budget);
 //! - a NaN or a wrong vertex count: an error, no plan.
 
+mod common;
+
 use knead_blocks::plan::{plan_mode, plan_reason};
 use knead_planner::{Budget, Candidate, CandidateKind, PlanError, PlanInput, Planner};
 
 fn scene(rel: &str) -> knead_model::Scene {
     let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
     knead_model::load_scene(&root.join(rel)).unwrap_or_else(|e| panic!("{e}"))
-}
-
-/// The network's rest vertices as an estimate (flat, settled).
-fn rest(scene: &knead_model::Scene) -> Vec<f64> {
-    scene
-        .world
-        .network
-        .vertices
-        .iter()
-        .flatten()
-        .copied()
-        .collect()
 }
 
 fn top_height(v: &[f64]) -> f64 {
@@ -45,7 +35,7 @@ fn input<'a>(v: &'a [f64], zero: &'a [f64], ee: [f64; 3], time: f64) -> PlanInpu
 
 /// The first plan of a fresh planner on the settled block, the EE at the scene's start.
 fn first_plan(scene: &knead_model::Scene) -> knead_planner::PlanResult {
-    let v = rest(scene);
+    let v = common::rest_vertices(scene);
     let zero = vec![0.0; v.len()];
     Planner::new(scene)
         .unwrap()
@@ -56,7 +46,7 @@ fn first_plan(scene: &knead_model::Scene) -> knead_planner::PlanResult {
 #[test]
 fn a_flat_block_far_below_is_approached_without_force() {
     let scene = scene("shared/scenes/flatten.toml");
-    let v = rest(&scene);
+    let v = common::rest_vertices(&scene);
     let r = first_plan(&scene);
     assert_eq!(r.mode, plan_mode::REPOSITION, "{r:?}");
     assert_eq!(r.mode_reason, plan_reason::FIRST_APPROACH);
@@ -108,7 +98,7 @@ fn a_block_already_at_the_target_is_left_alone() {
 #[test]
 fn resting_on_a_tall_block_it_presses_down() {
     let scene = scene("shared/scenes/flatten.toml");
-    let v = rest(&scene);
+    let v = common::rest_vertices(&scene);
     let zero = vec![0.0; v.len()];
     let radius = scene.world.ee_radius;
     let ee = [0.0, 0.0, top_height(&v) + radius - 0.001];
@@ -153,7 +143,7 @@ fn resting_on_a_tall_block_it_presses_down() {
 #[test]
 fn the_same_view_gives_the_same_plan() {
     let scene = scene("shared/scenes/flatten.toml");
-    let mut v = rest(&scene);
+    let mut v = common::rest_vertices(&scene);
     v[3 * 13 + 2] += 0.004; // one top vertex raised: not a symmetric view
     let zero = vec![0.0; v.len()];
     let plan = || {
@@ -170,7 +160,7 @@ fn the_same_view_gives_the_same_plan() {
 #[test]
 fn a_nan_or_a_wrong_vertex_count_is_an_error_not_a_plan() {
     let scene = scene("shared/scenes/flatten.toml");
-    let v = rest(&scene);
+    let v = common::rest_vertices(&scene);
     let zero = vec![0.0; v.len()];
     let mut planner = Planner::new(&scene).unwrap();
     let mut bad = v.clone();

@@ -2,31 +2,21 @@
 //! one vertex raised, C3+ from above the raised vertex predicts the larger gain, and the
 //! mode machine's first approach goes there, not over a low vertex.
 
+mod common;
+
 use knead_planner::modes::{Mode, ModeMachine, ModeSettings, Observation};
 use knead_planner::{Candidate, CandidateKind, PlanInput, Planner};
 
-fn scene() -> knead_model::Scene {
-    let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
-    knead_model::load_scene(&root.join("shared/scenes/flatten.toml")).unwrap()
-}
-
 /// The network's rest vertices with top vertex `raised` 6 mm higher.
 fn raised_dough(scene: &knead_model::Scene, raised: usize) -> Vec<f64> {
-    let mut v: Vec<f64> = scene
-        .world
-        .network
-        .vertices
-        .iter()
-        .flatten()
-        .copied()
-        .collect();
+    let mut v = common::rest_vertices(scene);
     v[3 * raised + 2] += 0.006;
     v
 }
 
 #[test]
 fn the_sample_over_the_raised_vertex_wins() {
-    let scene = scene();
+    let scene = common::scene("flatten.toml");
     let net = &scene.world.network;
     let zmax = net.vertices.iter().map(|v| v[2]).fold(f64::MIN, f64::max);
     let top: Vec<usize> = (0..net.len())

@@ -1,4 +1,5 @@
 //! Shared by the planner's tests: the default scene, its MPM dough settled, and estimates.
+#![allow(dead_code)] // each test file uses some of these
 
 use std::path::PathBuf;
 
@@ -10,6 +11,18 @@ use knead_sim::{Preset, SimWorld};
 pub fn scene(name: &str) -> knead_model::Scene {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
     knead_model::load_scene(&root.join("shared/scenes").join(name)).unwrap()
+}
+
+/// The network's rest vertices (x y z interleaved): a flat, settled estimate.
+pub fn rest_vertices(scene: &knead_model::Scene) -> Vec<f64> {
+    scene
+        .world
+        .network
+        .vertices
+        .iter()
+        .flatten()
+        .copied()
+        .collect()
 }
 
 /// The scene's MPM dough, settled, and the estimator of its network.
