@@ -61,8 +61,12 @@ fn check(field: &'static str, ok: bool, message: String) -> Result<(), CameraErr
 #[derive(Debug, Clone)]
 pub struct DepthCamera {
     settings: CameraSettings,
-    /// Camera-to-world rotation (columns: right, down, forward).
+    /// Camera-to-world rotation (columns: right, down, forward), as the camera believes it:
+    /// its points are reported in the world through this pose.
     rotation: Matrix3<f64>,
+    /// Where the camera really is (rotation, optical centre): what it renders from. Equal
+    /// to the believed pose unless [`DepthCamera::with_pose_error`] miscalibrated it.
+    actual: (Matrix3<f64>, Vector3<f64>),
     focal: f64,
     /// Unit ray of each pixel in the camera frame.
     rays: Vec<Vector3<f64>>,
@@ -141,6 +145,7 @@ impl DepthCamera {
             }
         }
         Ok(Self {
+            actual: (rotation, pos),
             depth: vec![f64::INFINITY; rays.len()],
             rng: NoiseRng::new(settings.seed),
             settings,
@@ -148,6 +153,31 @@ impl DepthCamera {
             focal,
             rays,
         })
+    }
+
+    /// A camera whose real pose differs from the one it reports (a miscalibrated one, for
+    /// calibration tests): it renders from `offset` (m) and `rotation_deg` (roll, pitch, yaw
+    /// about the world axes, degrees, applied about the optical centre) away from its
+    /// settings' pose, and reports its points through the settings' pose.
+    pub fn with_pose_error(mut self, offset: [f64; 3], rotation_deg: [f64; 3]) -> Self {
+        let r = nalgebra::Rotation3::from_euler_angles(
+            rotation_deg[0].to_radians(),
+            rotation_deg[1].to_radians(),
+            rotation_deg[2].to_radians(),
+        );
+        self.actual = (
+            r.matrix() * self.rotation,
+            Vector3::from(self.settings.position) + Vector3::from(offset),
+        );
+        self
+    }
+
+    /// The pose it really renders from (x y z qx qy qz qw): [`pose`](Self::pose) unless
+    /// miscalibrated.
+    pub fn actual_pose(&self) -> [f64; 7] {
+        let q = UnitQuaternion::from_matrix(&self.actual.0);
+        let p = self.actual.1;
+        [p.x, p.y, p.z, q.i, q.j, q.k, q.w]
     }
 
     /// The settings.
@@ -172,8 +202,8 @@ impl DepthCamera {
         ee: Option<&Sphere>,
         out: &mut [f64],
     ) -> usize {
-        let pos = Vector3::from(self.settings.position);
-        let to_camera = self.rotation.transpose();
+        let (rotation, pos) = self.actual;
+        let to_camera = rotation.transpose();
         self.depth.fill(f64::INFINITY);
         let r = self.settings.splat_radius;
         for (p, _) in x.iter().zip(active).filter(|(_, a)| **a) {
@@ -225,7 +255,8 @@ impl DepthCamera {
         }
     }
 
-    /// Turns the z-buffer into noisy points in `out`; returns how many.
+    /// Turns the z-buffer into noisy points in `out`; returns how many. Rays are measured in
+    /// the camera frame and reported through the believed pose.
     fn sample(&mut self, out: &mut [f64]) -> usize {
         let pos = Vector3::from(self.settings.position);
         let hits = self.depth.iter().filter(|d| d.is_finite()).count();
