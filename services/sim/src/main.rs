@@ -1,5 +1,6 @@
 //! `knead-sim --scene FILE [--seconds T] [--lockstep] [--realtime [--pace X]]
-//! [--preset default|fine|realtime] [--camera particles|depth]`
+//! [--preset default|fine|realtime] [--camera particles|depth|external]
+//! [--camera-pose-error DX,DY,DZ,RX,RY,RZ]`
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -25,6 +26,9 @@ enum CameraArg {
     Particles,
     /// The scene's synthetic depth camera (noise, dropout, the EE sphere drawn).
     Depth,
+    /// None: an external camera service (knead-camera) publishes `camera/points`; the sim
+    /// publishes only `sim/particles`, the truth, each camera period.
+    External,
 }
 
 /// Simulates the scene's dough and end effector; publishes robot/state at 1 kHz of scene time,
@@ -54,6 +58,11 @@ struct Args {
     /// Override the scene's camera.mode.
     #[arg(long, value_enum)]
     camera: Option<CameraArg>,
+    /// Miscalibrate the depth camera (calibration tests): it renders from this far (mm) and
+    /// this rotated (degrees about the world axes) from the scene's pose, which it still
+    /// reports.
+    #[arg(long, value_name = "DX,DY,DZ,RX,RY,RZ", value_delimiter = ',', allow_negative_numbers = true)]
+    camera_pose_error: Option<Vec<f64>>,
     /// Resolution preset of the scene's [mpm] section.
     #[arg(long, value_enum, default_value_t = PresetArg::Default)]
     preset: PresetArg,
@@ -89,13 +98,32 @@ fn run(args: &Args) -> Result<(), String> {
         ));
     }
     let mut scene = knead_model::load_scene(&args.scene).map_err(|e| e.to_string())?;
-    if let Some(c) = args.camera {
-        scene.spec.camera.mode = match c {
-            CameraArg::Particles => "particles",
-            CameraArg::Depth => "depth",
-        }
-        .to_string();
+    let external_camera = matches!(args.camera, Some(CameraArg::External));
+    if external_camera && args.lockstep {
+        return Err(
+            "--camera external: lockstep waits for the sim's own frames; run it paced (--realtime) or free"
+                .into(),
+        );
     }
+    match args.camera {
+        Some(CameraArg::Particles) | Some(CameraArg::External) => {
+            scene.spec.camera.mode = "particles".into()
+        }
+        Some(CameraArg::Depth) => scene.spec.camera.mode = "depth".into(),
+        None => {}
+    }
+    let pose_error = match &args.camera_pose_error {
+        Some(e) if !scene.spec.camera.is_depth() => {
+            return Err(format!(
+                "--camera-pose-error {e:?}: needs the depth camera (--camera depth)"
+            ));
+        }
+        Some(e) if e.len() != 6 || !e.iter().all(|v| v.is_finite()) => {
+            return Err(format!("--camera-pose-error: expected six finite numbers, got {e:?}"));
+        }
+        Some(e) => Some(([e[0] * 1e-3, e[1] * 1e-3, e[2] * 1e-3], [e[3], e[4], e[5]])),
+        None => None,
+    };
     let preset = match args.preset {
         PresetArg::Default => Preset::Default,
         PresetArg::Fine => Preset::Fine,
@@ -104,18 +132,28 @@ fn run(args: &Args) -> Result<(), String> {
     // Before the MPM thread team starts, so its threads inherit the CPU affinity.
     knead_rt::apply_from_env("knead-sim", "sim-loop");
     let mut world = SimWorld::new(&scene, preset, args.threads).map_err(|e| e.to_string())?;
+    if let Some((offset, rotation)) = pose_error {
+        let actual = world.miscalibrate_camera(offset, rotation);
+        eprintln!(
+            "knead-sim: camera miscalibrated: it renders from {actual:?} (x y z qx qy qz qw) and reports the scene's pose"
+        );
+    }
     let m = &scene.spec.mpm;
     world.settle(m.settle_seconds, m.settle_damping);
     let node = BusNode::create("knead-sim").map_err(|e| e.to_string())?;
     node.cleanup_dead_nodes();
-    let mut ports = Ports::open(&node)?;
+    let mut ports = Ports::open(&node, !external_camera)?;
     eprintln!(
         "knead-sim: ready: {} particles, Δx {:.2} mm, {} substep(s)/ms, {} thread(s), camera {}, {}",
         world.solver().particles().len(),
         world.solver().settings().dx * 1e3,
         world.solver().substeps_for(knead_sim::PERIOD_S),
         world.solver().settings().threads,
-        scene.spec.camera.mode,
+        if external_camera {
+            "external"
+        } else {
+            &scene.spec.camera.mode
+        },
         match (args.realtime, args.lockstep) {
             (true, _) => format!("paced ×{}", args.pace),
             (false, true) => "lockstep".to_string(),

@@ -108,7 +108,8 @@ impl LoopStats {
 /// The sim's ports.
 pub struct Ports {
     state: Publisher<RobotState>,
-    cloud: Publisher<PointCloud>,
+    /// `None` when an external camera service (knead-camera) feeds `camera/points`.
+    cloud: Option<Publisher<PointCloud>>,
     /// Every particle, every camera frame, in every camera mode: the truth tasks are judged on.
     particles: Publisher<PointCloud>,
     truth: Publisher<SimTruth>,
@@ -118,12 +119,17 @@ pub struct Ports {
 }
 
 impl Ports {
-    /// Opens every service the sim uses.
-    pub fn open(node: &BusNode) -> Result<Self, String> {
+    /// Opens every service the sim uses; with `camera` false it leaves `camera/points` to an
+    /// external camera service and publishes only the truth each frame.
+    pub fn open(node: &BusNode, camera: bool) -> Result<Self, String> {
         let e = |e: knead_bus::OpenError| e.to_string();
         Ok(Self {
             state: node.publisher::<RobotState>().create().map_err(e)?,
-            cloud: node.publisher::<PointCloud>().create().map_err(e)?,
+            cloud: if camera {
+                Some(node.publisher::<PointCloud>().create().map_err(e)?)
+            } else {
+                None
+            },
             particles: node
                 .publisher::<PointCloud>()
                 .on_service(SIM_PARTICLES_SERVICE)
@@ -328,11 +334,13 @@ fn publish_state(ports: &mut Ports, world: &SimWorld) -> Result<u64, String> {
 
 fn publish_frame(ports: &mut Ports, world: &mut SimWorld) -> Result<u64, String> {
     let now = monotonic_ns();
-    let seq = ports
-        .cloud
-        .publish(|c| world.fill_cloud(c, now))
-        .map(|p| p.seq)
-        .map_err(|e| e.to_string())?;
+    let seq = match ports.cloud.as_mut() {
+        Some(cloud) => cloud
+            .publish(|c| world.fill_cloud(c, now))
+            .map(|p| p.seq)
+            .map_err(|e| e.to_string())?,
+        None => 0,
+    };
     ports
         .particles
         .publish(|c| world.fill_particles(c, now))

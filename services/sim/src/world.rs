@@ -390,6 +390,21 @@ impl SimWorld {
         }
     }
 
+    /// Moves the depth camera `offset` (m) and `rotation_deg` away from where it reports
+    /// itself ([`DepthCamera::with_pose_error`]); returns the pose it now renders from, or
+    /// `None` without a depth camera.
+    pub fn miscalibrate_camera(
+        &mut self,
+        offset: [f64; 3],
+        rotation_deg: [f64; 3],
+    ) -> Option<[f64; 7]> {
+        let cam = self.camera.take()?;
+        let cam = cam.with_pose_error(offset, rotation_deg);
+        let pose = cam.actual_pose();
+        self.camera = Some(cam);
+        Some(pose)
+    }
+
     /// Fills a `camera/points` frame. A depth camera sees the EE sphere as well as the dough:
     /// it hides what lies behind it, and its surface returns points.
     pub fn fill_cloud(&mut self, c: &mut PointCloud, origin_ns: u64) {

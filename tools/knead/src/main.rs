@@ -2,6 +2,7 @@
 
 mod bench;
 mod c3_cmd;
+mod calibrate_cmd;
 mod closed_loop;
 mod fig2_cmd;
 mod identify_cmd;
@@ -76,6 +77,11 @@ enum Command {
     },
     /// Paper Fig. 2: force–displacement loops of the joint topologies (CSV, PNG).
     Fig2(fig2_cmd::Fig2Args),
+    /// Calibration: `knead calibrate camera` finds the depth camera's pose from the EE sphere.
+    Calibrate {
+        #[command(subcommand)]
+        command: calibrate_cmd::CalibrateCommand,
+    },
     /// Start, supervise and stop a process set from a launch file.
     Launch(launch::LaunchArgs),
     /// A scripted stand-in for the planner: plans from the scene's [script], one per estimate.
@@ -217,6 +223,7 @@ fn main() -> ExitCode {
         Command::C3 {
             command: C3Command::Solve { file, steps, json },
         } => c3_cmd::solve(&file, steps, json),
+        Command::Calibrate { command } => calibrate_cmd::run(command).map(|_| ExitCode::SUCCESS),
         Command::Launch(args) => launch::run(args).map(|ok| {
             if ok {
                 ExitCode::SUCCESS
