@@ -6,6 +6,7 @@
 //! [launch]
 //! name = "sim"
 //! scene = "shared/scenes/flatten.toml"   # {scene} in args; `--scene` overrides
+//! calibration = "calibration/camera.toml" # {calibration} in args; `--calibration` overrides
 //! run_dir = "runs/{stamp}"               # {run_dir} in args
 //! shutdown_timeout = 5.0                  # s per process before SIGKILL
 //! ready_timeout = 30.0                    # s for a process's services to appear
@@ -41,6 +42,9 @@ pub struct LaunchSection {
     /// Default scene for `{scene}`.
     #[serde(default)]
     pub scene: Option<PathBuf>,
+    /// Default camera extrinsics for `{calibration}` (written by `knead calibrate camera`).
+    #[serde(default)]
+    pub calibration: Option<PathBuf>,
     /// Run folder for `{run_dir}` (may contain `{stamp}`).
     #[serde(default = "d_run_dir")]
     pub run_dir: String,

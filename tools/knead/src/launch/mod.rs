@@ -1,6 +1,7 @@
-//! `knead launch FILE.toml [--scene S] [--duration 20s|wall:20s] [--require-rt]
-//! [--print-systemd]`: the process set of a launch file, supervised.
+//! `knead launch FILE.toml [--scene S] [--calibration F] [--duration 20s|wall:20s]
+//! [--require-rt] [--check] [--print-systemd]`: the process set of a launch file, supervised.
 
+mod check;
 pub mod file;
 mod report;
 mod run;
@@ -22,6 +23,9 @@ pub struct LaunchArgs {
     /// Scene for `{scene}` (default: the launch file's).
     #[arg(long)]
     scene: Option<PathBuf>,
+    /// Camera extrinsics for `{calibration}` (default: the launch file's).
+    #[arg(long)]
+    calibration: Option<PathBuf>,
     /// Stop after this span of scene time (`20s`, `500ms`) or wall time (`wall:20s`).
     #[arg(long)]
     duration: Option<String>,
@@ -29,8 +33,12 @@ pub struct LaunchArgs {
     #[arg(long)]
     require_rt: bool,
     /// Print the equivalent systemd units instead of running.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "check")]
     print_systemd: bool,
+    /// A dry run: check binaries, input files, calibration, the run folder and the real-time
+    /// limits, start nothing; exit 1 when anything is unmet.
+    #[arg(long)]
+    check: bool,
     /// Also write the run summary as JSON into the run folder (summary.json).
     #[arg(long)]
     json: bool,
@@ -51,6 +59,9 @@ pub fn run(args: LaunchArgs) -> Result<bool, CliError> {
     if let Some(s) = &scene {
         vars.insert("scene", s.display().to_string());
     }
+    if let Some(c) = args.calibration.as_ref().or(file.launch.calibration.as_ref()) {
+        vars.insert("calibration", c.display().to_string());
+    }
     let mut resolved = Vec::new();
     for (i, p) in file.process.iter().enumerate() {
         let program = run::resolve_binary(&p.binary).expect("checked by load");
@@ -61,11 +72,68 @@ pub fn run(args: LaunchArgs) -> Result<bool, CliError> {
                 args.file.display()
             )));
         }
+        if let Some(a) = argv.iter().find(|a| a.contains("{calibration}")) {
+            return Err(CliError::input(format!(
+                "{}: process[{i}].args: `{a}` needs camera extrinsics: give --calibration or launch.calibration",
+                args.file.display()
+            )));
+        }
         resolved.push((program, argv));
     }
     if args.print_systemd {
-        print!("{}", systemd::units(&file, &resolved));
+        let cwd = std::env::current_dir()
+            .map_err(|e| CliError::input(format!("the working directory: {e}")))?;
+        // Under systemd the run folder is made at each start (systemd::run_dir_unit); the
+        // processes find it through the `latest` link beside it.
+        let mut v = vars.clone();
+        v.insert("run_dir", systemd::current_run_dir(&file.launch.run_dir));
+        v.insert("stamp", systemd::LATEST.to_string());
+        let resolved: Vec<(PathBuf, Vec<String>)> = file
+            .process
+            .iter()
+            .zip(&resolved)
+            .map(|(p, (program, _))| {
+                (
+                    program.clone(),
+                    p.args.iter().map(|a| run::expand(a, &v)).collect(),
+                )
+            })
+            .collect();
+        let units = systemd::units(&file, &resolved, &cwd);
+        print!("{units}");
+        for (p, (_, argv)) in file.process.iter().zip(&resolved) {
+            for (flag, value) in argv.iter().zip(argv.iter().skip(1)) {
+                if check::INPUT_FILE_OPTIONS.contains(&flag.as_str()) && !cwd.join(value).is_file() {
+                    eprintln!(
+                        "knead launch --print-systemd: warning: {}: {flag} {value} does not exist in the units' working directory {}: export them from the directory the launch file's paths are relative to",
+                        p.name,
+                        cwd.display()
+                    );
+                }
+            }
+        }
         return Ok(true);
+    }
+    if args.check {
+        let findings = check::check(&file, &resolved, &run_dir, run::rt_preconditions(&file));
+        let unmet = findings.iter().filter(|f| !f.ok).count();
+        for f in &findings {
+            println!("{} {}", if f.ok { "ok  " } else { "FAIL" }, f.text);
+        }
+        if unmet == 0 {
+            println!(
+                "knead launch --check: {}: ready to start ({} checks)",
+                args.file.display(),
+                findings.len()
+            );
+        } else {
+            println!(
+                "knead launch --check: {}: {unmet} of {} checks unmet",
+                args.file.display(),
+                findings.len()
+            );
+        }
+        return Ok(unmet == 0);
     }
     let (facts, problems) = run::rt_preconditions(&file);
     for f in &facts {

@@ -1,0 +1,128 @@
+//! `knead calibrate camera` against the simulator, through the real bridge: the sim's depth
+//! camera is miscalibrated by a known pose error (it renders from one pose and reports
+//! another, as a camera whose extrinsics are off); the calibration moves the EE sphere to ten
+//! positions, and the extrinsics it writes are the camera's real pose within 1 mm and 0.2°.
+
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use knead_bus::PREFIX_ENV;
+use knead_perception::{CameraPose, CameraSettings, DepthCamera, Extrinsics};
+use knead_tests::{Guarded, TestBus, workspace_bin, workspace_root};
+
+/// Millimetres and degrees, as `knead-sim --camera-pose-error` takes them.
+const POSE_ERROR: [f64; 6] = [8.0, -5.0, 6.0, 0.8, -0.5, 1.2];
+
+/// Where the sim's camera really renders from: the scene's camera moved by POSE_ERROR.
+fn actual_pose(scene: &knead_model::Scene) -> CameraPose {
+    let c = &scene.spec.camera;
+    let cam = DepthCamera::new(CameraSettings {
+        position: c.position,
+        look_at: c.look_at,
+        width: c.width,
+        height: c.height,
+        fov_y_deg: c.fov_y_deg,
+        noise_sigma: c.noise_sigma,
+        dropout: c.dropout,
+        outlier_fraction: c.outlier_fraction,
+        splat_radius: 0.005,
+        seed: c.seed,
+    })
+    .unwrap()
+    .with_pose_error(
+        [
+            POSE_ERROR[0] * 1e-3,
+            POSE_ERROR[1] * 1e-3,
+            POSE_ERROR[2] * 1e-3,
+        ],
+        [POSE_ERROR[3], POSE_ERROR[4], POSE_ERROR[5]],
+    );
+    CameraPose::from_xyz_quat(&cam.actual_pose())
+}
+
+#[test]
+fn calibration_recovers_a_miscalibrated_camera_through_the_bridge() {
+    let bus = TestBus::new("calib");
+    let scene_path = workspace_root().join("shared/scenes/flatten.toml");
+    let scene = knead_model::load_scene(&scene_path).unwrap();
+    let error: Vec<String> = POSE_ERROR.iter().map(|v| v.to_string()).collect();
+    let mut sim = Guarded::spawn(
+        Command::new(workspace_bin("knead-sim"))
+            .arg("--scene")
+            .arg(&scene_path)
+            .args(["--realtime", "--preset", "realtime", "--threads", "1"])
+            .args(["--camera", "depth", "--camera-pose-error", &error.join(",")])
+            .env(PREFIX_ENV, &bus.prefix)
+            .stderr(Stdio::piped()),
+    );
+    assert!(sim.await_stderr("ready"), "knead-sim did not start");
+    let mut bridge = Guarded::spawn(
+        Command::new(workspace_bin("knead-bridge"))
+            .arg("--scene")
+            .arg(&scene_path)
+            .env(PREFIX_ENV, &bus.prefix)
+            .stderr(Stdio::piped()),
+    );
+    assert!(bridge.await_stderr("ready"), "knead-bridge did not start");
+    let dir = tempfile::tempdir().unwrap();
+    let out_path = dir.path().join("camera.toml");
+    let out = Command::new(workspace_bin("knead"))
+        .args(["calibrate", "camera", "--scene"])
+        .arg(&scene_path)
+        .arg("--out")
+        .arg(&out_path)
+        .args(["--timeout", "240"])
+        .env(PREFIX_ENV, &bus.prefix)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stdout}{stderr}");
+    bridge.signal(libc::SIGINT);
+    sim.signal(libc::SIGINT);
+    let _ = bridge.wait_timeout(Duration::from_secs(10));
+    let _ = sim.wait_timeout(Duration::from_secs(10));
+
+    // A residual per position, each used.
+    let rows = stdout.lines().filter(|l| l.ends_with("mm   yes")).count();
+    assert_eq!(rows, 10, "{stdout}");
+    let written = Extrinsics::load(&out_path).unwrap();
+    let actual = actual_pose(&scene);
+    let reported = CameraPose::from_xyz_quat(&DepthCamera::new(CameraSettings {
+        position: scene.spec.camera.position,
+        look_at: scene.spec.camera.look_at,
+        width: 64,
+        height: 48,
+        fov_y_deg: 45.0,
+        noise_sigma: 0.0,
+        dropout: 0.0,
+        outlier_fraction: 0.0,
+        splat_radius: 0.005,
+        seed: 1,
+    })
+    .unwrap()
+    .pose());
+    // The error to recover is well above the target, and it is recovered.
+    assert!(reported.translation_error_m(&actual) > 0.009);
+    assert!(reported.rotation_error_deg(&actual) > 1.0);
+    let dt = written.pose.translation_error_m(&actual);
+    let dr = written.pose.rotation_error_deg(&actual);
+    eprintln!("recovered within {:.3} mm, {:.4}°", dt * 1e3, dr);
+    assert!(dt <= 0.001, "translation off by {:.3} mm\n{stdout}", dt * 1e3);
+    assert!(dr <= 0.2, "rotation off by {dr:.4}°\n{stdout}");
+    let fit = written.fit.expect("the file carries the fit");
+    assert_eq!(fit.positions, 10);
+}
+
+#[test]
+fn calibration_refuses_too_few_positions_before_moving_anything() {
+    let out = Command::new(workspace_bin("knead"))
+        .args(["calibrate", "camera", "--scene"])
+        .arg(workspace_root().join("shared/scenes/flatten.toml"))
+        .args(["--out", "/nonexistent/x.toml", "--positions", "5"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--positions: expected at least 8, got 5"), "{err}");
+}
