@@ -45,6 +45,7 @@ fn cargo() -> Command {
 
 fn prerequisites() -> Result<(), Fail> {
     prereq::ensure_libclang()?;
+    prereq::ensure_system_packages()?;
     prereq::ensure_venv()?;
     prereq::ensure_fr3_mjcf().map(|_| ())
 }

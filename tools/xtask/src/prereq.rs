@@ -16,12 +16,7 @@ fn is_root() -> bool {
 }
 
 fn libclang_present() -> bool {
-    let dpkg = Command::new("dpkg-query")
-        .args(["-W", "-f=${Status}", "libclang-dev"])
-        .output()
-        .map(|o| String::from_utf8_lossy(&o.stdout).contains("install ok installed"))
-        .unwrap_or(false);
-    dpkg || std::env::var_os("LIBCLANG_PATH").is_some()
+    dpkg_installed("libclang-dev") || std::env::var_os("LIBCLANG_PATH").is_some()
 }
 
 /// Installs Debian packages with apt-get as root, or says exactly what to run.
@@ -38,6 +33,35 @@ fn apt_install(packages: &[&str], why: &str) -> Result<(), Fail> {
         .args(["install", "-y", "-qq", "--no-install-recommends"])
         .args(packages)
         .env("DEBIAN_FRONTEND", "noninteractive"))
+}
+
+fn dpkg_installed(package: &str) -> bool {
+    Command::new("dpkg-query")
+        .args(["-W", "-f=${Status}", package])
+        .output()
+        .map(|o| String::from_utf8_lossy(&o.stdout).contains("install ok installed"))
+        .unwrap_or(false)
+}
+
+/// Debian's libusb (pyrealsense2 does not import without it: the camera service) and
+/// systemd-analyze (the test that verifies the exported units).
+pub fn ensure_system_packages() -> Result<(), Fail> {
+    let mut missing = Vec::new();
+    if !dpkg_installed("libusb-1.0-0") {
+        missing.push("libusb-1.0-0");
+    }
+    let analyze = Command::new("systemd-analyze")
+        .arg("--version")
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    if !analyze {
+        missing.push("systemd");
+    }
+    if missing.is_empty() {
+        return Ok(());
+    }
+    apt_install(&missing, "the camera service (libusb) and the systemd unit test")
 }
 
 /// libclang for iceoryx2's bindgen.
