@@ -4,7 +4,9 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
-use knead_blocks::{Block, DeformableState, PointCloud, RobotState};
+use knead_blocks::{
+    Block, DeformableState, PointCloud, RobotState, perception::deformable_flags,
+};
 use knead_bus::{BusNode, Flow, WaitLoop, Wake, clock::monotonic_ns};
 use knead_estimator::{EePoses, EstimatorStats, ee_mask, estimate_frame, estimator_for};
 
@@ -15,6 +17,11 @@ struct Args {
     /// Scene file (TOML).
     #[arg(long)]
     scene: PathBuf,
+    /// No camera frame for this long (ms of wall time; default three camera periods, at
+    /// least 100 ms): the last estimate is republished flagged STALE_INPUT, once per period
+    /// of silence, until frames come again.
+    #[arg(long)]
+    stale_after_ms: Option<u64>,
     /// Write the run's counters as JSON to this file at exit.
     #[arg(long)]
     stats_json: Option<PathBuf>,
@@ -63,13 +70,45 @@ fn run(args: &Args) -> Result<(), String> {
     let mut stats = EstimatorStats::default();
     let mut last_scene_time = None;
     let mut failure = None;
+    let stale_after = std::time::Duration::from_millis(
+        args.stale_after_ms
+            .unwrap_or(((3.0 * scene.spec.camera.period * 1e3).round() as u64).max(100)),
+    );
+    // The last estimate, for republishing flagged while the camera is silent.
+    let mut last = knead_blocks::boxed_zeroed::<DeformableState>();
+    let mut have_last = false;
+    let mut stale_published = 0u64;
+    let mut silent = false;
     // The interval keeps systemd's watchdog fed while no camera frames come.
     let mut wait = WaitLoop::new().interval(std::time::Duration::from_millis(500));
-    let id = wait.attach(&clouds);
+    let id = wait.attach_with_deadline(&clouds, stale_after);
     wait.run(|wake| {
         notifier.keep_alive();
+        if wake == Wake::Deadline(id) && have_last {
+            if !silent {
+                eprintln!(
+                    "knead-estimator: no camera/points for {} ms: republishing the last estimate flagged STALE_INPUT",
+                    stale_after.as_millis()
+                );
+                silent = true;
+            }
+            let result = publisher.publish(|out| {
+                *out = *last;
+                out.flags |= deformable_flags::STALE_INPUT;
+            });
+            stale_published += 1;
+            if let Err(e) = result {
+                failure = Some(e.to_string());
+                return Flow::Stop;
+            }
+            return Flow::Continue;
+        }
         if wake != Wake::Data(id) {
             return Flow::Continue;
+        }
+        if silent {
+            eprintln!("knead-estimator: camera/points is back");
+            silent = false;
         }
         let cloud = match clouds.latest() {
             Ok(Some(c)) => c,
@@ -110,7 +149,9 @@ fn run(args: &Args) -> Result<(), String> {
                 out,
             );
             out.header.set_input(0, &cloud.header, cloud.recv_ns);
+            *last = *out;
         });
+        have_last = true;
         stats.busy_ns += monotonic_ns() - start;
         if let Err(e) = result {
             failure = Some(e.to_string());
@@ -120,13 +161,14 @@ fn run(args: &Args) -> Result<(), String> {
     })
     .map_err(|e| e.to_string())?;
     eprintln!(
-        "knead-estimator: {} frames ({} with too few points, {} with occluded vertices, {} depth frames unmasked), {} rejected, {} resets, {:.1} µs per frame",
+        "knead-estimator: {} frames ({} with too few points, {} with occluded vertices, {} depth frames unmasked), {} rejected, {} resets, {} stale-input republications, {:.1} µs per frame",
         stats.frames,
         stats.too_few_points,
         stats.occluded_frames,
         stats.unmasked_frames,
         stats.rejected,
         stats.resets,
+        stale_published,
         stats.busy_ns as f64 * 1e-3 / stats.frames.max(1) as f64
     );
     if let Some(path) = &args.stats_json {
@@ -137,6 +179,7 @@ fn run(args: &Args) -> Result<(), String> {
             "unmasked_frames": stats.unmasked_frames,
             "rejected": stats.rejected,
             "resets": stats.resets,
+            "stale_input": stale_published,
             "frame_us": stats.busy_ns as f64 * 1e-3 / stats.frames.max(1) as f64,
         });
         std::fs::write(path, serde_json::to_string_pretty(&json).expect("JSON"))

@@ -162,7 +162,12 @@ fn run(args: &Args) -> Result<(), String> {
         if next_ns.is_some_and(|n| t < n - half_frame_ns) {
             return Flow::Continue;
         }
-        if est.flags & (deformable_flags::TOO_FEW_POINTS | deformable_flags::UNMASKED) != 0 {
+        if est.flags
+            & (deformable_flags::TOO_FEW_POINTS
+                | deformable_flags::UNMASKED
+                | deformable_flags::STALE_INPUT)
+            != 0
+        {
             refusals.flagged += 1;
             return Flow::Continue;
         }

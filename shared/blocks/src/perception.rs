@@ -26,6 +26,10 @@ pub mod deformable_flags {
     /// A depth frame with no EE pose within 2 ms of it to mask the sphere by: the EE's own
     /// returns may be in the estimate, which must not be planned on.
     pub const UNMASKED: u64 = 1 << 3;
+    /// No camera frame for longer than the estimator's stale-input budget (the camera
+    /// stopped or vanished): the last estimate, republished so consumers and the log see the
+    /// silence; it must not be planned on.
+    pub const STALE_INPUT: u64 = 1 << 4;
 }
 
 message! {

@@ -61,7 +61,8 @@ pub fn run(args: ScriptPlansArgs) -> Result<(), CliError> {
         if knead_blocks::Block::validate(&*est).is_err()
             || est.flags
                 & (knead_blocks::perception::deformable_flags::TOO_FEW_POINTS
-                    | knead_blocks::perception::deformable_flags::UNMASKED)
+                    | knead_blocks::perception::deformable_flags::UNMASKED
+                    | knead_blocks::perception::deformable_flags::STALE_INPUT)
                 != 0
         {
             rejected += 1;
