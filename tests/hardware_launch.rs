@@ -192,7 +192,11 @@ fn exported_units_verify_clean_and_every_path_exists_from_their_working_director
     let cal = extrinsics(dir.path());
     for launch in ["shared/launch/franka.toml", "shared/launch/sim.toml"] {
         let units = units(launch, &cal);
-        let set = if launch.contains("franka") { "franka" } else { "sim" };
+        let set = if launch.contains("franka") {
+            "franka"
+        } else {
+            "sim"
+        };
         let out_dir = dir.path().join(set);
         std::fs::create_dir_all(&out_dir).unwrap();
         let mut paths = Vec::new();
@@ -209,7 +213,11 @@ fn exported_units_verify_clean_and_every_path_exists_from_their_working_director
             .unwrap();
         let (vout, verr) = text(&verify);
         assert!(verify.status.success(), "{launch}: {vout}{verr}");
-        assert_eq!(verr.trim(), "", "{launch}: systemd-analyze verify is not clean");
+        assert_eq!(
+            verr.trim(),
+            "",
+            "{launch}: systemd-analyze verify is not clean"
+        );
 
         // Every path a unit names exists from its working directory; the run folder's
         // files are made at start, so their folder is checked after the run unit ran.
@@ -224,17 +232,27 @@ fn exported_units_verify_clean_and_every_path_exists_from_their_working_director
             if name.ends_with("-run.service") {
                 continue;
             }
-            for token in exec.split_whitespace().filter(|t| t.contains('/')) {
+            // Paths: tokens with a slash that are not URLs (the robot's fci://HOST).
+            for token in exec
+                .split_whitespace()
+                .filter(|t| t.contains('/') && !t.contains("://"))
+            {
                 let token = token.trim_matches('"');
                 if token.starts_with("runs/latest/") {
                     in_run_dir.push(token.to_string());
                     continue;
                 }
                 let resolved = Path::new(wd).join(token);
-                assert!(resolved.exists(), "{name}: {token} does not exist from {wd}");
+                assert!(
+                    resolved.exists(),
+                    "{name}: {token} does not exist from {wd}"
+                );
             }
         }
-        assert!(!in_run_dir.is_empty(), "{launch}: the recorder writes into the run folder");
+        assert!(
+            !in_run_dir.is_empty(),
+            "{launch}: the recorder writes into the run folder"
+        );
         assert!(
             !units.values().any(|u| u.contains("runs/20")),
             "{launch}: a run folder was fixed at export time"
@@ -266,7 +284,10 @@ fn exported_units_verify_clean_and_every_path_exists_from_their_working_director
         made.sort();
         assert_eq!(made.len(), 2, "{made:?}");
         let latest = std::fs::read_link(scratch.join("runs/latest")).unwrap();
-        assert!(made.contains(&latest.display().to_string()), "{latest:?} {made:?}");
+        assert!(
+            made.contains(&latest.display().to_string()),
+            "{latest:?} {made:?}"
+        );
         for f in &in_run_dir {
             assert!(
                 scratch.join(f).parent().unwrap().is_dir(),

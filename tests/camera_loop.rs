@@ -1,0 +1,157 @@
+//! The same loop, sim or hardware: the shipped real-time set (`shared/launch/sim.toml`) with
+//! the sim's own camera off (`--camera external`) and knead-camera on the software device in
+//! its place, rendering the sim's particles and the EE sphere into z16 frames and running its
+//! real pipeline (deprojection, extrinsics, crop, table-plane fit, sphere removal). The
+//! estimator and planner run unchanged; nothing is lost; the estimates follow the truth; the
+//! task judge applies to the run.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use knead_blocks::{
+    BlockKind, DeformableState, PointCloud, SimTruth, from_bytes,
+    perception::{cloud_mode, deformable_flags},
+};
+use knead_tests::{TestBus, launch_summary, workspace_root};
+
+/// sim.toml with knead-camera feeding camera/points, its run folder in `dir`.
+fn camera_set(dir: &Path, pace: f64) -> std::path::PathBuf {
+    let root = workspace_root();
+    let text = std::fs::read_to_string(root.join("shared/launch/sim.toml")).unwrap();
+    let scene = root.join("shared/scenes/flatten.toml");
+    let mut text = text
+        .replace(
+            "run_dir = \"runs/{stamp}\"",
+            &format!("run_dir = \"{}\"", dir.join("run").display()),
+        )
+        .replace(
+            "scene = \"shared/scenes/flatten.toml\"",
+            &format!("scene = \"{}\"", scene.display()),
+        );
+    for (from, to) in [
+        (
+            "\"--camera\", \"depth\"",
+            "\"--camera\", \"external\"".to_string(),
+        ),
+        (
+            "\"--realtime\",",
+            format!("\"--realtime\", \"--pace\", \"{pace}\","),
+        ),
+    ] {
+        assert!(text.contains(from), "sim.toml: `{from}` not found");
+        text = text.replace(from, &to);
+    }
+    text.push_str(&format!(
+        r#"
+[[process]]
+name = "camera"
+binary = "{camera}"
+args = ["--scene", "{{scene}}", "--source", "sim", "--extrinsics", "{extrinsics}",
+        "--stats-json", "{{run_dir}}/camera.json"]
+after = ["recorder"]
+ready_services = ["camera/points"]
+"#,
+        camera = root.join("services/camera/knead-camera").display(),
+        extrinsics = root.join("services/camera/sim-camera.toml").display(),
+    ));
+    let path = dir.join("camera-set.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+#[test]
+fn knead_camera_on_the_software_device_feeds_the_closed_loop_against_the_sim() {
+    let dir = tempfile::tempdir().unwrap();
+    let launch = camera_set(dir.path(), 0.5);
+    let bus = TestBus::new("camloop");
+    let s = launch_summary(&launch, &dir.path().join("run"), 6.0, &bus);
+    for p in s["launch"]["processes"].as_array().unwrap() {
+        assert_eq!(p["exit"], "exit 0", "{p}");
+    }
+    assert_eq!(s["log"]["complete"], true);
+    assert_eq!(s["log"]["lost_samples"], 0, "{}", s["log"]);
+
+    let mcap = dir.path().join("run/run.mcap");
+    let mut clouds = 0usize;
+    let mut depth = 0usize;
+    let mut truths: BTreeMap<i64, Box<SimTruth>> = BTreeMap::new();
+    let mut estimates: Vec<Box<DeformableState>> = Vec::new();
+    knead_log::read_blocks(&mcap, |m| match m.kind {
+        BlockKind::PointCloud => {
+            if let Some(c) = from_bytes::<PointCloud>(m.body) {
+                clouds += 1;
+                depth += (c.mode == cloud_mode::DEPTH) as usize;
+            }
+        }
+        BlockKind::SimTruth => {
+            if let Some(t) = from_bytes::<SimTruth>(m.body) {
+                truths.insert(t.header.scene_time_ns, t);
+            }
+        }
+        BlockKind::DeformableState => {
+            if let Some(e) = from_bytes::<DeformableState>(m.body) {
+                estimates.push(e);
+            }
+        }
+        _ => {}
+    })
+    .unwrap();
+    // camera/points came from knead-camera only: depth frames, about one per sim frame.
+    assert!(
+        clouds > 0 && depth == clouds,
+        "{depth} of {clouds} clouds are depth"
+    );
+    assert!(
+        clouds as f64 >= 0.8 * truths.len() as f64,
+        "{clouds} camera frames for {} sim frames",
+        truths.len()
+    );
+    // The estimates follow the truth: each unflagged estimate's visible vertices against the
+    // sim's extremes at the same scene time.
+    let mut errors = Vec::new();
+    let bad = deformable_flags::TOO_FEW_POINTS | deformable_flags::UNMASKED;
+    let mut flagged = 0usize;
+    for e in &estimates {
+        if e.flags & bad != 0 {
+            flagged += 1;
+            continue;
+        }
+        let Some(t) = truths.get(&e.header.scene_time_ns) else {
+            continue;
+        };
+        for v in 0..e.vertex_count as usize {
+            if e.occluded & (1 << v) != 0 {
+                continue;
+            }
+            let d: f64 = (0..3)
+                .map(|k| (e.positions[3 * v + k] - t.extreme_points[3 * v + k]).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            errors.push(d);
+        }
+    }
+    assert!(!errors.is_empty(), "no estimate matched a truth frame");
+    errors.sort_by(f64::total_cmp);
+    let median = errors[errors.len() / 2];
+    let p90 = errors[errors.len() * 9 / 10];
+    eprintln!(
+        "{} estimates ({flagged} flagged), vertex error median {:.2} mm, p90 {:.2} mm",
+        estimates.len(),
+        median * 1e3,
+        p90 * 1e3
+    );
+    assert!(
+        flagged * 10 <= estimates.len(),
+        "{flagged} of {} flagged",
+        estimates.len()
+    );
+    assert!(
+        median <= 0.006,
+        "median vertex error {:.2} mm",
+        median * 1e3
+    );
+    // The judge applies: a verdict on the sim's truth.
+    let task = &s["task"];
+    assert!(task.is_object(), "no task verdict: {s}");
+    assert!(task["reached"].is_boolean(), "{task}");
+}
