@@ -14,8 +14,9 @@ use knead_blocks::{
 };
 use knead_tests::{TestBus, launch_summary, workspace_root};
 
-/// sim.toml with knead-camera feeding camera/points, its run folder in `dir`.
-fn camera_set(dir: &Path, pace: f64) -> std::path::PathBuf {
+/// sim.toml at `pace`, its run folder in `dir`; with `external`, knead-camera feeds
+/// camera/points in place of the sim's own depth camera.
+fn camera_set(dir: &Path, pace: f64, external: bool) -> std::path::PathBuf {
     let root = workspace_root();
     let text = std::fs::read_to_string(root.join("shared/launch/sim.toml")).unwrap();
     let scene = root.join("shared/scenes/flatten.toml");
@@ -28,10 +29,26 @@ fn camera_set(dir: &Path, pace: f64) -> std::path::PathBuf {
             "scene = \"shared/scenes/flatten.toml\"",
             &format!("scene = \"{}\"", scene.display()),
         );
+    if !external {
+        let from = "\"--realtime\",";
+        assert!(text.contains(from));
+        let path = dir.join("sim-set.toml");
+        std::fs::write(
+            &path,
+            text.replace(from, &format!("\"--realtime\", \"--pace\", \"{pace}\",")),
+        )
+        .unwrap();
+        return path;
+    }
     for (from, to) in [
         (
             "\"--camera\", \"depth\"",
             "\"--camera\", \"external\"".to_string(),
+        ),
+        // The sim no longer makes camera/points: knead-camera does, from the sim's particles.
+        (
+            "ready_services = [\"robot/state\", \"camera/points\"]",
+            "ready_services = [\"robot/state\"]".to_string(),
         ),
         (
             "\"--realtime\",",
@@ -48,7 +65,7 @@ name = "camera"
 binary = "{camera}"
 args = ["--scene", "{{scene}}", "--source", "sim", "--extrinsics", "{extrinsics}",
         "--stats-json", "{{run_dir}}/camera.json"]
-after = ["recorder"]
+after = ["sim"]
 ready_services = ["camera/points"]
 "#,
         camera = root.join("services/camera/knead-camera").display(),
@@ -59,11 +76,22 @@ ready_services = ["camera/points"]
     path
 }
 
-#[test]
-fn knead_camera_on_the_software_device_feeds_the_closed_loop_against_the_sim() {
+/// What one run of the set showed.
+struct Run {
+    summary: serde_json::Value,
+    clouds: usize,
+    depth: usize,
+    frames: usize,
+    estimates: usize,
+    flagged: usize,
+    median: f64,
+    p90: f64,
+}
+
+fn run(external: bool) -> Run {
     let dir = tempfile::tempdir().unwrap();
-    let launch = camera_set(dir.path(), 0.5);
-    let bus = TestBus::new("camloop");
+    let launch = camera_set(dir.path(), 0.5, external);
+    let bus = TestBus::new(if external { "camloop" } else { "simloop" });
     let s = launch_summary(&launch, &dir.path().join("run"), 6.0, &bus);
     for p in s["launch"]["processes"].as_array().unwrap() {
         assert_eq!(p["exit"], "exit 0", "{p}");
@@ -132,26 +160,63 @@ fn knead_camera_on_the_software_device_feeds_the_closed_loop_against_the_sim() {
     }
     assert!(!errors.is_empty(), "no estimate matched a truth frame");
     errors.sort_by(f64::total_cmp);
-    let median = errors[errors.len() / 2];
-    let p90 = errors[errors.len() * 9 / 10];
-    eprintln!(
-        "{} estimates ({flagged} flagged), vertex error median {:.2} mm, p90 {:.2} mm",
-        estimates.len(),
-        median * 1e3,
-        p90 * 1e3
+    Run {
+        clouds,
+        depth,
+        frames: truths.len(),
+        estimates: estimates.len(),
+        flagged,
+        median: errors[errors.len() / 2],
+        p90: errors[errors.len() * 9 / 10],
+        summary: s,
+    }
+}
+
+#[test]
+fn knead_camera_on_the_software_device_feeds_the_closed_loop_against_the_sim() {
+    let sim_camera = run(false);
+    let knead_camera = run(true);
+    for (name, r) in [("sim camera", &sim_camera), ("knead-camera", &knead_camera)] {
+        eprintln!(
+            "{name}: {} clouds for {} sim frames, {} estimates ({} flagged), vertex error median {:.2} mm, p90 {:.2} mm",
+            r.clouds,
+            r.frames,
+            r.estimates,
+            r.flagged,
+            r.median * 1e3,
+            r.p90 * 1e3
+        );
+    }
+    let r = &knead_camera;
+    // camera/points came from knead-camera only: depth frames, about one per sim frame.
+    assert!(
+        r.clouds > 0 && r.depth == r.clouds,
+        "{} of {} clouds are depth",
+        r.depth,
+        r.clouds
     );
     assert!(
-        flagged * 10 <= estimates.len(),
-        "{flagged} of {} flagged",
-        estimates.len()
+        r.clouds as f64 >= 0.8 * r.frames as f64,
+        "{} camera frames for {} sim frames",
+        r.clouds,
+        r.frames
     );
     assert!(
-        median <= 0.006,
-        "median vertex error {:.2} mm",
-        median * 1e3
+        r.flagged * 10 <= r.estimates,
+        "{} of {} flagged",
+        r.flagged,
+        r.estimates
+    );
+    // The estimator cannot tell the cameras apart: its error on knead-camera's frames is the
+    // error on the sim's own depth camera, within 1.5 mm.
+    assert!(
+        r.median <= sim_camera.median + 0.0015,
+        "median vertex error {:.2} mm against {:.2} mm with the sim's camera",
+        r.median * 1e3,
+        sim_camera.median * 1e3
     );
     // The judge applies: a verdict on the sim's truth.
-    let task = &s["task"];
-    assert!(task.is_object(), "no task verdict: {s}");
+    let task = &r.summary["task"];
+    assert!(task.is_object(), "no task verdict: {}", r.summary);
     assert!(task["reached"].is_boolean(), "{task}");
 }
