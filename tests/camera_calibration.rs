@@ -88,27 +88,33 @@ fn calibration_recovers_a_miscalibrated_camera_through_the_bridge() {
     assert_eq!(rows, 10, "{stdout}");
     let written = Extrinsics::load(&out_path).unwrap();
     let actual = actual_pose(&scene);
-    let reported = CameraPose::from_xyz_quat(&DepthCamera::new(CameraSettings {
-        position: scene.spec.camera.position,
-        look_at: scene.spec.camera.look_at,
-        width: 64,
-        height: 48,
-        fov_y_deg: 45.0,
-        noise_sigma: 0.0,
-        dropout: 0.0,
-        outlier_fraction: 0.0,
-        splat_radius: 0.005,
-        seed: 1,
-    })
-    .unwrap()
-    .pose());
+    let reported = CameraPose::from_xyz_quat(
+        &DepthCamera::new(CameraSettings {
+            position: scene.spec.camera.position,
+            look_at: scene.spec.camera.look_at,
+            width: 64,
+            height: 48,
+            fov_y_deg: 45.0,
+            noise_sigma: 0.0,
+            dropout: 0.0,
+            outlier_fraction: 0.0,
+            splat_radius: 0.005,
+            seed: 1,
+        })
+        .unwrap()
+        .pose(),
+    );
     // The error to recover is well above the target, and it is recovered.
     assert!(reported.translation_error_m(&actual) > 0.009);
     assert!(reported.rotation_error_deg(&actual) > 1.0);
     let dt = written.pose.translation_error_m(&actual);
     let dr = written.pose.rotation_error_deg(&actual);
     eprintln!("recovered within {:.3} mm, {:.4}°", dt * 1e3, dr);
-    assert!(dt <= 0.001, "translation off by {:.3} mm\n{stdout}", dt * 1e3);
+    assert!(
+        dt <= 0.001,
+        "translation off by {:.3} mm\n{stdout}",
+        dt * 1e3
+    );
     assert!(dr <= 0.2, "rotation off by {dr:.4}°\n{stdout}");
     let fit = written.fit.expect("the file carries the fit");
     assert_eq!(fit.positions, 10);
@@ -124,5 +130,8 @@ fn calibration_refuses_too_few_positions_before_moving_anything() {
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("--positions: expected at least 8, got 5"), "{err}");
+    assert!(
+        err.contains("--positions: expected at least 8, got 5"),
+        "{err}"
+    );
 }

@@ -4,9 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
-use knead_blocks::{
-    Block, DeformableState, PointCloud, RobotState, perception::deformable_flags,
-};
+use knead_blocks::{Block, DeformableState, PointCloud, RobotState, perception::deformable_flags};
 use knead_bus::{BusNode, Flow, WaitLoop, Wake, clock::monotonic_ns};
 use knead_estimator::{EePoses, EstimatorStats, ee_mask, estimate_frame, estimator_for};
 

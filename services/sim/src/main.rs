@@ -61,7 +61,12 @@ struct Args {
     /// Miscalibrate the depth camera (calibration tests): it renders from this far (mm) and
     /// this rotated (degrees about the world axes) from the scene's pose, which it still
     /// reports.
-    #[arg(long, value_name = "DX,DY,DZ,RX,RY,RZ", value_delimiter = ',', allow_negative_numbers = true)]
+    #[arg(
+        long,
+        value_name = "DX,DY,DZ,RX,RY,RZ",
+        value_delimiter = ',',
+        allow_negative_numbers = true
+    )]
     camera_pose_error: Option<Vec<f64>>,
     /// Resolution preset of the scene's [mpm] section.
     #[arg(long, value_enum, default_value_t = PresetArg::Default)]
@@ -119,7 +124,9 @@ fn run(args: &Args) -> Result<(), String> {
             ));
         }
         Some(e) if e.len() != 6 || !e.iter().all(|v| v.is_finite()) => {
-            return Err(format!("--camera-pose-error: expected six finite numbers, got {e:?}"));
+            return Err(format!(
+                "--camera-pose-error: expected six finite numbers, got {e:?}"
+            ));
         }
         Some(e) => Some(([e[0] * 1e-3, e[1] * 1e-3, e[2] * 1e-3], [e[3], e[4], e[5]])),
         None => None,

@@ -72,7 +72,9 @@ impl CameraPose {
     /// Angle of the relative rotation (degrees).
     pub fn rotation_error_deg(&self, other: &CameraPose) -> f64 {
         let r = self.rotation.transpose() * other.rotation;
-        (((r.trace() - 1.0) * 0.5).clamp(-1.0, 1.0)).acos().to_degrees()
+        (((r.trace() - 1.0) * 0.5).clamp(-1.0, 1.0))
+            .acos()
+            .to_degrees()
     }
 }
 

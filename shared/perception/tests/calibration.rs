@@ -34,7 +34,13 @@ fn camera() -> DepthCamera {
 fn positions() -> Vec<Vector3<f64>> {
     let mut out = Vec::new();
     for (i, z) in [0.07, 0.13].into_iter().enumerate() {
-        for (x, y) in [(-0.07, -0.06), (0.07, -0.06), (0.07, 0.06), (-0.07, 0.06), (0.0, 0.0)] {
+        for (x, y) in [
+            (-0.07, -0.06),
+            (0.07, -0.06),
+            (0.07, 0.06),
+            (-0.07, 0.06),
+            (0.0, 0.0),
+        ] {
             out.push(Vector3::new(x + 0.01 * i as f64, y, z));
         }
     }
@@ -115,18 +121,15 @@ fn collinear_positions_are_refused_as_degenerate() {
         .collect();
     let camera = world.clone();
     let err = solve_camera_pose(&camera, &world, &CalibrationSettings::default()).unwrap_err();
-    assert!(
-        matches!(err, CalibrationError::Degenerate { .. }),
-        "{err}"
-    );
+    assert!(matches!(err, CalibrationError::Degenerate { .. }), "{err}");
     assert!(err.to_string().contains("degenerate positions"), "{err}");
 }
 
 #[test]
 fn too_few_positions_and_too_few_points_are_refused() {
     let world = positions();
-    let err = solve_camera_pose(&world[..4], &world[..4], &CalibrationSettings::default())
-        .unwrap_err();
+    let err =
+        solve_camera_pose(&world[..4], &world[..4], &CalibrationSettings::default()).unwrap_err();
     assert_eq!(err, CalibrationError::TooFewPositions { got: 4, needed: 6 });
     // The sphere outside the image: no points to fit.
     let mut cam = camera();
@@ -158,7 +161,10 @@ fn extrinsics_round_trip_and_name_the_file_and_field() {
     assert_eq!(back.fit, e.fit);
 
     for (text, want) in [
-        ("[extrinsics]\ntranslation = [0, 0, 0]\n", "missing field `rotation`"),
+        (
+            "[extrinsics]\ntranslation = [0, 0, 0]\n",
+            "missing field `rotation`",
+        ),
         (
             "[extrinsics]\ntranslation = [0.0, 0.0]\nrotation = [[1.0,0.0,0.0],[0.0,1.0,0.0],[0.0,0.0,1.0]]\n",
             "camera.toml:2",
@@ -179,5 +185,8 @@ fn extrinsics_round_trip_and_name_the_file_and_field() {
     }
     let err = Extrinsics::load(Path::new("/nonexistent/camera.toml")).unwrap_err();
     assert!(matches!(err, ExtrinsicsError::Io { .. }));
-    assert!(err.to_string().starts_with("/nonexistent/camera.toml"), "{err}");
+    assert!(
+        err.to_string().starts_with("/nonexistent/camera.toml"),
+        "{err}"
+    );
 }

@@ -205,7 +205,11 @@ fn camera(args: CameraArgs) -> Result<(), CliError> {
     let e = |e: knead_bus::OpenError| CliError::input(e.to_string());
     let node = BusNode::create("knead-calibrate").map_err(|e| CliError::input(e.to_string()))?;
     let states = node.subscriber::<RobotState>().create().map_err(e)?;
-    let clouds = node.subscriber::<PointCloud>().buffer(8).create().map_err(e)?;
+    let clouds = node
+        .subscriber::<PointCloud>()
+        .buffer(8)
+        .create()
+        .map_err(e)?;
     let mut plans = node.publisher::<Plan>().create().map_err(e)?;
     let stiffness = spec.bridge.stiffness;
     let started = Instant::now();
@@ -223,7 +227,9 @@ fn camera(args: CameraArgs) -> Result<(), CliError> {
             break *s;
         }
         if Instant::now() > deadline || node.termination_requested() {
-            return Err(timed_out("waiting for robot/state (is the bridge or the sim running?)"));
+            return Err(timed_out(
+                "waiting for robot/state (is the bridge or the sim running?)",
+            ));
         }
         std::thread::sleep(Duration::from_millis(5));
     };

@@ -61,7 +61,10 @@ pub fn ensure_system_packages() -> Result<(), Fail> {
     if missing.is_empty() {
         return Ok(());
     }
-    apt_install(&missing, "the camera service (libusb) and the systemd unit test")
+    apt_install(
+        &missing,
+        "the camera service (libusb) and the systemd unit test",
+    )
 }
 
 /// libclang for iceoryx2's bindgen.

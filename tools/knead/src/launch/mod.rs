@@ -59,7 +59,11 @@ pub fn run(args: LaunchArgs) -> Result<bool, CliError> {
     if let Some(s) = &scene {
         vars.insert("scene", s.display().to_string());
     }
-    if let Some(c) = args.calibration.as_ref().or(file.launch.calibration.as_ref()) {
+    if let Some(c) = args
+        .calibration
+        .as_ref()
+        .or(file.launch.calibration.as_ref())
+    {
         vars.insert("calibration", c.display().to_string());
     }
     let mut resolved = Vec::new();
@@ -103,7 +107,8 @@ pub fn run(args: LaunchArgs) -> Result<bool, CliError> {
         print!("{units}");
         for (p, (_, argv)) in file.process.iter().zip(&resolved) {
             for (flag, value) in argv.iter().zip(argv.iter().skip(1)) {
-                if check::INPUT_FILE_OPTIONS.contains(&flag.as_str()) && !cwd.join(value).is_file() {
+                if check::INPUT_FILE_OPTIONS.contains(&flag.as_str()) && !cwd.join(value).is_file()
+                {
                     eprintln!(
                         "knead launch --print-systemd: warning: {}: {flag} {value} does not exist in the units' working directory {}: export them from the directory the launch file's paths are relative to",
                         p.name,
