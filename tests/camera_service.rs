@@ -30,9 +30,17 @@ fn the_camera_service_passes_its_checks_on_the_software_device() {
     let figures: serde_json::Value = serde_json::from_str(last)
         .unwrap_or_else(|e| panic!("the last line is not the figures ({e}):\n{stdout}"));
     eprintln!("camera service: {figures}");
-    let max_sigma = figures["max_sigma"].as_f64().expect("max_sigma");
+    // Gaussian noise of σ puts 0.27 % of the points beyond 3σ: the cloud is on the geometry
+    // when its 99th percentile is within 3σ, no more than 0.5 % lie beyond (a bias or a left-
+    // over table or sphere point would push more out), and none beyond 6σ.
+    let p99 = figures["p99_sigma"].as_f64().expect("p99_sigma");
+    let beyond3 = figures["beyond_3_sigma"].as_f64().expect("beyond_3_sigma");
+    let beyond6 = figures["beyond_6_sigma"].as_f64().expect("beyond_6_sigma");
+    let points = figures["points"].as_f64().expect("points");
+    assert!(p99 <= 3.0, "p99 {p99:.2} σ off the geometry");
     assert!(
-        max_sigma <= 3.0,
-        "a point {max_sigma:.2} σ off the geometry"
+        beyond3 <= 0.005 * points,
+        "{beyond3} of {points} points beyond 3σ"
     );
+    assert_eq!(beyond6, 0.0, "points beyond 6σ: {figures}");
 }

@@ -3,6 +3,7 @@
 mod bridge;
 mod bus;
 mod c3;
+mod camera;
 pub mod closed_loop;
 mod estimator;
 mod fuzz;
@@ -143,6 +144,19 @@ pub enum BenchCommand {
         /// Wall-clock minutes.
         #[arg(long, default_value_t = 10.0)]
         minutes: f64,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The camera service (knead-camera, Python): its pipeline per 640 × 480 frame against
+    /// librealsense's deprojection, and the service end to end at 30 Hz.
+    Camera {
+        /// Frames timed in the pipeline part.
+        #[arg(long, default_value_t = 300)]
+        frames: usize,
+        /// Seconds of the service at 30 Hz.
+        #[arg(long, default_value_t = 60.0)]
+        seconds: f64,
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
@@ -392,6 +406,26 @@ pub fn run(command: BenchCommand) -> Result<ExitCode, CliError> {
                 println!("{}", machine::stamped(report));
             } else {
                 soak::print(&report);
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        BenchCommand::Camera {
+            frames,
+            seconds,
+            json,
+        } => {
+            if !(10..=100_000).contains(&frames)
+                || !(seconds.is_finite() && (1.0..=3600.0).contains(&seconds))
+            {
+                return Err(CliError::input(format!(
+                    "--frames 10 … 100000 and --seconds 1 … 3600, got {frames} and {seconds}"
+                )));
+            }
+            let report = camera::run(frames, seconds).map_err(CliError::input)?;
+            if json {
+                println!("{}", machine::stamped(report));
+            } else {
+                camera::print(&report);
             }
             Ok(ExitCode::SUCCESS)
         }
