@@ -220,3 +220,133 @@ fn knead_camera_on_the_software_device_feeds_the_closed_loop_against_the_sim() {
     assert!(task.is_object(), "no task verdict: {}", r.summary);
     assert!(task["reached"].is_boolean(), "{task}");
 }
+
+/// The camera dies mid-run (SIGKILL: a vanished device or a crashed service looks the same
+/// downstream): the estimator republishes its last estimate flagged STALE_INPUT, the planner
+/// plans on none of them, and the bridge holds on its stale plan; the run goes on and the
+/// log is complete.
+#[test]
+fn a_silent_camera_is_flagged_by_the_estimator_and_the_bridge_holds() {
+    use std::io::BufRead;
+    use std::process::{Command, Stdio};
+    use std::time::{Duration, Instant};
+
+    use knead_blocks::{BridgeStatus, Plan, status::bridge_mode, status::hold_reason};
+    use knead_tests::{Guarded, workspace_bin};
+
+    let dir = tempfile::tempdir().unwrap();
+    let launch = camera_set(dir.path(), 0.5, true);
+    let text = std::fs::read_to_string(&launch).unwrap().replace(
+        "ready_services = [\"camera/points\"]",
+        "ready_services = [\"camera/points\"]\nrequired = false",
+    );
+    std::fs::write(&launch, text).unwrap();
+    let bus = TestBus::new("camdie");
+    let mut set = Guarded::spawn(
+        Command::new(workspace_bin("knead"))
+            .arg("launch")
+            .arg(&launch)
+            .args(["--duration", "10s"])
+            .env(knead_bus::PREFIX_ENV, &bus.prefix)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped()),
+    );
+    let stderr = set.0.stderr.take().unwrap();
+    let mut lines = std::io::BufReader::new(stderr).lines();
+    let pid: i32 = lines
+        .by_ref()
+        .map_while(Result::ok)
+        .find_map(|l| {
+            l.strip_prefix("knead launch: started camera (pid ")?
+                .strip_suffix(')')?
+                .parse()
+                .ok()
+        })
+        .expect("the camera started");
+    let log: std::sync::Arc<std::sync::Mutex<Vec<String>>> = Default::default();
+    let sink = log.clone();
+    std::thread::spawn(move || {
+        for l in lines.map_while(Result::ok) {
+            sink.lock().unwrap().push(l);
+        }
+    });
+    // About 3 s of scene time with the camera (6 s of wall time at pace 0.5), then silence.
+    std::thread::sleep(Duration::from_secs(8));
+    // SAFETY: a signal to the launcher's child, our grandchild.
+    unsafe { libc::kill(pid, libc::SIGKILL) };
+    let start = Instant::now();
+    let status = loop {
+        if let Some(s) = set.wait_timeout(Duration::from_millis(200)) {
+            break s;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "the set did not end"
+        );
+    };
+    let stderr = log.lock().unwrap().join("\n");
+    assert!(
+        stderr.contains("knead-estimator: no camera/points for"),
+        "{stderr}"
+    );
+    let _ = status;
+
+    let mcap = dir.path().join("run/run.mcap");
+    let mut last_cloud_ns = 0i64;
+    let mut stale_after_cloud = 0usize;
+    let mut plans_after = Vec::new();
+    let mut holds_after = Vec::new();
+    let mut armed_before = false;
+    knead_log::read_blocks(&mcap, |m| match m.kind {
+        BlockKind::PointCloud => {
+            if let Some(c) = from_bytes::<PointCloud>(m.body) {
+                last_cloud_ns = last_cloud_ns.max(c.header.scene_time_ns);
+            }
+        }
+        BlockKind::DeformableState => {
+            if let Some(e) = from_bytes::<DeformableState>(m.body)
+                && e.flags & deformable_flags::STALE_INPUT != 0
+            {
+                stale_after_cloud += 1;
+            }
+        }
+        BlockKind::Plan => {
+            if let Some(p) = from_bytes::<Plan>(m.body) {
+                plans_after.push(p.header.scene_time_ns);
+            }
+        }
+        BlockKind::BridgeStatus => {
+            if let Some(s) = from_bytes::<BridgeStatus>(m.body) {
+                if s.mode == bridge_mode::ARMED {
+                    armed_before = true;
+                }
+                if s.mode == bridge_mode::HOLD {
+                    holds_after.push((s.header.scene_time_ns, s.hold_reason));
+                }
+            }
+        }
+        _ => {}
+    })
+    .unwrap();
+    assert!(
+        last_cloud_ns > 1_000_000_000,
+        "the camera ran: last frame at {last_cloud_ns} ns"
+    );
+    assert!(
+        armed_before,
+        "the bridge followed plans while the camera ran"
+    );
+    assert!(
+        stale_after_cloud > 0,
+        "no STALE_INPUT estimate after the camera died"
+    );
+    // No plan from the silence: every plan stands on a frame the camera published.
+    let late_plans = plans_after.iter().filter(|t| **t > last_cloud_ns).count();
+    assert_eq!(late_plans, 0, "plans stamped after the last camera frame");
+    // The bridge holds on its stale plan after the last frame.
+    let hold = holds_after
+        .iter()
+        .find(|(t, _)| *t > last_cloud_ns)
+        .expect("the bridge never held after the camera died");
+    assert_eq!(hold.1, hold_reason::STALE_PLAN, "{hold:?}");
+}
