@@ -76,10 +76,12 @@ fn check_names_each_unmet_requirement_of_the_franka_set() {
         "ok   recorder: scene shared/scenes/flatten.toml loads",
         "ok   bridge: robot fci://172.16.0.2 (not contacted",
         &format!(
-            "FAIL camera: --extrinsics {}: no such file (run `knead calibrate camera",
+            "FAIL camera: --extrinsics {}: no such file (write it with `knead calibrate camera",
             missing.display()
         ),
         "ok   run folder runs/",
+        "ok   camera: Python ",
+        "FAIL camera: no RealSense connected",
         "real-time: kernel:",
         "checks unmet",
     ] {
@@ -117,11 +119,14 @@ fn check_passes_once_every_requirement_is_met() {
     let cal = extrinsics(dir.path());
     let root = workspace_root();
     let franka = std::fs::read_to_string(root.join("shared/launch/franka.toml")).unwrap();
+    // … and the software device in place of the RealSense, which this machine lacks.
     let relaxed: String = franka
         .lines()
         .filter(|l| !l.starts_with("rt = "))
         .collect::<Vec<_>>()
-        .join("\n");
+        .join("\n")
+        .replace("\"--source\", \"realsense\"", "\"--source\", \"software\"");
+    assert!(relaxed.contains("\"--source\", \"software\""));
     let file = dir.path().join("franka-no-rt.toml");
     std::fs::write(&file, relaxed).unwrap();
     let out = knead(&[

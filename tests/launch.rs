@@ -208,6 +208,7 @@ fn print_systemd_writes_units_with_the_real_time_limits() {
     let out = Command::new(workspace_bin("knead"))
         .args(["launch", "--print-systemd"])
         .arg(workspace_root().join("shared/launch/franka.toml"))
+        .current_dir(workspace_root())
         .output()
         .unwrap();
     assert!(

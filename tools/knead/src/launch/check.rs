@@ -40,6 +40,9 @@ pub fn check(
     for (p, (program, args)) in file.process.iter().zip(resolved) {
         let name = &p.name;
         out.push(binary(name, program));
+        if program.file_name().is_some_and(|n| n == "knead-camera") {
+            out.extend(camera_service(name, program, args));
+        }
         for (flag, value) in args.iter().zip(args.iter().skip(1)) {
             if INPUT_FILE_OPTIONS.contains(&flag.as_str()) {
                 out.push(input_file(name, flag, Path::new(value)));
@@ -79,10 +82,85 @@ fn binary(name: &str, program: &Path) -> Finding {
     }
 }
 
+/// The camera service is Python: its interpreter and packages, and, for a RealSense source,
+/// the device (listed, not streamed).
+fn camera_service(name: &str, program: &Path, args: &[String]) -> Vec<Finding> {
+    let python = std::env::var_os("KNEAD_VENV_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            // <repo>/services/camera/knead-camera → <repo>/target/venv/bin/python, as the
+            // wrapper finds it.
+            program
+                .ancestors()
+                .nth(3)
+                .unwrap_or(Path::new("."))
+                .join("target/venv/bin/python")
+        });
+    let probe = "import pyrealsense2 as rs, numpy, iceoryx2\n\
+                 print(rs.__version__)\n\
+                 print(' '.join(d.get_info(rs.camera_info.serial_number) for d in rs.context().query_devices()))";
+    let out = match std::process::Command::new(&python)
+        .args(["-c", probe])
+        .output()
+    {
+        Ok(o) => o,
+        Err(e) => {
+            return vec![unmet(format!(
+                "{name}: Python {}: {e} (cargo xtask test creates target/venv, or set KNEAD_VENV_PYTHON)",
+                python.display()
+            ))];
+        }
+    };
+    if !out.status.success() {
+        let err = String::from_utf8_lossy(&out.stderr);
+        let last = err.lines().last().unwrap_or("").trim().to_string();
+        return vec![unmet(format!(
+            "{name}: Python {} cannot import pyrealsense2, numpy and iceoryx2: {last} (cargo xtask test installs them; pyrealsense2 needs Debian's libusb-1.0-0)",
+            python.display()
+        ))];
+    }
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let mut lines = stdout.lines();
+    let version = lines.next().unwrap_or("?").trim().to_string();
+    let serials: Vec<String> = lines
+        .next()
+        .unwrap_or("")
+        .split_whitespace()
+        .map(str::to_string)
+        .collect();
+    let mut found = vec![met(format!(
+        "{name}: Python {} with pyrealsense2 {version}, numpy, iceoryx2",
+        python.display()
+    ))];
+    let source = args
+        .iter()
+        .zip(args.iter().skip(1))
+        .find(|(f, _)| *f == "--source")
+        .map(|(_, v)| v.as_str())
+        .unwrap_or("realsense");
+    if let Some(rest) = source.strip_prefix("realsense") {
+        let wanted = rest.strip_prefix(':');
+        found.push(match (wanted, serials.is_empty()) {
+            (_, true) => unmet(format!(
+                "{name}: no RealSense connected (librealsense lists none: check the USB 3 cable and `lsusb`)"
+            )),
+            (Some(serial), false) if !serials.iter().any(|s| s == serial) => unmet(format!(
+                "{name}: RealSense {serial} not connected (connected: {})",
+                serials.join(", ")
+            )),
+            _ => met(format!(
+                "{name}: RealSense connected: {} (listed, not streamed)",
+                serials.join(", ")
+            )),
+        });
+    }
+    found
+}
+
 fn input_file(name: &str, flag: &str, path: &Path) -> Finding {
     if !path.is_file() {
         let hint = if flag == "--extrinsics" {
-            " (run `knead calibrate camera --out` it, or give --calibration FILE)"
+            " (write it with `knead calibrate camera --out FILE`, or give --calibration FILE)"
         } else {
             ""
         };

@@ -391,6 +391,35 @@ pub fn rt_preconditions(file: &LaunchFile) -> (Vec<String>, Vec<String>) {
     if let Some(c) = wants_cpus.iter().find(|c| **c >= online) {
         problems.push(format!("CPU {c} is not online ({online} CPUs)"));
     }
+    // A SCHED_FIFO thread pinned to CPUs should have them to itself: isolated from the
+    // scheduler's load balancing (isolcpus=) so nothing else is placed there.
+    let isolated = std::fs::read_to_string("/sys/devices/system/cpu/isolated")
+        .ok()
+        .and_then(|t| cpu_list(t.trim()))
+        .unwrap_or_default();
+    for p in &file.process {
+        if let Some(rt) = &p.rt
+            && rt.priority.is_some()
+        {
+            let shared: Vec<String> = rt
+                .cpus
+                .iter()
+                .filter(|c| !isolated.contains(c))
+                .map(|c| c.to_string())
+                .collect();
+            if shared.is_empty() {
+                if !rt.cpus.is_empty() {
+                    facts.push(format!("{}: CPUs {:?} isolated", p.name, rt.cpus));
+                }
+            } else {
+                problems.push(format!(
+                    "{}: CPU {} is not isolated: add `isolcpus={1} nohz_full={1} rcu_nocbs={1}` to the kernel command line so nothing else runs there",
+                    p.name,
+                    shared.join(",")
+                ));
+            }
+        }
+    }
     (facts, problems)
 }
 
