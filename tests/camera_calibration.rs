@@ -120,6 +120,109 @@ fn calibration_recovers_a_miscalibrated_camera_through_the_bridge() {
     assert_eq!(fit.positions, 10);
 }
 
+/// The hardware path: knead-camera (on the software device, rendering the sim's particles and
+/// EE sphere from the scene camera's true pose, `--keep-ee` as for a calibration) reports its
+/// points through an extrinsics file that is off by a known error; the calibration recovers
+/// the pose the frames were really rendered from, and writes a file knead-camera reads.
+#[test]
+fn calibration_through_knead_camera_recovers_the_pose_its_frames_come_from() {
+    let bus = TestBus::new("calcam");
+    let root = workspace_root();
+    let scene_path = root.join("shared/scenes/flatten.toml");
+    let scene = knead_model::load_scene(&scene_path).unwrap();
+    let c = &scene.spec.camera;
+    let nominal = DepthCamera::new(CameraSettings {
+        position: c.position,
+        look_at: c.look_at,
+        width: 64,
+        height: 48,
+        fov_y_deg: c.fov_y_deg,
+        noise_sigma: 0.0,
+        dropout: 0.0,
+        outlier_fraction: 0.0,
+        splat_radius: 0.005,
+        seed: 1,
+    })
+    .unwrap();
+    let truth = CameraPose::from_xyz_quat(&nominal.pose());
+    let wrong = nominal.with_pose_error([0.008, -0.005, 0.006], [0.8, -0.5, 1.2]);
+    let dir = tempfile::tempdir().unwrap();
+    let believed = dir.path().join("believed.toml");
+    std::fs::write(
+        &believed,
+        Extrinsics {
+            serial: String::new(),
+            pose: CameraPose::from_xyz_quat(&wrong.actual_pose()),
+            fit: None,
+        }
+        .to_toml(),
+    )
+    .unwrap();
+    let mut sim = Guarded::spawn(
+        Command::new(workspace_bin("knead-sim"))
+            .arg("--scene")
+            .arg(&scene_path)
+            .args(["--realtime", "--preset", "realtime", "--threads", "1"])
+            .args(["--camera", "external"])
+            .env(PREFIX_ENV, &bus.prefix)
+            .stderr(Stdio::piped()),
+    );
+    assert!(sim.await_stderr("ready"), "knead-sim did not start");
+    let mut camera = Guarded::spawn(
+        Command::new(root.join("services/camera/knead-camera"))
+            .args(["--source", "sim", "--keep-ee", "--quiet", "--extrinsics"])
+            .arg(&believed)
+            .env(PREFIX_ENV, &bus.prefix)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null()),
+    );
+    assert_eq!(camera.stdout_line(), "ready", "knead-camera did not start");
+    let mut bridge = Guarded::spawn(
+        Command::new(workspace_bin("knead-bridge"))
+            .arg("--scene")
+            .arg(&scene_path)
+            .env(PREFIX_ENV, &bus.prefix)
+            .stderr(Stdio::piped()),
+    );
+    assert!(bridge.await_stderr("ready"), "knead-bridge did not start");
+    let out_path = dir.path().join("camera.toml");
+    let out = Command::new(workspace_bin("knead"))
+        .args(["calibrate", "camera", "--scene"])
+        .arg(&scene_path)
+        .arg("--out")
+        .arg(&out_path)
+        .args(["--timeout", "240"])
+        .env(PREFIX_ENV, &bus.prefix)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for p in [&bridge, &camera, &sim] {
+        p.signal(libc::SIGINT);
+    }
+    for p in [&mut bridge, &mut camera, &mut sim] {
+        let _ = p.wait_timeout(Duration::from_secs(10));
+    }
+    let written = Extrinsics::load(&out_path).unwrap();
+    let dt = written.pose.translation_error_m(&truth);
+    let dr = written.pose.rotation_error_deg(&truth);
+    eprintln!(
+        "through knead-camera: recovered within {:.3} mm, {:.4}°",
+        dt * 1e3,
+        dr
+    );
+    assert!(
+        dt <= 0.001,
+        "translation off by {:.3} mm\n{stdout}",
+        dt * 1e3
+    );
+    assert!(dr <= 0.2, "rotation off by {dr:.4}°\n{stdout}");
+}
+
 #[test]
 fn calibration_refuses_too_few_positions_before_moving_anything() {
     let out = Command::new(workspace_bin("knead"))
