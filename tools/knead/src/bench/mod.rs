@@ -414,9 +414,10 @@ pub fn run(command: BenchCommand) -> Result<ExitCode, CliError> {
             seconds,
             json,
         } => {
-            if !(10..=100_000).contains(&frames)
-                || !(seconds.is_finite() && (1.0..=3600.0).contains(&seconds))
-            {
+            let valid = (10..=100_000).contains(&frames)
+                && seconds.is_finite()
+                && (1.0..=3600.0).contains(&seconds);
+            if !valid {
                 return Err(CliError::input(format!(
                     "--frames 10 … 100000 and --seconds 1 … 3600, got {frames} and {seconds}"
                 )));
