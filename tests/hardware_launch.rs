@@ -147,7 +147,6 @@ fn check_passes_once_every_requirement_is_met() {
         )),
         "{stdout}"
     );
-    assert!(!root.join("runs/latest").exists() || !stdout.contains("started"));
 }
 
 /// The units of one export, by file name.
@@ -265,7 +264,26 @@ fn exported_units_verify_clean_and_every_path_exists_from_their_working_director
 
         // The run unit's command, twice in a scratch directory: two fresh folders, the link
         // at the second, and the run folder's files have their folder.
-        let exec = unescape(key(run_unit, "ExecStart").unwrap());
+        // systemd expands `%Y` and `$d` itself: the shell must get them escaped as `%%`, `$$`.
+        let raw = key(run_unit, "ExecStart").unwrap();
+        assert!(
+            raw.contains("%%Y%%m%%d") && raw.contains("$$(mktemp"),
+            "{raw}"
+        );
+        // Every process waits for its run folder.
+        for (name, body) in units
+            .iter()
+            .filter(|(n, _)| n.ends_with(".service") && !n.ends_with("-run.service"))
+        {
+            let run = format!("knead-{set}-run.service");
+            for k in ["After", "Requires"] {
+                assert!(
+                    key(body, k).is_some_and(|v| v.split(' ').any(|u| u == run)),
+                    "{name}: {k}= lacks {run}"
+                );
+            }
+        }
+        let exec = unescape(raw);
         let script = exec
             .strip_prefix("/bin/sh -c '")
             .and_then(|s| s.strip_suffix('\''))

@@ -159,9 +159,8 @@ fn run(args: &Args) -> Result<(), String> {
             refusals.resets += 1;
         }
         last_ns = Some(t);
-        if next_ns.is_some_and(|n| t < n - half_frame_ns) {
-            return Flow::Continue;
-        }
+        // Flagged estimates are refused (and counted) whenever they come, before the
+        // period's gate: a silent camera's STALE_INPUT republications among them.
         if est.flags
             & (deformable_flags::TOO_FEW_POINTS
                 | deformable_flags::UNMASKED
@@ -169,6 +168,9 @@ fn run(args: &Args) -> Result<(), String> {
             != 0
         {
             refusals.flagged += 1;
+            return Flow::Continue;
+        }
+        if next_ns.is_some_and(|n| t < n - half_frame_ns) {
             return Flow::Continue;
         }
         let Some((robot, robot_recv)) = &state else {

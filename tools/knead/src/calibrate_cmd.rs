@@ -204,6 +204,7 @@ fn camera(args: CameraArgs) -> Result<(), CliError> {
     }
     let e = |e: knead_bus::OpenError| CliError::input(e.to_string());
     let node = BusNode::create("knead-calibrate").map_err(|e| CliError::input(e.to_string()))?;
+    node.cleanup_dead_nodes();
     let states = node.subscriber::<RobotState>().create().map_err(e)?;
     let clouds = node
         .subscriber::<PointCloud>()
@@ -211,6 +212,14 @@ fn camera(args: CameraArgs) -> Result<(), CliError> {
         .create()
         .map_err(e)?;
     let mut plans = node.publisher::<Plan>().create().map_err(e)?;
+    // The calibration moves the arm itself: a planner publishing beside it would interleave
+    // its plans with these.
+    let others = node.subscriber::<Plan>().create().map_err(e)?;
+    if others.publisher_count() > 1 {
+        return Err(CliError::input(
+            "knead calibrate camera: another process publishes plans (the planner?): stop it first, the calibration moves the arm itself",
+        ));
+    }
     let stiffness = spec.bridge.stiffness;
     let started = Instant::now();
     let deadline = started + Duration::from_secs_f64(args.timeout);
@@ -337,8 +346,17 @@ fn camera(args: CameraArgs) -> Result<(), CliError> {
     let mut centres = Vec::with_capacity(captures.len());
     let mut world = Vec::with_capacity(captures.len());
     for (i, c) in captures.iter().enumerate() {
-        let fit = fit_sphere(&c.points, radius, &settings, i)
-            .map_err(|e| CliError::input(format!("knead calibrate camera: refused: {e}")))?;
+        let fit = fit_sphere(&c.points, radius, &settings, i).map_err(|e| {
+            let hint = if matches!(e, knead_perception::CalibrationError::TooFewPoints { .. }) {
+                format!(
+                    " (the camera's points within --search-radius {} m of the EE: a knead-camera that removes the EE sphere needs --keep-ee; a camera pose off by more than the radius needs a larger one)",
+                    args.search_radius
+                )
+            } else {
+                String::new()
+            };
+            CliError::input(format!("knead calibrate camera: refused: {e}{hint}"))
+        })?;
         eprintln!(
             "position {i}: {} points, sphere fit rms {:.2} mm",
             fit.inliers,

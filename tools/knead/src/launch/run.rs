@@ -385,11 +385,26 @@ pub fn rt_preconditions(file: &LaunchFile) -> (Vec<String>, Vec<String>) {
             problems.push("mlockall needs RLIMIT_MEMLOCK unlimited (ulimit -l unlimited, LimitMEMLOCK=infinity) or CAP_IPC_LOCK".into());
         }
     }
-    let online = std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1);
-    if let Some(c) = wants_cpus.iter().find(|c| **c >= online) {
-        problems.push(format!("CPU {c} is not online ({online} CPUs)"));
+    // The kernel's list, not this process's affinity mask: isolcpus= takes the isolated CPUs
+    // out of the mask, and they are exactly the ones a real-time thread is pinned to.
+    let online = std::fs::read_to_string("/sys/devices/system/cpu/online")
+        .ok()
+        .and_then(|t| cpu_list(t.trim()))
+        .unwrap_or_else(|| {
+            let n = std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(1);
+            (0..n).collect()
+        });
+    if let Some(c) = wants_cpus.iter().find(|c| !online.contains(c)) {
+        problems.push(format!(
+            "CPU {c} is not online (online: {})",
+            online
+                .iter()
+                .map(|c| c.to_string())
+                .collect::<Vec<_>>()
+                .join(",")
+        ));
     }
     // A SCHED_FIFO thread pinned to CPUs should have them to itself: isolated from the
     // scheduler's load balancing (isolcpus=) so nothing else is placed there.
