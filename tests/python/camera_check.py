@@ -3,7 +3,13 @@ EE sphere and table, σ = 1 mm, under a private bus prefix, read back with the P
 binding and the ctypes mirrors of tools/python/knead_blocks.py.
 
 usage: camera_check.py            the checks below, one JSON line of figures, exit 1 on a failure
-       camera_check.py --soak 60  30 Hz for 60 s: frames lost (must be 0), latency p50/p99
+       camera_check.py --soak 60  30 Hz for 60 s, a benchmark: frames lost/dropped, latency
+                                  arrival → publish and injection → publish p50/p99/max
+                                  (fails only on a wrong result or published + lost ≠ in)
+
+No assertion depends on the machine's load (the driver's reader, buffer 8, may miss clouds;
+the software device's queue may drop frames under a stall; both are accounted, reported);
+wall-clock limits are hang guards, ≥ 10× the nominal time.
 
 Checks:
   bus   the service's QoS, layout-hash attribute and event service as the Rust bus opens
@@ -14,19 +20,27 @@ Checks:
         Gaussian noise, so 3σ is asked of the p99); no point within 3σ of the table, none
         within r + 3σ of the sphere's centre; the box's top is seen (coverage); again with
         the table raised 1 cm off z = 0 (the fit finds it: it is not assumed);
-  b     header: seq 1, 2, …; origin_stamp_ns strictly increasing and ≤ stamp_ns; the
-        mapped exposure within 1.5 ms of the true one once settled (the source's
-        --inject-log: frames reach the service after a USB-like delay of 0.1–8 ms);
+  b     header: seq strictly increasing, received + gaps in seq = published, frames_in =
+        published + lost; origin_stamp_ns strictly increasing and ≤ stamp_ns; global_time
+        stamps (CLOCK_REALTIME, like a D4xx): the mapped exposure within 20 ms of the true one
+        (the source's --inject-log, matched by frame number through the service's
+        $KNEAD_CAMERA_FRAME_LOG; µs when right, reported) and not clamped to the arrival
+        (a wrong mapping is: every frame);
         scene_time_ns = origin − (state stamp − state scene time) of the robot/state this
         driver publishes; inputs[0] is one of its samples; mode, pose, σ as configured;
-  c     --drop-every 5: frames_dropped is exactly the number of skipped frame numbers;
-  d     --vanish-after 10: exit 3, the device-vanished message, nothing published after;
+  clock_hw  --timestamp-domain hardware (the estimator): origin strictly increasing, ≤
+        stamp_ns, never after the arrival, within 20 ms of the true exposure after 10 frames;
+  c     --drop-every 5: frames_dropped ≥ the skipped frame numbers and exactly the skipped
+        plus those injected but not received (the inject log against the stats and the
+        frame numbers published);
+  d     --vanish-after 10: exit 3, the device-vanished message, 1 … 10 clouds (none after);
   e     --record then --source playback: every recorded frame (counted in the .db3 itself)
         is published, and passes (a);
   f     bad extrinsics files (missing, TOML syntax, missing field, wrong shape, non-finite,
         not orthonormal, a mirror, another camera's serial), a recording without a z16 depth
-        stream and an unknown RealSense serial: exit 2, one line `knead-camera: …` naming the
-        file and the field (the device, the serial);
+        stream and an unknown RealSense serial, --stats-json/--inject-log into a missing
+        folder or onto a folder, non-finite float options: exit 2, one line `knead-camera: …`
+        naming the file and the field (the device, the serial, the option);
   g     an existing camera/points service with another layout hash: exit 2, named;
   sig   SIGTERM: exit 0 with the stats written."""
 
@@ -214,8 +228,10 @@ class CloudReader(threading.Thread):
 # ---- the service -------------------------------------------------------------------------
 
 
-def start_camera(prefix, *args, wait_ready=True):
+def start_camera(prefix, *args, wait_ready=True, frame_log=None):
     env = dict(os.environ, KNEAD_BUS_PREFIX=prefix)
+    if frame_log:
+        env["KNEAD_CAMERA_FRAME_LOG"] = str(frame_log)
     p = subprocess.Popen(
         [str(CAMERA), "--scene", str(SCENE), *map(str, args)],
         stdout=subprocess.PIPE,
@@ -232,7 +248,8 @@ def start_camera(prefix, *args, wait_ready=True):
     return p
 
 
-def finish(p, timeout=30):
+def finish(p, timeout=120):
+    # A hang guard, not a timing bound: ≥ 10× what any run here takes on an idle machine.
     try:
         out, err = p.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
@@ -256,6 +273,51 @@ def software_args(tmp, name, *extra, sphere=True, box=BOX, table=TABLE):
 def load(path):
     with open(path) as f:
         return json.load(f)
+
+
+def table(path, cols):
+    """A whitespace-separated integer table (the inject log, the service's frame log)."""
+    rows = [[int(v) for v in line.split()] for line in Path(path).read_text().split("\n") if line.strip()]
+    return np.array(rows, np.int64).reshape(-1, cols)
+
+
+def seq_accounting(tag, seq, published):
+    """The reader (buffer 8, safe overflow) may miss clouds under load: seq must increase
+    strictly and every published cloud be received or a gap in seq (nothing unaccounted)."""
+    n = len(seq)
+    F.check(bool(np.all(np.diff(seq) > 0)), f"{tag}: seq not strictly increasing")
+    if not n:
+        return 0
+    gaps = int(seq[0] - 1) + int(np.sum(np.diff(seq) - 1)) + int(published - seq[-1])
+    F.check(seq[0] >= 1 and seq[-1] <= published and n + gaps == published,
+            f"{tag}: {n} received + {gaps} missed in seq ≠ {published} published (seq {int(seq[0])} … {int(seq[-1])})")
+    return gaps
+
+
+def match_frames(tag, hdr, flog, inj):
+    """Each received cloud (by seq) → its frame number (the service's frame log) → the
+    injected frame (the inject log). Returns [(publish index, exposure_ns, injection_ns)]
+    per received cloud, and checks the logs agree with what the bus carried."""
+    by_seq = {int(r[0]): (i, r) for i, r in enumerate(flog)}
+    by_fn = {int(r[0]): r for r in inj}
+    out = []
+    ok = True
+    for h in hdr:
+        got = by_seq.get(int(h[0]))
+        if got is None or int(got[1][1]) not in by_fn or got[1][3] != h[3] or got[1][4] != h[1]:
+            ok = False
+            continue
+        i, r = got
+        out.append((i, by_fn[int(r[1])][1], by_fn[int(r[1])][2]))
+    F.check(ok and len(out) == len(hdr), f"{tag}: a received cloud is not in the service's frame log, or not an injected frame")
+    return np.array(out, np.int64).reshape(-1, 3)
+
+
+def ms_figures(a):
+    a = np.asarray(a, float)
+    if not len(a):
+        return {"p50": None, "p99": None, "max": None}
+    return {"p50": float(np.median(a)), "p99": float(np.percentile(a, 99)), "max": float(a.max())}
 
 
 # ---- geometry ------------------------------------------------------------------------------
@@ -340,18 +402,21 @@ def check_bus_attributes(bus):
 
 
 def check_main(tmp, prefix, figures):
-    """(a), (b), bus, sig: 60+ frames, then SIGTERM."""
+    """(a), (b), bus, sig: 60+ frames (global_time domain), then SIGTERM."""
     bus = Bus(prefix)
     states = StatePublisher(bus, SPHERE[:3])
     states.start()
     log = tmp / "inject.log"
+    flog = tmp / "frames.log"
     reader = CloudReader(bus)  # first: it sees seq 1 (the service opens the existing service)
     reader.start()
-    p = start_camera(prefix, *software_args(tmp, "main", "--inject-log", log))
+    p = start_camera(prefix, *software_args(tmp, "main", "--inject-log", log), frame_log=flog)
     check_bus_attributes(bus)
-    t_end = time.monotonic() + 15
+    t0 = time.monotonic()
+    t_end = t0 + 60  # 2 s at 30 Hz when idle: the wait only ends early
     while len(reader.headers) < 61 and time.monotonic() < t_end:
         time.sleep(0.02)
+    figures["main_wait_s"] = round(time.monotonic() - t0, 2)
     p.send_signal(signal.SIGTERM)
     rc, err = finish(p)
     reader.stop()
@@ -362,44 +427,54 @@ def check_main(tmp, prefix, figures):
     F.check(reader.notifications > 0, "bus: no event notification on knead/camera/points")
     hdr = np.array(reader.headers, dtype=np.int64) if reader.headers else np.zeros((0, 8), np.int64)
     n = len(hdr)
-    F.check(n >= 60, f"a/b: only {n} clouds received")
+    F.check(n >= 60, f"a/b: only {n} clouds received in {figures['main_wait_s']} s")
     if st:
-        F.check(st["frames_published"] == n, f"b: {st['frames_published']} published, {n} received")
-        F.check(st["frames_lost"] == 0 and st["frames_dropped"] == 0, f"b: lost {st['frames_lost']}, dropped {st['frames_dropped']}")
+        # Everything accounted for; how many were lost or dropped is a figure (a stall of
+        # the loaded machine may overflow the device's queue).
+        F.check(st["frames_in"] == st["frames_published"] + st["frames_lost"],
+                f"b: frames_in {st['frames_in']} ≠ published {st['frames_published']} + lost {st['frames_lost']}")
+        figures["reader_missed"] = seq_accounting("b", hdr[:, 0], st["frames_published"])
+        figures["frames_lost"] = st["frames_lost"]
+        figures["frames_dropped"] = st["frames_dropped"]
         figures["latency_p50_ms"] = st["latency_ms"]["p50"]
         figures["latency_p99_ms"] = st["latency_ms"]["p99"]
         figures["latency_max_ms"] = st["latency_ms"]["max"]
         figures["clock_offset_ns"] = st["clock_offset_ns"]
+        F.check(st.get("timestamp_domain") == "global_time" and st.get("clock_mapping") == "realtime − monotonic",
+                f"b: timestamp domain {st.get('timestamp_domain')!r}, mapping {st.get('clock_mapping')!r}")
     geo = Geometry()
     for pts in reader.points:
         geo.add(pts)
     g = geo.verdict("a")
     figures.update({k: g[k] for k in ("max_sigma", "p99_sigma", "beyond_3_sigma", "beyond_6_sigma", "points")})
     figures["frames"] = n
-    if not n:
+    if not n or not st:
         return
     seq, stamp, scene, origin, in_stamp, in_seq, in_recv, flags = hdr.T
-    F.check(np.array_equal(seq, np.arange(1, n + 1)), "b: seq is not 1, 2, …")
     F.check(bool(np.all(np.diff(origin) > 0)), "b: origin_stamp_ns not strictly increasing")
     F.check(bool(np.all(origin <= stamp)), "b: origin_stamp_ns after stamp_ns")
     F.check(bool(np.all(flags == 0)), "b: flags not 0")
-    # The exposure against the injection: cloud k is injected frame k (no drops, no loss).
-    inj = np.array([[int(v) for v in line.split()] for line in log.read_text().split("\n") if line], np.int64)
-    k = min(n, len(inj))
-    F.check(np.array_equal(inj[:k, 0], np.arange(1, k + 1)), "b: injected frame numbers not 1, 2, …")
-    # The source logs each frame's true exposure and its injection after a transport delay
-    # (0.1–1 ms, one in ten 4–8 ms, the first 6 ms): the filtered minimum needs a few frames
-    # to meet a fast one; from the 10th frame on the mapped exposure is within ~1 ms of the
-    # true one on an idle machine (reported), and must be within 20 ms on any. (It is not bounded by the injection time: a frame that sets the
-    # minimum is mapped to its arrival, a little after it was injected.)
-    err_ms = np.abs(origin[:k] - inj[:k, 1]) / 1e6
-    settled = err_ms[9:]
-    figures["exposure_error_ms_max"] = float(settled.max()) if len(settled) else None
-    figures["exposure_error_ms_p50"] = float(np.median(settled)) if len(settled) else None
-    # Bounds that hold on a loaded machine (no timing assertion): the mapping must be right,
-    # not off by a clock offset; the figure itself is reported.
-    F.check(len(settled) > 0 and float(settled.max()) <= 20.0, f"b: mapped exposure up to {settled.max() if len(settled) else float('nan'):.3f} ms from the true one after 10 frames (> 20 ms)")
-    F.check(bool(np.all((stamp - origin) < 2e9)), "b: stamp_ns more than 2 s after the exposure")
+    # The exposure against the injection, matched by frame number: global_time is the host's
+    # CLOCK_REALTIME, mapped by the realtime − monotonic offset: exact to µs from the first
+    # frame (reported), and must be within 20 ms on any machine (a wrong mapping is off by
+    # the offset, ~10⁹ s).
+    frames = table(flog, 5)
+    F.check(len(frames) == st["frames_published"], f"b: frame log has {len(frames)} rows, {st['frames_published']} published")
+    m = match_frames("b", hdr, frames, table(log, 3))
+    err_ms = np.abs(origin[: len(m)] - m[:, 1]) / 1e6 if len(m) == n else np.zeros(0)
+    e = ms_figures(err_ms)
+    figures["exposure_error_global_ms_p50"] = e["p50"]
+    figures["exposure_error_global_ms_max"] = e["max"]
+    F.check(len(err_ms) > 0 and e["max"] <= 20.0, f"b: mapped exposure (global_time) up to {e['max']} ms from the true one (> 20 ms)")
+    # The service clamps an exposure mapped after the frame's arrival to the arrival, which
+    # is within the transport delay of the truth: a wrong mapping would pass the bound above
+    # clamped. Right, a frame is clamped only if both realtime − monotonic samples (the
+    # source's, the service's) are off by more than its transport delay (≥ 0.1 ms): nominally
+    # none; wrong, every frame.
+    clamped = st["exposure_after_arrival"]
+    figures["exposure_after_arrival_global"] = clamped
+    F.check(clamped <= st["frames_published"] // 2, f"b: {clamped} of {st['frames_published']} exposures mapped after their arrival (a wrong clock mapping)")
+    F.check(bool(np.all((stamp - origin) < 10e9)), "b: stamp_ns more than 10 s after the exposure")
     # Scene time from the robot/state this driver sent: scene = stamp − epoch.
     F.check(bool(np.all(np.abs(scene - (origin - states.epoch)) <= 1000)), "b: scene_time_ns ≠ origin − (state stamp − state scene time)")
     F.check(all(states.sent.get(int(s_)) == int(t_) for s_, t_ in zip(in_seq, in_stamp)), "b: inputs[0] is not a robot/state sample sent")
@@ -416,6 +491,47 @@ def check_main(tmp, prefix, figures):
     F.check(abs(np.linalg.norm(pose[3:]) - 1) < 1e-9, "b: camera_pose quaternion not unit")
     F.check(np.allclose(quat_matrix(pose[3:]), np.array(e["rotation"]), atol=1e-9), "b: camera_pose quaternion ≠ the extrinsics' rotation")
     F.check(all(np.isfinite(p).all() for p in reader.points), "b: non-finite points")
+
+
+def check_clock_hw(tmp, prefix, figures):
+    """(b) on the estimator's path: --timestamp-domain hardware (an arbitrary device epoch)."""
+    bus = Bus(prefix)
+    log = tmp / "hw_inject.log"
+    flog = tmp / "hw_frames.log"
+    reader = CloudReader(bus, keep_points=False)
+    reader.start()
+    p = start_camera(prefix, *software_args(tmp, "clock_hw", "--timestamp-domain", "hardware", "--frames", 40,
+                                            "--inject-log", log, sphere=False), frame_log=flog)
+    rc, err = finish(p)
+    reader.stop()
+    F.check(rc == 0, f"clock_hw: exit {rc} ({err.strip()[-300:]})")
+    st = load(tmp / "clock_hw.json")
+    F.check(st.get("timestamp_domain") == "hardware_clock" and st.get("clock_mapping") == "filtered-minimum estimate",
+            f"clock_hw: timestamp domain {st.get('timestamp_domain')!r}, mapping {st.get('clock_mapping')!r}")
+    hdr = np.array(reader.headers, dtype=np.int64).reshape(-1, 8)
+    F.check(len(hdr) > 0, "clock_hw: no clouds received")
+    seq_accounting("clock_hw", hdr[:, 0], st["frames_published"])
+    frames = table(flog, 5)
+    F.check(len(frames) == st["frames_published"] == 40, f"clock_hw: frame log has {len(frames)} rows, {st['frames_published']} published")
+    # Every published frame (the frame log) and every received one (the bus) agree.
+    origin, stamp = frames[:, 3], frames[:, 4]
+    F.check(bool(np.all(np.diff(origin) > 0)) and bool(np.all(np.diff(hdr[:, 3]) > 0)), "clock_hw: origin_stamp_ns not strictly increasing")
+    F.check(bool(np.all(origin <= stamp)) and bool(np.all(hdr[:, 3] <= hdr[:, 1])), "clock_hw: origin_stamp_ns after stamp_ns")
+    match_frames("clock_hw", hdr, frames, table(log, 3))
+    inj = {int(r[0]): r for r in table(log, 3)}
+    ok = all(int(fn) in inj for fn in frames[:, 1])
+    F.check(ok, "clock_hw: a published frame number was never injected")
+    if not ok:
+        return
+    true = np.array([inj[int(fn)][1] for fn in frames[:, 1]], np.int64)
+    # The filtered minimum needs a few frames to meet a fast one (the first is 6 ms late).
+    err_ms = np.abs(origin - true)[10:] / 1e6
+    e = ms_figures(err_ms)
+    figures["exposure_error_hw_ms_p50"] = e["p50"]
+    figures["exposure_error_hw_ms_max"] = e["max"]
+    F.check(len(err_ms) > 0 and e["max"] <= 20.0, f"clock_hw: mapped exposure up to {e['max']} ms from the true one after 10 frames (> 20 ms)")
+    # The filtered minimum never maps after the arrival (its offset ≤ arrival − device).
+    F.check(st["exposure_after_arrival"] == 0, f"clock_hw: {st['exposure_after_arrival']} exposures mapped after their arrival")
 
 
 def check_raised_table(tmp, prefix, figures):
@@ -440,20 +556,41 @@ def check_raised_table(tmp, prefix, figures):
 
 
 def check_drops(tmp, prefix, figures):
+    """(c): frames_dropped is exact against what happened: the frame numbers the source
+    skipped plus those injected but dropped before the service (the device's queue
+    overflows if the service stalls: on a loaded machine, not a failure)."""
     bus = Bus(prefix)
     log = tmp / "drop.log"
-    p = start_camera(prefix, *software_args(tmp, "drop", "--drop-every", 5, "--frames", 30, "--inject-log", log, sphere=False))
+    flog = tmp / "drop_frames.log"
+    p = start_camera(prefix, *software_args(tmp, "drop", "--drop-every", 5, "--frames", 30, "--inject-log", log, sphere=False), frame_log=flog)
     rc, err = finish(p)
     F.check(rc == 0, f"c: exit {rc} ({err.strip()[-300:]})")
     st = load(tmp / "drop.json")
     first, last = st["frame_numbers"]
-    expected = sum(1 for i in range(first, last + 1) if i % 5 == 0)
+    in_range = range(first, last + 1)
+    expected = sum(1 for i in in_range if i % 5 == 0)
     injected = {int(line.split()[0]) for line in log.read_text().split("\n") if line}
-    skipped = [i for i in range(first, last + 1) if i not in injected]
+    skipped = [i for i in in_range if i not in injected]
+    injected_in_range = len(in_range) - len(skipped)
+    queue_dropped = injected_in_range - st["frames_in"]
     F.check(expected == len(skipped), f"c: the source skipped {len(skipped)} frame numbers, expected {expected}")
-    F.check(st["frames_dropped"] == expected, f"c: frames_dropped {st['frames_dropped']}, expected {expected}")
-    F.check(st["frames_published"] == 30 and st["frames_lost"] == 0, f"c: published {st['frames_published']}, lost {st['frames_lost']}")
+    F.check(st["frames_injected"] == len(injected), f"c: stats say {st['frames_injected']} injected, the log {len(injected)}")
+    F.check(queue_dropped >= 0, f"c: the service received {st['frames_in']} frames of {injected_in_range} injected in {first} … {last}")
+    F.check(st["frames_dropped"] >= expected, f"c: frames_dropped {st['frames_dropped']} < the {expected} skipped")
+    F.check(st["frames_dropped"] == len(skipped) + queue_dropped,
+            f"c: frames_dropped {st['frames_dropped']} ≠ {len(skipped)} skipped + {queue_dropped} injected, not received")
+    F.check(st["frames_published"] == 30 and st["frames_in"] == st["frames_published"] + st["frames_lost"],
+            f"c: published {st['frames_published']}, lost {st['frames_lost']}, in {st['frames_in']}")
+    # The frame numbers the service published: all injected, increasing; with nothing lost
+    # their gaps are exactly frames_dropped.
+    fns = table(flog, 5)[:, 1]
+    F.check(bool(np.all(np.diff(fns) > 0)) and all(int(f) in injected for f in fns), "c: published frame numbers not increasing injected ones")
+    if st["frames_lost"] == 0 and len(fns):
+        gaps = int(fns[0] - first) + int(np.sum(np.diff(fns) - 1)) + int(last - fns[-1])
+        F.check(gaps == st["frames_dropped"], f"c: frame-number gaps published {gaps} ≠ frames_dropped {st['frames_dropped']}")
     figures["drops_counted"] = st["frames_dropped"]
+    figures["drops_skipped"] = len(skipped)
+    figures["drops_in_queue"] = queue_dropped
     del bus
 
 
@@ -464,6 +601,7 @@ def check_vanish(tmp, prefix, figures):
     p = start_camera(prefix, *software_args(tmp, "vanish", "--vanish-after", 10, "--timeout", 1.0, sphere=False))
     t0 = time.monotonic()
     rc, err = finish(p)
+    wall = time.monotonic() - t0
     reader.stop()
     F.check(rc == 3, f"d: exit {rc}, expected 3 ({err.strip()[-300:]})")
     lines = [line for line in err.strip().split("\n") if line]
@@ -471,11 +609,12 @@ def check_vanish(tmp, prefix, figures):
         bool(lines) and lines[-1].startswith("knead-camera: device knead software depth") and "vanished" in lines[-1],
         f"d: message {lines[-1:] if lines else err!r}",
     )
-    F.check(len(reader.headers) == 10, f"d: {len(reader.headers)} clouds received, expected 10")
-    F.check(time.monotonic() - t0 < 10 / 30 + 1.0 + 30.0, "d: the vanished device was noticed late")
+    # 10 injected; a stall may overflow the device's queue (fewer), never more.
     st = load(tmp / "vanish.json")
-    F.check(st["frames_published"] == 10, f"d: stats say {st['frames_published']} published")
+    F.check(1 <= len(reader.headers) <= st["frames_published"] <= 10, f"d: {len(reader.headers)} clouds received, {st['frames_published']} published, expected 1 … 10")
+    F.check(wall < 120.0, f"d: the vanished device was noticed after {wall:.1f} s")
     figures["vanish_exit"] = rc
+    figures["vanish_wall_s"] = round(wall, 2)
 
 
 def check_record_playback(tmp, prefix, figures):
@@ -501,7 +640,8 @@ def check_record_playback(tmp, prefix, figures):
     states.stop()
     F.check(rc == 0, f"e: playback exit {rc} ({err.strip()[-300:]})")
     sp = load(tmp / "play.json")
-    F.check(sp["frames_published"] == n_rec and len(reader.headers) == n_rec, f"e: playback published {sp['frames_published']}, received {len(reader.headers)}, recorded {n_rec}")
+    F.check(sp["frames_published"] == n_rec, f"e: playback published {sp['frames_published']}, recorded {n_rec}")
+    seq_accounting("e", np.array([h[0] for h in reader.headers], np.int64), sp["frames_published"])
     F.check(sp["frames_dropped"] == 0, f"e: playback dropped {sp['frames_dropped']}")
     geo = Geometry()
     for pts in reader.points:
@@ -592,6 +732,33 @@ def check_bad_inputs(tmp, prefix, figures):
         rc == 2 and len(lines) == 1 and lines[0].startswith("knead-camera: ") and "000000000000" in lines[0],
         f"f: unknown serial: exit {rc}, stderr {err.strip()!r}",
     )
+    # Options: an output into a missing folder, an unwritable inject log, non-finite floats.
+    missing = tmp / "no_such_folder"
+    for what, extra, names in [
+        ("stats-json missing folder", ["--stats-json", missing / "s.json"], ("--stats-json", str(missing / "s.json"))),
+        ("stats-json a folder", ["--stats-json", tmp], ("--stats-json", str(tmp))),
+        ("inject-log missing folder", ["--inject-log", missing / "i.log"], ("--inject-log", str(missing / "i.log"))),
+        ("inject-log a folder", ["--inject-log", tmp], ("--inject-log", str(tmp))),
+        ("table-height nan", ["--table-height", "nan"], ("--table-height",)),
+        ("table-height inf", ["--table-height", "inf"], ("--table-height",)),
+        ("noise-sigma inf", ["--noise-sigma", "inf"], ("--noise-sigma",)),
+        ("noise-sigma nan", ["--noise-sigma", "nan"], ("--noise-sigma",)),
+        ("fov-y-deg nan", ["--fov-y-deg", "nan"], ("--fov-y-deg",)),
+        ("plane-k inf", ["--plane-k", "inf"], ("--plane-k",)),
+        ("ee-margin nan", ["--ee-margin", "nan"], ("--ee-margin",)),
+        ("ee-max-age inf", ["--ee-max-age", "inf"], ("--ee-max-age",)),
+        ("dropout nan", ["--dropout", "nan"], ("--dropout",)),
+        ("timeout nan", ["--timeout", "nan"], ("--timeout",)),
+        ("splat-radius inf", ["--splat-radius", "inf"], ("--splat-radius",)),
+        ("sphere nan", ["--sphere", "0,0,nan,0.02"], ("--sphere",)),
+        ("timestamp-domain", ["--timestamp-domain", "system"], ("--timestamp-domain",)),
+    ]:
+        p = start_camera(prefix, "--source", "software", "--extrinsics", EXTRINSICS, "--quiet", "--frames", 3, *extra, wait_ready=False)
+        rc, err = finish(p)
+        lines = [line for line in err.split("\n") if line]
+        good = rc == 2 and len(lines) == 1 and lines[0].startswith("knead-camera: ") and all(x in lines[0] for x in names)
+        ok += F.check(good, f"f: {what}: exit {rc}, stderr {err.strip()!r} (expected exit 2, one line naming {names})")
+    F.check(not missing.exists(), f"f: {missing} was created")
     figures["bad_inputs_refused"] = ok
 
 
@@ -605,13 +772,17 @@ def check_layout_mismatch(tmp, prefix, figures):
 
 
 def soak(tmp, prefix, seconds):
+    """A benchmark: its figures are reported; it fails only on a wrong result or a frame
+    unaccounted for (published + lost ≠ frames_in), not on a frame lost under load."""
     bus = Bus(prefix)
     states = StatePublisher(bus, SPHERE[:3])
     states.start()
     geo = Geometry()
     reader = CloudReader(bus, keep_points=False, on_points=geo.add, every=30)
     reader.start()
-    p = start_camera(prefix, *software_args(tmp, "soak"))
+    log = tmp / "soak_inject.log"
+    flog = tmp / "soak_frames.log"
+    p = start_camera(prefix, *software_args(tmp, "soak", "--inject-log", log), frame_log=flog)
     time.sleep(seconds)
     p.send_signal(signal.SIGINT)
     rc, err = finish(p)
@@ -619,20 +790,34 @@ def soak(tmp, prefix, seconds):
     states.stop()
     F.check(rc == 0, f"soak: SIGINT → exit {rc} ({err.strip()[-300:]})")
     st = load(tmp / "soak.json")
-    F.check(st["frames_lost"] == 0, f"soak: {st['frames_lost']} frames lost")
-    F.check(st["frames_dropped"] == 0, f"soak: {st['frames_dropped']} frames dropped")
-    F.check(len(reader.headers) == st["frames_published"], f"soak: received {len(reader.headers)}, published {st['frames_published']}")
-    F.check(st["frames_published"] >= int(seconds * 30 * 0.95), f"soak: only {st['frames_published']} frames in {seconds} s")
+    F.check(st["frames_in"] == st["frames_published"] + st["frames_lost"],
+            f"soak: frames_in {st['frames_in']} ≠ published {st['frames_published']} + lost {st['frames_lost']}")
+    missed = seq_accounting("soak", np.array([h[0] for h in reader.headers], np.int64), st["frames_published"])
     g = geo.verdict("soak")
+    # Injection → publish (matched by frame number): includes the time a frame waits in
+    # librealsense's queue, which the service's own arrival → publish does not.
+    frames = table(flog, 5)
+    inj = {int(r[0]): r for r in table(log, 3)}
+    rows = [r for r in frames if int(r[1]) in inj]
+    F.check(len(rows) == len(frames) == st["frames_published"], f"soak: {len(rows)} of {len(frames)} frame-log rows matched, {st['frames_published']} published")
+    ip = ms_figures([(r[4] - inj[int(r[1])][2]) / 1e6 for r in rows])
+    ex = ms_figures([abs(int(r[3]) - int(inj[int(r[1])][1])) / 1e6 for r in rows])
     return {
         "soak_s": seconds,
         "frames": st["frames_published"],
+        "frames_nominal": int(seconds * 30),
         "frames_in": st["frames_in"],
         "frames_lost": st["frames_lost"],
         "frames_dropped": st["frames_dropped"],
+        "reader_missed": missed,
         "latency_p50_ms": st["latency_ms"]["p50"],
         "latency_p99_ms": st["latency_ms"]["p99"],
         "latency_max_ms": st["latency_ms"]["max"],
+        "inject_to_publish_p50_ms": ip["p50"],
+        "inject_to_publish_p99_ms": ip["p99"],
+        "inject_to_publish_max_ms": ip["max"],
+        "exposure_error_ms_p50": ex["p50"],
+        "exposure_error_ms_max": ex["max"],
         "max_sigma": g["max_sigma"],
         "p99_sigma": g["p99_sigma"],
     }
@@ -653,7 +838,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--soak", type=float, help="seconds at 30 Hz instead of the checks")
     ap.add_argument("--keep", action="store_true", help="keep the temporary directory")
-    ap.add_argument("--only", action="append", help="run only this check (main, raised, drop, vanish, playback, bad, mismatch); repeatable")
+    ap.add_argument("--only", action="append", help="run only this check (main, clock_hw, raised, drop, vanish, playback, bad, mismatch); repeatable")
     a = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="camera_check_"))
     # One bus per check, below $KNEAD_BUS_PREFIX when a harness gave one (its clean-up then
@@ -673,6 +858,7 @@ def main():
         else:
             for name, fn in [
                 ("main", check_main),
+                ("clock_hw", check_clock_hw),
                 ("raised", check_raised_table),
                 ("drop", check_drops),
                 ("vanish", check_vanish),

@@ -2,6 +2,7 @@
 
 import argparse
 import math
+import os
 import sys
 
 from .errors import EXIT_INPUT
@@ -49,6 +50,16 @@ def _non_negative(text):
     return v
 
 
+def _finite(text):
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}")
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return v
+
+
 def _splat(text):
     if text == "auto":
         return text
@@ -81,13 +92,19 @@ def parse_args(argv=None):
     p.add_argument("--keep-ee", action="store_true", help="keep the EE sphere's points (for `knead calibrate camera`, which fits them)")
     p.add_argument("--box", type=_floats(6, "cx,cy,cz,sx,sy,sz"), help="software: the box (default: the scene's dough block)")
     p.add_argument("--sphere", type=_floats(4, "x,y,z,r"), help="software: the EE sphere drawn (default: none)")
-    p.add_argument("--table-height", type=float, help="software/sim: the table plane z (default: the scene's)")
+    p.add_argument("--table-height", type=_finite, help="software/sim: the table plane z (default: the scene's)")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--dropout", type=_non_negative, help="software/sim: fraction of pixels without return (default: software 0, sim the scene's)")
     p.add_argument("--noise-frames", type=_positive(int), default=8, help="software: distinct noisy images cycled (default 8)")
     p.add_argument("--drop-every", type=_positive(int), help="software: skip frame numbers K, 2K, …")
     p.add_argument("--vanish-after", type=_positive(int), help="software: stop injecting after N frames (an unplugged camera)")
-    p.add_argument("--inject-log", help="software: write 'frame_number injection_monotonic_ns' per frame")
+    p.add_argument("--inject-log", help="software: write 'frame_number exposure_ns injection_ns' (CLOCK_MONOTONIC) per frame")
+    p.add_argument(
+        "--timestamp-domain",
+        choices=("global", "hardware"),
+        help="software: stamp frames in global_time (CLOCK_REALTIME ms, a D4xx's default) or hardware_clock "
+        "(an arbitrary device epoch) (default global)",
+    )
     p.add_argument("--splat-radius", type=_splat, default="auto", help="sim: particle splat radius (m), or auto: 0.6 × spacing")
     p.add_argument("--record", help="record the source's frames to FILE.db3 (not with playback)")
     p.add_argument("--timeout", type=_positive(float), default=1.0, help="s without a frame: the device vanished (exit 3)")
@@ -105,7 +122,7 @@ def parse_args(argv=None):
     if kind == "playback" and a.record:
         p.error("--record: not with --source playback (the recording exists)")
     if kind != "software":
-        for opt in ("box", "sphere", "drop_every", "vanish_after", "inject_log"):
+        for opt in ("box", "sphere", "drop_every", "vanish_after", "inject_log", "timestamp_domain"):
             if getattr(a, opt) is not None:
                 p.error(f"--{opt.replace('_', '-')}: only with --source software")
     if a.sphere is not None and a.sphere[3] <= 0:
@@ -114,4 +131,14 @@ def parse_args(argv=None):
         p.error(f"--box: expected sizes > 0, got {a.box[3:]}")
     if a.crop is not None and not all(a.crop[i] < a.crop[i + 1] for i in (0, 2, 4)):
         p.error(f"--crop: expected xmin < xmax, ymin < ymax, zmin < zmax, got {a.crop}")
+    if a.stats_json:
+        # Written at exit, after a run of any length: refused up front, not at the end.
+        path = os.path.abspath(a.stats_json)
+        parent = os.path.dirname(path)
+        if not os.path.isdir(parent):
+            p.error(f"--stats-json {a.stats_json}: folder {parent} does not exist")
+        if os.path.isdir(path):
+            p.error(f"--stats-json {a.stats_json}: is a folder")
+        if not os.access(parent, os.W_OK):
+            p.error(f"--stats-json {a.stats_json}: folder {parent} is not writable")
     return a

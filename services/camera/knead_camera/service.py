@@ -11,7 +11,9 @@ device is gone; the service says so, publishes nothing further and exits 3. SIGI
 a clean exit 0. Stats are written at every exit once the source is open.
 
 Diagnostics: with $KNEAD_CAMERA_LATENCY_DUMP=FILE, every frame's frame → publish latency
-(ms) is written to FILE at a normal exit."""
+(ms) is written to FILE at a normal exit; with $KNEAD_CAMERA_FRAME_LOG=FILE, one line
+"seq frame_number arrival_ns origin_ns stamp_ns" per published frame at every exit (the test
+driver matches the clouds it reads to the frames injected)."""
 
 import os
 import signal
@@ -91,27 +93,21 @@ def run(args, log, stop_flag):
     states = StateHistory(BlockSubscriber(bus, "robot/state", buffer=256))
     true_r = look_at_rotation(scene.camera.position, scene.camera.look_at)
     true_t = np.asarray(scene.camera.position, float)
-    if kind == "software":
-        from .sources import SoftwareSource
-
-        source = SoftwareSource(args, scene, _intrinsics(args, scene), true_r, true_t)
-    elif kind == "sim":
-        from .sources import SimSource
-
-        source = SimSource(args, scene, _intrinsics(args, scene), true_r, true_t, bus, states)
-    elif kind == "playback":
-        from .sources import PlaybackSource
-
-        source = PlaybackSource(spec)
-    else:
-        from .sources import RealSenseSource
-
-        source = RealSenseSource(spec, args.width, args.height, args.fps, args.record)
+    try:
+        source = _open_source(kind, spec, args, scene, true_r, true_t, bus, states)
+    except CameraError as e:
+        # A refused device's librealsense objects (a started playback pipeline) abort the
+        # process now and then when destroyed at exit (a heap abort, ~1 exit in 40): nothing
+        # is written yet, so main() ends the process without destroying them.
+        e.hard_exit = True
+        raise
 
     stats = Stats(kind)
-    offset = clk.OffsetEstimator()
-    if source.fixed_clock_offset_ns is not None:
-        offset.fixed(source.fixed_clock_offset_ns)
+    offset = clk.ExposureClock(live=source.live_timestamps, fixed_offset_ns=source.fixed_clock_offset_ns)
+    # Diagnostics: $KNEAD_CAMERA_FRAME_LOG=FILE: "seq frame_number arrival_ns origin_ns
+    # stamp_ns" per published frame, written at exit (the test matches clouds to frames).
+    frame_log_path = os.environ.get("KNEAD_CAMERA_FRAME_LOG") or None
+    frame_log = [] if frame_log_path else None
     margin = args.ee_margin if args.ee_margin is not None else 0.002 + 3 * sigma
     pipe = DepthPipeline(ext, crop, sigma, args.plane_k, args.max_points, scene.ee_radius, margin, seed=args.seed)
     try:
@@ -130,7 +126,7 @@ def run(args, log, stop_flag):
         # service starts up would arrive late and skew the clock offset's first estimate.
         source.start()
         start_ns = monotonic_ns()
-        _loop(args, log, stop_flag, source, pub, pipe, states, offset, stats, pose7, sigma, start_ns)
+        _loop(args, log, stop_flag, source, pub, pipe, states, offset, stats, pose7, sigma, start_ns, frame_log)
         if os.environ.get("KNEAD_CAMERA_LATENCY_DUMP"):
             np.savetxt(os.environ["KNEAD_CAMERA_LATENCY_DUMP"], np.asarray(stats.latency_ns) / 1e6, fmt="%.3f")
     finally:
@@ -139,10 +135,21 @@ def run(args, log, stop_flag):
         stats.extra["device"] = source.device
         stats.extra["state_samples"] = states.n
         stats.clock_offset_ns = offset.offset_ns
+        stats.extra["timestamp_domain"] = offset.domain
+        stats.extra["clock_mapping"] = offset.mapping()
+        stats.extra["clock_offset_steps"] = offset.steps
         stats.extra["plane_fit_failures"] = pipe.fitter.failures
         stats.extra["plane_window_rebuilds"] = pipe.window_rebuilds
+        if frame_log is not None:
+            try:
+                np.savetxt(frame_log_path, np.asarray(frame_log, np.int64).reshape(-1, 5), fmt="%d")
+            except OSError as e:
+                print(f"knead-camera: $KNEAD_CAMERA_FRAME_LOG {frame_log_path}: cannot write: {e}", file=sys.stderr, flush=True)
         if args.stats_json:
-            stats.write(args.stats_json)
+            try:
+                stats.write(args.stats_json)
+            except OSError as e:
+                print(f"knead-camera: --stats-json {args.stats_json}: cannot write: {e.strerror}", file=sys.stderr, flush=True)
         log.info(
             f"{stats.frames_published} frames published of {stats.frames_in} in, {stats.frames_dropped} dropped, "
             f"{stats.frames_lost} lost; latency ms {stats.latency_ms()}; clock offset {stats.clock_offset_ns} ns"
@@ -150,9 +157,29 @@ def run(args, log, stop_flag):
     return EXIT_OK
 
 
-def _loop(args, log, stop_flag, source, pub, pipe, states, offset, stats, pose7, sigma, start_ns):
+def _open_source(kind, spec, args, scene, true_r, true_t, bus, states):
+    if kind == "software":
+        from .sources import SoftwareSource
+
+        return SoftwareSource(args, scene, _intrinsics(args, scene), true_r, true_t)
+    elif kind == "sim":
+        from .sources import SimSource
+
+        return SimSource(args, scene, _intrinsics(args, scene), true_r, true_t, bus, states)
+    elif kind == "playback":
+        from .sources import PlaybackSource
+
+        return PlaybackSource(spec)
+    else:
+        from .sources import RealSenseSource
+
+        return RealSenseSource(spec, args.width, args.height, args.fps, args.record)
+
+
+def _loop(args, log, stop_flag, source, pub, pipe, states, offset, stats, pose7, sigma, start_ns, frame_log=None):
     last_frame = time.monotonic()
     first = True
+    warned_arrival = False
     intr_cache = {}
     next_log = time.monotonic() + 30.0
     max_age_ns = int(args.ee_max_age * 1e9)
@@ -180,18 +207,32 @@ def _loop(args, log, stop_flag, source, pub, pipe, states, offset, stats, pose7,
         stats.frame_number(int(frame.get_frame_number()))
         try:
             device_ns = int(round(frame.get_timestamp() * 1e6))
+            domain = frame.get_frame_timestamp_domain().name
             meta = source.meta(frame)
+            mapped, note = offset.update(device_ns, domain, arrival)
             if meta is not None and meta.origin_stamp_ns is not None:
                 origin = meta.origin_stamp_ns
             else:
-                origin = offset.update(device_ns, arrival)
-            origin = min(origin, arrival)  # nothing is exposed after it arrived
-            if first:
+                origin = mapped
+                if mapped > arrival:
+                    # Nothing is exposed after it arrived: a wrong clock mapping (every frame)
+                    # or a badly sampled realtime offset (rare); counted, never hidden.
+                    stats.exposure_after_arrival += 1
+            origin = min(origin, arrival)
+            if note:
                 log.info(
-                    f"clock offset device → monotonic {offset.offset_ns} ns "
-                    f"(timestamp domain {frame.get_frame_timestamp_domain()})"
+                    f"clock offset device → monotonic {offset.offset_ns} ns (timestamp domain {domain}: "
+                    f"{offset.mapping()}; {note})"
                 )
-                first = False
+            first = False
+            if domain == "system_time" and not warned_arrival and source.live_timestamps:
+                warned_arrival = True
+                print(
+                    f"knead-camera: warning: {source.device}: frames carry arrival times (timestamp domain "
+                    "system_time: no frame metadata), so latency is measured from arrival, not exposure",
+                    file=sys.stderr,
+                    flush=True,
+                )
             latest = states.latest()
             centre = None
             if not args.keep_ee and states.n:
@@ -231,6 +272,8 @@ def _loop(args, log, stop_flag, source, pub, pipe, states, offset, stats, pose7,
             log.info(f"frame {frame.get_frame_number()} not published: {type(e).__name__}: {e}")
             continue
         stats.latency_ns.append(stamp - arrival)
+        if frame_log is not None:
+            frame_log.append((_seq, int(frame.get_frame_number()), arrival, origin, stamp))
         stats.frames_published += 1
         stats.points_total += n_pts
         stats.plane = plane
@@ -260,6 +303,9 @@ def main(argv=None):
     except CameraError as e:
         print(f"knead-camera: {e.message}", file=sys.stderr, flush=True)
         code = e.code
+        if getattr(e, "hard_exit", False):
+            sys.stdout.flush()
+            os._exit(code)
     sys.stdout.flush()
     sys.stderr.flush()
     return code

@@ -57,15 +57,16 @@ class SoftwareDepthDevice:
         self._lock = threading.Lock()
         self._closed = False
 
-    def inject(self, raw, timestamp_ms, frame_number):
+    def inject(self, raw, timestamp_ms, frame_number, domain):
         """Hands one z16 image (uint16, height × width, C-contiguous) to librealsense, as
-        the camera's USB thread would."""
+        the camera's USB thread would; `timestamp_ms` is in `domain` (rs.timestamp_domain:
+        global_time is CLOCK_REALTIME, hardware_clock an arbitrary device epoch)."""
         f = rs.software_video_frame()
         f.pixels = raw
         f.bpp = 2
         f.stride = 2 * self.width
         f.timestamp = float(timestamp_ms)
-        f.domain = rs.timestamp_domain.global_time
+        f.domain = domain
         f.frame_number = int(frame_number)
         f.depth_units = self.depth_units
         f.profile = self.profile

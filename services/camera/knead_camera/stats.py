@@ -15,6 +15,7 @@ class Stats:
         self.frames_dropped = 0
         self.frames_lost = 0
         self.frames_unmasked = 0
+        self.exposure_after_arrival = 0  # mapped exposure later than the arrival: clamped to it
         self.frame_number_restarts = 0
         self.first_frame_number = None
         self.last_frame_number = None
@@ -53,6 +54,7 @@ class Stats:
             "points_per_frame_mean": (self.points_total / self.frames_published) if self.frames_published else 0.0,
             "plane": self.plane.as_dict() if self.plane is not None else None,
             "frames_unmasked": self.frames_unmasked,
+            "exposure_after_arrival": self.exposure_after_arrival,
             "frame_number_restarts": self.frame_number_restarts,
             "frame_numbers": [self.first_frame_number, self.last_frame_number],
         }

@@ -28,6 +28,9 @@ class Source:
     first_frame_grace_s = 0.0
     #: A device clock whose offset to CLOCK_MONOTONIC is known (ns), or None: estimate it.
     fixed_clock_offset_ns = None
+    #: Timestamps of now (a live device), so a CLOCK_REALTIME domain maps by the host's
+    #: realtime − monotonic offset; False (a recording): estimated like hardware_clock.
+    live_timestamps = True
     #: (rs.intrinsics, depth units) of the stream once known, to prepare the pipeline
     #: before the first frame (its per-pixel tables take ~0.1 s to build).
     stream_info = None

@@ -25,6 +25,7 @@ from .base import Source, check_depth_profile, depth_of
 class PlaybackSource(Source):
     kind = "playback"
     first_frame_grace_s = 5.0
+    live_timestamps = False  # recorded times are of the recording, not of now
 
     def __init__(self, path):
         self.path = path

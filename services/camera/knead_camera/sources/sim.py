@@ -18,6 +18,7 @@ numbers are the cloud's sequence numbers: a cloud skipped because the previous o
 being processed shows up as a gap, counted as a dropped frame."""
 
 import numpy as np
+import pyrealsense2 as rs
 
 from .. import render
 from ..errors import CameraError
@@ -94,7 +95,8 @@ class SimSource(Source):
         if len(self._meta) > 64:
             for k in sorted(self._meta)[:-32]:
                 del self._meta[k]
-        self.dev.inject(raw.reshape(self.grid.height, self.grid.width), stamp / 1e6, seq)
+        # CLOCK_MONOTONIC is no host system clock: not global_time (the fixed offset 0 maps it).
+        self.dev.inject(raw.reshape(self.grid.height, self.grid.width), stamp / 1e6, seq, rs.timestamp_domain.hardware_clock)
         self.rendered += 1
         ok, f = self.dev.queue.try_wait_for_frame(1000)
         if not ok:

@@ -10,22 +10,29 @@ renderer then costs nothing while the service runs: on two cores it would otherw
 CPU and the GIL from the pipeline being measured.
 
 Frames are injected from a thread at `--fps`, like a camera's USB thread. Each carries frame
-number i (1, 2, …) and a device timestamp in the global-time domain of an arbitrary device
-epoch: its exposure time (when the thread woke for it) minus a fixed, unknown offset, in ms.
+number i (1, 2, …) and a device timestamp of its exposure (when the thread woke for it), in
+ms, stamped like a real camera's: `--timestamp-domain global` (the default, a D4xx's
+global_time) the exposure in the host's CLOCK_REALTIME (the realtime − monotonic offset
+sampled at the exposure); `--timestamp-domain hardware` (hardware_clock) the exposure on a
+device clock of an arbitrary epoch, minus a fixed, unknown offset (the service estimates it).
 It is injected after a transport delay, as a USB camera's frames arrive: 0.1–1 ms for most,
 4–8 ms for one frame in ten, and 6 ms for the very first (so that an estimator that trusts
 one frame, or averages, is visibly wrong; the service's filtered minimum is not). Test
 knobs: `--drop-every K` skips frame numbers K, 2K, … (gaps the service must count);
 `--vanish-after N` stops injecting after N frames, as an unplugged camera (the service must
 notice within `--timeout`). `--inject-log FILE` writes "frame_number exposure_ns
-injection_ns" (CLOCK_MONOTONIC) per injected frame, for the test's clock check."""
+injection_ns" (CLOCK_MONOTONIC, whatever the domain) per injected frame, for the test's clock
+check."""
 
 import threading
 import time
 
 import numpy as np
+import pyrealsense2 as rs
 
 from .. import render
+from ..clock import realtime_offset_ns
+from ..errors import CameraError
 from .base import Source, depth_of
 
 DEPTH_UNITS = 0.0001  # m: 0.1 mm steps (quantisation σ 0.03 mm, far below the noise); z16 reaches 6.5 m
@@ -64,7 +71,13 @@ class SoftwareSource(Source):
         self._stop = threading.Event()
         self._thread = None
         self.injected = 0
-        self._log = open(args.inject_log, "w") if args.inject_log else None
+        self._global = (args.timestamp_domain or "global") == "global"
+        self._domain = rs.timestamp_domain.global_time if self._global else rs.timestamp_domain.hardware_clock
+        try:
+            self._log = open(args.inject_log, "w") if args.inject_log else None
+        except OSError as e:
+            dev.close()
+            raise CameraError(f"--inject-log {args.inject_log}: cannot write: {e.strerror}") from None
 
     def start(self):
         self._thread = threading.Thread(target=self._inject_loop, name="inject", daemon=True)
@@ -85,10 +98,11 @@ class SoftwareSource(Source):
             if a.drop_every and i % a.drop_every == 0:
                 continue
             exposure = time.monotonic_ns()
+            stamp_ns = exposure + realtime_offset_ns() if self._global else exposure - self._epoch_ns
             if self._stop.wait(self._delay[i & 0xFFFF]):
                 break
             now = time.monotonic_ns()
-            self.dev.inject(self.bank[(i - 1) % len(self.bank)], (exposure - self._epoch_ns) / 1e6, i)
+            self.dev.inject(self.bank[(i - 1) % len(self.bank)], stamp_ns / 1e6, i, self._domain)
             self.injected += 1
             if self._log:
                 self._log.write(f"{i} {exposure} {now}\n")
