@@ -62,7 +62,7 @@ def main():
     out = np.empty((32768, 3))
     times = {"rs_pointcloud": [], "ray_grid": [], "pipeline": []}
     for i in range(a.frames):
-        dev.inject(bank[i % len(bank)], time.monotonic_ns() / 1e6, i + 1)
+        dev.inject(bank[i % len(bank)], time.monotonic_ns() / 1e6, i + 1, rs.timestamp_domain.hardware_clock)
         ok, fr = dev.queue.try_wait_for_frame(1000)
         d = fr.as_depth_frame()
         raw = np.asanyarray(d.get_data()).reshape(-1)

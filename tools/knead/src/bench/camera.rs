@@ -84,15 +84,25 @@ pub fn print(report: &Value) {
         );
     }
     let s = &report["service"];
+    let ms = |k: &str| s[k].as_f64().unwrap_or(f64::NAN);
     println!(
-        "service, {} s at 30 Hz: {} frames published, {} lost, {} dropped; frame → camera/points p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms; points p99 {:.2} σ off the geometry",
+        "service, {} s at 30 Hz: {} frames published, {} lost, {} dropped; points p99 {:.2} σ off the geometry",
         s["soak_s"],
         s["frames"],
         s["frames_lost"],
         s["frames_dropped"],
-        s["latency_p50_ms"].as_f64().unwrap_or(f64::NAN),
-        s["latency_p99_ms"].as_f64().unwrap_or(f64::NAN),
-        s["latency_max_ms"].as_f64().unwrap_or(f64::NAN),
-        s["p99_sigma"].as_f64().unwrap_or(f64::NAN),
+        ms("p99_sigma"),
+    );
+    println!(
+        "  frame arrival → camera/points: p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
+        ms("latency_p50_ms"),
+        ms("latency_p99_ms"),
+        ms("latency_max_ms"),
+    );
+    println!(
+        "  injection → camera/points (with librealsense's queue): p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
+        ms("inject_to_publish_p50_ms"),
+        ms("inject_to_publish_p99_ms"),
+        ms("inject_to_publish_max_ms"),
     );
 }
