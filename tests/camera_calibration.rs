@@ -7,37 +7,22 @@ use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use knead_bus::PREFIX_ENV;
-use knead_perception::{CameraPose, CameraSettings, DepthCamera, Extrinsics};
-use knead_tests::{Guarded, TestBus, workspace_bin, workspace_root};
+use knead_perception::{CameraPose, Extrinsics};
+use knead_tests::{Guarded, TestBus, camera_at, workspace_bin, workspace_root};
 
-/// Millimetres and degrees, as `knead-sim --camera-pose-error` takes them.
+/// The camera's pose error: (8, −5, 6) mm and (0.8, −0.5, 1.2)° (as `knead-sim
+/// --camera-pose-error` takes it: millimetres, then degrees).
 const POSE_ERROR: [f64; 6] = [8.0, -5.0, 6.0, 0.8, -0.5, 1.2];
 
-/// Where the sim's camera really renders from: the scene's camera moved by POSE_ERROR.
-fn actual_pose(scene: &knead_model::Scene) -> CameraPose {
-    let c = &scene.spec.camera;
-    let cam = DepthCamera::new(CameraSettings {
-        position: c.position,
-        look_at: c.look_at,
-        width: c.width,
-        height: c.height,
-        fov_y_deg: c.fov_y_deg,
-        noise_sigma: c.noise_sigma,
-        dropout: c.dropout,
-        outlier_fraction: c.outlier_fraction,
-        splat_radius: 0.005,
-        seed: c.seed,
-    })
-    .unwrap()
-    .with_pose_error(
-        [
-            POSE_ERROR[0] * 1e-3,
-            POSE_ERROR[1] * 1e-3,
-            POSE_ERROR[2] * 1e-3,
-        ],
-        [POSE_ERROR[3], POSE_ERROR[4], POSE_ERROR[5]],
-    );
-    CameraPose::from_xyz_quat(&cam.actual_pose())
+/// The scene camera's reported pose, and where it is with POSE_ERROR.
+fn poses(scene: &knead_model::Scene) -> (CameraPose, CameraPose) {
+    let cam = camera_at(scene.spec.camera.position, scene.spec.camera.look_at);
+    let reported = CameraPose::from_xyz_quat(&cam.pose());
+    let e = POSE_ERROR;
+    let actual = cam
+        .with_pose_error([e[0] * 1e-3, e[1] * 1e-3, e[2] * 1e-3], [e[3], e[4], e[5]])
+        .actual_pose();
+    (reported, CameraPose::from_xyz_quat(&actual))
 }
 
 #[test]
@@ -87,23 +72,7 @@ fn calibration_recovers_a_miscalibrated_camera_through_the_bridge() {
     let rows = stdout.lines().filter(|l| l.ends_with("mm   yes")).count();
     assert_eq!(rows, 10, "{stdout}");
     let written = Extrinsics::load(&out_path).unwrap();
-    let actual = actual_pose(&scene);
-    let reported = CameraPose::from_xyz_quat(
-        &DepthCamera::new(CameraSettings {
-            position: scene.spec.camera.position,
-            look_at: scene.spec.camera.look_at,
-            width: 64,
-            height: 48,
-            fov_y_deg: 45.0,
-            noise_sigma: 0.0,
-            dropout: 0.0,
-            outlier_fraction: 0.0,
-            splat_radius: 0.005,
-            seed: 1,
-        })
-        .unwrap()
-        .pose(),
-    );
+    let (reported, actual) = poses(&scene);
     // The error to recover is well above the target, and it is recovered.
     assert!(reported.translation_error_m(&actual) > 0.009);
     assert!(reported.rotation_error_deg(&actual) > 1.0);
@@ -130,29 +99,15 @@ fn calibration_through_knead_camera_recovers_the_pose_its_frames_come_from() {
     let root = workspace_root();
     let scene_path = root.join("shared/scenes/flatten.toml");
     let scene = knead_model::load_scene(&scene_path).unwrap();
-    let c = &scene.spec.camera;
-    let nominal = DepthCamera::new(CameraSettings {
-        position: c.position,
-        look_at: c.look_at,
-        width: 64,
-        height: 48,
-        fov_y_deg: c.fov_y_deg,
-        noise_sigma: 0.0,
-        dropout: 0.0,
-        outlier_fraction: 0.0,
-        splat_radius: 0.005,
-        seed: 1,
-    })
-    .unwrap();
-    let truth = CameraPose::from_xyz_quat(&nominal.pose());
-    let wrong = nominal.with_pose_error([0.008, -0.005, 0.006], [0.8, -0.5, 1.2]);
+    // The frames come from the scene camera's pose; the camera is told the wrong one.
+    let (truth, wrong) = poses(&scene);
     let dir = tempfile::tempdir().unwrap();
     let believed = dir.path().join("believed.toml");
     std::fs::write(
         &believed,
         Extrinsics {
             serial: String::new(),
-            pose: CameraPose::from_xyz_quat(&wrong.actual_pose()),
+            pose: wrong,
             fit: None,
         }
         .to_toml(),

@@ -26,19 +26,7 @@ fn text(out: &Output) -> (String, String) {
 
 /// A valid extrinsics file (the default scene's camera, as `knead calibrate camera` writes).
 fn extrinsics(dir: &Path) -> PathBuf {
-    let cam = knead_perception::DepthCamera::new(knead_perception::CameraSettings {
-        position: [0.22, -0.18, 0.30],
-        look_at: [0.0, 0.0, 0.02],
-        width: 64,
-        height: 48,
-        fov_y_deg: 45.0,
-        noise_sigma: 0.001,
-        dropout: 0.0,
-        outlier_fraction: 0.0,
-        splat_radius: 0.005,
-        seed: 1,
-    })
-    .unwrap();
+    let cam = knead_tests::camera_at([0.22, -0.18, 0.30], [0.0, 0.0, 0.02]);
     let e = knead_perception::Extrinsics {
         serial: String::new(),
         pose: knead_perception::CameraPose::from_xyz_quat(&cam.pose()),

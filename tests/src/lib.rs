@@ -328,3 +328,22 @@ pub fn assert_plans_complementary(mcap: &Path) {
         mcap.display()
     );
 }
+
+/// A camera with only a pose (a small noiseless image): at `position`, looking at `look_at`,
+/// with [`knead_perception::DepthCamera`]'s frame convention. Its `pose()` is what a scene's
+/// camera reports; `with_pose_error(..).actual_pose()` where a miscalibrated one really is.
+pub fn camera_at(position: [f64; 3], look_at: [f64; 3]) -> knead_perception::DepthCamera {
+    knead_perception::DepthCamera::new(knead_perception::CameraSettings {
+        position,
+        look_at,
+        width: 64,
+        height: 48,
+        fov_y_deg: 45.0,
+        noise_sigma: 0.0,
+        dropout: 0.0,
+        outlier_fraction: 0.0,
+        splat_radius: 0.005,
+        seed: 1,
+    })
+    .expect("a valid camera pose")
+}
