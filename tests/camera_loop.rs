@@ -12,23 +12,13 @@ use knead_blocks::{
     BlockKind, DeformableState, PointCloud, SimTruth, from_bytes,
     perception::{cloud_mode, deformable_flags},
 };
-use knead_tests::{TestBus, launch_summary, workspace_root};
+use knead_tests::{TestBus, launch_summary, shipped_launch, workspace_root};
 
 /// sim.toml at `pace`, its run folder in `dir`; with `external`, knead-camera feeds
 /// camera/points in place of the sim's own depth camera.
 fn camera_set(dir: &Path, pace: f64, external: bool) -> std::path::PathBuf {
     let root = workspace_root();
-    let text = std::fs::read_to_string(root.join("shared/launch/sim.toml")).unwrap();
-    let scene = root.join("shared/scenes/flatten.toml");
-    let mut text = text
-        .replace(
-            "run_dir = \"runs/{stamp}\"",
-            &format!("run_dir = \"{}\"", dir.join("run").display()),
-        )
-        .replace(
-            "scene = \"shared/scenes/flatten.toml\"",
-            &format!("scene = \"{}\"", scene.display()),
-        );
+    let mut text = shipped_launch("sim.toml", &dir.join("run"));
     if !external {
         let from = "\"--realtime\",";
         assert!(text.contains(from));

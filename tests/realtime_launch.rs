@@ -8,23 +8,12 @@
 use std::path::Path;
 
 use knead_blocks::{BlockKind, PointCloud, from_bytes, perception::cloud_mode};
-use knead_tests::{TestBus, launch_summary, workspace_root};
+use knead_tests::{TestBus, launch_summary, shipped_launch};
 
 /// `file` from shared/launch with its run folder in `dir`, the scene by absolute path and
 /// `sim_extra` appended to the sim's arguments; the summary.json of a `seconds` run.
 fn run_shipped(file: &str, dir: &Path, sim_extra: &str, seconds: f64) -> serde_json::Value {
-    let root = workspace_root();
-    let text = std::fs::read_to_string(root.join("shared/launch").join(file)).unwrap();
-    let scene = root.join("shared/scenes/flatten.toml");
-    let mut text = text
-        .replace(
-            "run_dir = \"runs/{stamp}\"",
-            &format!("run_dir = \"{}\"", dir.join("run").display()),
-        )
-        .replace(
-            "scene = \"shared/scenes/flatten.toml\"",
-            &format!("scene = \"{}\"", scene.display()),
-        );
+    let mut text = shipped_launch(file, &dir.join("run"));
     if !sim_extra.is_empty() {
         let marker = "\"--realtime\",";
         assert!(text.contains(marker), "{file}: the sim is not paced");

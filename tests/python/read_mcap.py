@@ -36,6 +36,8 @@ def main():
                     if drawn != joints:
                         errors.append(f"/scene: {drawn} joints drawn, expected {joints}")
                 continue
+            if channel.topic in ("/tf", "/dough"):
+                continue  # Foxglove's own messages: tests/python/foxglove_check.py
             kind_index, cls = BY_TOPIC[channel.topic]
             if schema.name != f"knead_msgs/msg/{cls.__name__}" or schema.encoding != "ros2msg":
                 errors.append(f"{channel.topic}: schema {schema.name} {schema.encoding}")

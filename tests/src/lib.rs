@@ -347,3 +347,28 @@ pub fn camera_at(position: [f64; 3], look_at: [f64; 3]) -> knead_perception::Dep
     })
     .expect("a valid camera pose")
 }
+
+/// The text of `shared/launch/<file>` with its run folder at `run_dir` and its scene by
+/// absolute path, for a test to adapt and run.
+pub fn shipped_launch(file: &str, run_dir: &Path) -> String {
+    let root = workspace_root();
+    let path = root.join("shared/launch").join(file);
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    for needle in [
+        "run_dir = \"runs/{stamp}\"",
+        "scene = \"shared/scenes/flatten.toml\"",
+    ] {
+        assert!(text.contains(needle), "{file}: `{needle}` not found");
+    }
+    text.replace(
+        "run_dir = \"runs/{stamp}\"",
+        &format!("run_dir = \"{}\"", run_dir.display()),
+    )
+    .replace(
+        "scene = \"shared/scenes/flatten.toml\"",
+        &format!(
+            "scene = \"{}\"",
+            root.join("shared/scenes/flatten.toml").display()
+        ),
+    )
+}

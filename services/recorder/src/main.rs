@@ -65,10 +65,13 @@ fn run(args: Args) -> Result<ExitCode, String> {
     config.flush_every = Duration::from_millis(args.flush_ms.max(1));
     config.ee_radius = args.ee_radius;
     // The network's joints for /scene: given, or read from the scene file.
-    config.joints = match (args.joints, &args.scene) {
+    let scene = match &args.scene {
+        Some(path) => Some(knead_model::load_scene(path).map_err(|e| e.to_string())?),
+        None => None,
+    };
+    config.joints = match (args.joints, &scene) {
         (Some(j), _) => j.0,
-        (None, Some(scene)) => knead_model::load_scene(scene)
-            .map_err(|e| e.to_string())?
+        (None, Some(scene)) => scene
             .world
             .network
             .joints
@@ -77,6 +80,9 @@ fn run(args: Args) -> Result<ExitCode, String> {
             .collect(),
         (None, None) => Vec::new(),
     };
+    if let Some(scene) = &scene {
+        config.table_height = scene.spec.table.height;
+    }
     if let Some(s) = args.duration_s {
         if !(s.is_finite() && s > 0.0) {
             return Err(format!(

@@ -19,10 +19,13 @@ use std::time::{Duration, Instant};
 
 use crossbeam_channel::{Receiver, Sender, bounded, unbounded};
 use knead_blocks::{
-    Block, BlockKind, DeformableState, Plan, RobotState, as_bytes, from_bytes, with_block,
+    Block, BlockKind, DeformableState, Plan, PointCloud, RobotState, as_bytes, from_bytes,
+    with_block,
 };
 use knead_bus::{BusNode, Flow, OpenError, Subscriber, WaitLoop, Wake, Wakeable};
-use knead_log::{LogWriter, LogWriterOptions, RunMetadata, SceneFrame, encode_scene_update};
+use knead_log::{
+    LogWriter, LogWriterOptions, RunMetadata, SceneFrame, ViewChannel, encode_scene_update,
+};
 
 use crate::stats::RecorderStats;
 
@@ -43,6 +46,8 @@ pub struct RecorderConfig {
     pub ee_radius: f64,
     /// Network joints drawn in `/scene` (vertex index pairs).
     pub joints: Vec<(usize, usize)>,
+    /// The table's height, for the `table` frame of `/tf` (m).
+    pub table_height: f64,
     /// Writer options.
     pub writer: LogWriterOptions,
 }
@@ -58,6 +63,7 @@ impl RecorderConfig {
             duration: None,
             ee_radius: 0.02,
             joints: Vec::new(),
+            table_height: 0.0,
             writer: LogWriterOptions::default(),
         }
     }
@@ -276,6 +282,11 @@ fn writer_thread(
         config.joints.clone(),
         config.metadata.monotonic_to_unix_ns,
     );
+    let mut frames = FrameState::new(config.table_height, config.metadata.monotonic_to_unix_ns);
+    // The fixed frames first, so the root is known before anything is placed in it.
+    let now = knead_bus::clock::monotonic_ns();
+    frames.encode_tf(now);
+    log.write_view(ViewChannel::Tf, &frames.tf, 0, now, now)?;
     let mut finish_meta = None;
     for msg in input.iter() {
         match msg {
@@ -283,6 +294,10 @@ fn writer_thread(
                 log.write_block(kind, &buf, recv_ns)?;
                 if let Some((stamp, seq)) = scene.observe(kind, &buf) {
                     log.write_scene(scene.encoded(), seq, stamp, recv_ns)?;
+                }
+                if let Some((stamp, seq)) = frames.observe(kind, &buf) {
+                    log.write_view(ViewChannel::Tf, &frames.tf, seq, stamp, recv_ns)?;
+                    log.write_view(ViewChannel::Dough, &frames.dough, seq, stamp, recv_ns)?;
                 }
                 let _ = free.send((kind, buf));
             }
@@ -296,6 +311,142 @@ fn writer_thread(
     let written = scene.seq as u64;
     log.finish()?;
     Ok(written)
+}
+
+/// The frames of `/tf` and the particles of `/dough`, one of each per `sim/particles` frame:
+/// the EE at its latest reported position, the camera at the pose its latest depth cloud
+/// carries (absent until one came), the table at its height, the network at the world's
+/// origin (its vertices are world coordinates).
+struct FrameState {
+    table_height: f64,
+    offset_ns: i128,
+    ee: Option<[f64; 3]>,
+    camera: Option<[f64; 7]>,
+    points: Vec<f64>,
+    tf: Vec<u8>,
+    dough: Vec<u8>,
+    seq: u32,
+}
+
+impl FrameState {
+    fn new(table_height: f64, offset_ns: i128) -> Self {
+        Self {
+            table_height,
+            offset_ns,
+            ee: None,
+            camera: None,
+            points: Vec::new(),
+            tf: Vec::new(),
+            dough: Vec::new(),
+            seq: 0,
+        }
+    }
+
+    /// Encodes `/tf` at `stamp_ns` (CLOCK_MONOTONIC) from what is known now.
+    fn encode_tf(&mut self, stamp_ns: u64) {
+        use knead_log::foxglove::frames;
+        let unix_ns = (stamp_ns as i128 + self.offset_ns).max(0) as u64;
+        let world = knead_log::scene::WORLD_FRAME;
+        let identity = [0.0, 0.0, 0.0, 1.0];
+        let mut transforms = [knead_log::Transform {
+            parent: world,
+            child: frames::TABLE,
+            translation: [0.0, 0.0, self.table_height],
+            rotation: identity,
+        }; 4];
+        transforms[1] = knead_log::Transform {
+            child: frames::NETWORK,
+            translation: [0.0; 3],
+            ..transforms[0]
+        };
+        let mut len = 2;
+        if let Some(ee) = self.ee {
+            transforms[len] = knead_log::Transform {
+                child: frames::EE,
+                translation: ee,
+                ..transforms[0]
+            };
+            len += 1;
+        }
+        if let Some(p) = self.camera {
+            transforms[len] = knead_log::Transform {
+                child: frames::CAMERA,
+                translation: [p[0], p[1], p[2]],
+                rotation: [p[3], p[4], p[5], p[6]],
+                ..transforms[0]
+            };
+            len += 1;
+        }
+        knead_log::encode_frame_transforms(&mut self.tf, unix_ns, &transforms[..len]);
+    }
+
+    /// Updates from a sample; returns (stamp, seq) when `/tf` and `/dough` were encoded.
+    fn observe(&mut self, kind: BlockKind, bytes: &[u8]) -> Option<(u64, u32)> {
+        match kind {
+            BlockKind::RobotState => {
+                self.ee = ee_position(bytes).filter(|p| p.iter().all(|v| v.is_finite()));
+                None
+            }
+            BlockKind::PointCloud => {
+                // Read in place: a cloud is 768 kB, copied only where it must be.
+                let mode = u64_at(bytes, core::mem::offset_of!(PointCloud, mode))?;
+                let at = core::mem::offset_of!(PointCloud, camera_pose);
+                let mut pose = [0.0; 7];
+                for (i, v) in pose.iter_mut().enumerate() {
+                    *v = f64_at(bytes, at + 8 * i)?;
+                }
+                if mode == knead_blocks::perception::cloud_mode::DEPTH
+                    && pose.iter().all(|v| v.is_finite())
+                {
+                    self.camera = Some(pose);
+                }
+                None
+            }
+            BlockKind::SimParticles => {
+                let stamp_ns = u64_at(
+                    bytes,
+                    core::mem::offset_of!(PointCloud, header)
+                        + core::mem::offset_of!(knead_blocks::Header, stamp_ns),
+                )?;
+                let count = u64_at(bytes, core::mem::offset_of!(PointCloud, count))?;
+                let n = (count as usize).min(knead_blocks::MAX_POINTS);
+                let at = core::mem::offset_of!(PointCloud, points);
+                let unix_ns = (stamp_ns as i128 + self.offset_ns).max(0) as u64;
+                self.points.clear();
+                for i in 0..3 * n {
+                    self.points.push(f64_at(bytes, at + 8 * i)?);
+                }
+                knead_log::encode_point_cloud(
+                    &mut self.dough,
+                    unix_ns,
+                    knead_log::scene::WORLD_FRAME,
+                    &self.points,
+                );
+                self.encode_tf(stamp_ns);
+                self.seq += 1;
+                Some((stamp_ns, self.seq))
+            }
+            _ => None,
+        }
+    }
+}
+
+fn u64_at(bytes: &[u8], at: usize) -> Option<u64> {
+    Some(u64::from_le_bytes(bytes.get(at..at + 8)?.try_into().ok()?))
+}
+
+fn f64_at(bytes: &[u8], at: usize) -> Option<f64> {
+    u64_at(bytes, at).map(f64::from_bits)
+}
+
+/// A `robot/state` sample's EE position, read in place.
+fn ee_position(bytes: &[u8]) -> Option<[f64; 3]> {
+    let at = core::mem::offset_of!(RobotState, ee_position);
+    Some([
+        f64_at(bytes, at)?,
+        f64_at(bytes, at + 8)?,
+        f64_at(bytes, at + 16)?,
+    ])
 }
 
 /// Latest EE position and plan path; a `/scene` update per estimate.
@@ -337,13 +488,7 @@ impl SceneState {
     fn observe(&mut self, kind: BlockKind, bytes: &[u8]) -> Option<(u64, u32)> {
         match kind {
             BlockKind::RobotState => {
-                let at = core::mem::offset_of!(RobotState, ee_position);
-                let mut p = [0.0; 3];
-                for (i, v) in p.iter_mut().enumerate() {
-                    let o = at + 8 * i;
-                    *v = f64::from_le_bytes(bytes[o..o + 8].try_into().expect("8 bytes"));
-                }
-                self.ee = Some(p);
+                self.ee = ee_position(bytes);
                 None
             }
             BlockKind::Plan => {

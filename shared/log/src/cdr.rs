@@ -52,6 +52,11 @@ impl<'a> CdrWriter<'a> {
         self.buf.push(0);
     }
 
+    /// Raw bytes, e.g. a `uint8[]`'s elements after its length.
+    pub fn bytes(&mut self, b: &[u8]) {
+        self.buf.extend_from_slice(b);
+    }
+
     /// Length prefix of an unbounded sequence.
     pub fn sequence(&mut self, len: usize) {
         self.u32(len as u32);

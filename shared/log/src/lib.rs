@@ -1,8 +1,9 @@
 //! MCAP logs of knead runs.
 //!
 //! One file per run, profile `ros2`: every block sample on `/knead/<service>` with its
-//! ros2msg schema and CDR payload (`00 01 00 00` + the block's raw bytes), a `/scene` channel
-//! of `foxglove_msgs/msg/SceneUpdate` for Foxglove, and metadata records (`knead`: clock
+//! ros2msg schema and CDR payload (`00 01 00 00` + the block's raw bytes), for Foxglove a
+//! `/scene` channel of `foxglove_msgs/msg/SceneUpdate`, `/tf` (`FrameTransforms`) and `/dough`
+//! (`PointCloud`), and metadata records (`knead`: clock
 //! offset, layout hashes, scene/launch files, git revision, machine). The files read with
 //! any MCAP reader (Python `mcap` + `mcap-ros2-support`, `@mcap/core`, Foxglove).
 //!
@@ -13,6 +14,7 @@ pub mod blocks;
 mod cdr;
 pub mod check;
 mod error;
+pub mod foxglove;
 pub mod reader;
 pub mod recover;
 pub mod scene;
@@ -23,10 +25,11 @@ pub use blocks::{BlockSample, BlockScan, read_blocks, read_blocks_with_metadata}
 pub use cdr::CdrWriter;
 pub use check::{LogReport, TopicReport, check};
 pub use error::{ReadError, WriteError};
+pub use foxglove::{Transform, encode_frame_transforms, encode_point_cloud};
 pub use reader::{StreamEnd, stream_records};
 pub use recover::{RecoverError, RecoverReport, recover};
 pub use scene::{SceneFrame, encode_scene_update};
-pub use writer::{LogWriter, LogWriterOptions, RunMetadata};
+pub use writer::{LogWriter, LogWriterOptions, RunMetadata, ViewChannel};
 
 /// ROS 2 CDR encapsulation header: CDR, little endian, no options.
 pub const CDR_HEADER: [u8; 4] = [0x00, 0x01, 0x00, 0x00];

@@ -79,17 +79,7 @@ pub fn scene_update_schema() -> String {
             "geometry_msgs/Pose pose\ngeometry_msgs/Vector3 scale\nfoxglove_msgs/Color color\nbool override_color\nstring url\nstring media_type\nuint8[] data\n",
         ),
     ];
-    let mut out = String::new();
-    for (name, fields) in sections {
-        if !name.is_empty() {
-            out.push_str(&"=".repeat(80));
-            out.push_str("\nMSG: ");
-            out.push_str(name);
-            out.push('\n');
-        }
-        out.push_str(fields);
-    }
-    out
+    crate::foxglove::ros2msg(&sections)
 }
 
 /// RGBA in 0..1.

@@ -19,7 +19,22 @@ use knead_blocks::BlockKind;
 use crate::stream_writer::StreamWriter;
 
 use crate::error::WriteError;
+use crate::foxglove::{
+    DOUGH_TOPIC, POINT_CLOUD_SCHEMA_NAME, TF_SCHEMA_NAME, TF_TOPIC, frame_transforms_schema,
+    point_cloud_schema,
+};
 use crate::scene::{SCENE_SCHEMA_NAME, SCENE_TOPIC, scene_update_schema};
+
+/// The channels knead writes beside the blocks, for Foxglove.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ViewChannel {
+    /// `/scene`: a `SceneUpdate` per estimate.
+    Scene = 0,
+    /// `/tf`: the frames, per camera frame.
+    Tf = 1,
+    /// `/dough`: the particles as a `PointCloud`, per camera frame.
+    Dough = 2,
+}
 use crate::{CDR_HEADER, META_NAME, META_OFFSET_KEY};
 
 /// Settings of a [`LogWriter`].
@@ -55,7 +70,7 @@ pub struct LogWriter {
     mcap: StreamWriter<File>,
     path: PathBuf,
     block_channels: [u16; BlockKind::ALL.len()],
-    scene_channel: u16,
+    view_channels: [u16; 3],
     offset_ns: i128,
 }
 
@@ -93,16 +108,20 @@ impl LogWriter {
                 .add_channel(schema, &kind.topic(), "cdr")
                 .map_err(io_err)?;
         }
-        let scene_schema = mcap
-            .add_schema(
-                SCENE_SCHEMA_NAME,
-                "ros2msg",
-                scene_update_schema().as_bytes(),
-            )
-            .map_err(io_err)?;
-        let scene_channel = mcap
-            .add_channel(scene_schema, SCENE_TOPIC, "cdr")
-            .map_err(io_err)?;
+        let mut view_channels = [0u16; 3];
+        for (i, (name, text, topic)) in [
+            (SCENE_SCHEMA_NAME, scene_update_schema(), SCENE_TOPIC),
+            (TF_SCHEMA_NAME, frame_transforms_schema(), TF_TOPIC),
+            (POINT_CLOUD_SCHEMA_NAME, point_cloud_schema(), DOUGH_TOPIC),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let schema = mcap
+                .add_schema(name, "ros2msg", text.as_bytes())
+                .map_err(io_err)?;
+            view_channels[i] = mcap.add_channel(schema, topic, "cdr").map_err(io_err)?;
+        }
 
         let mut entries = metadata.entries.clone();
         entries.insert(
@@ -121,7 +140,7 @@ impl LogWriter {
             mcap,
             path: path.to_path_buf(),
             block_channels,
-            scene_channel,
+            view_channels,
             offset_ns: metadata.monotonic_to_unix_ns,
         })
     }
@@ -179,9 +198,29 @@ impl LogWriter {
         stamp_ns: u64,
         recv_ns: u64,
     ) -> Result<(), WriteError> {
+        self.write_view(ViewChannel::Scene, cdr, seq, stamp_ns, recv_ns)
+    }
+
+    /// Writes one message of a view channel (`/scene`, `/tf`, `/dough`; CDR header included),
+    /// its publish time `stamp_ns` and log time `recv_ns` (CLOCK_MONOTONIC) in UNIX time.
+    pub fn write_view(
+        &mut self,
+        channel: ViewChannel,
+        cdr: &[u8],
+        seq: u32,
+        stamp_ns: u64,
+        recv_ns: u64,
+    ) -> Result<(), WriteError> {
         let (log_time, publish_time) = (self.to_unix_ns(recv_ns), self.to_unix_ns(stamp_ns));
         self.mcap
-            .write_message(self.scene_channel, seq, log_time, publish_time, &[], cdr)
+            .write_message(
+                self.view_channels[channel as usize],
+                seq,
+                log_time,
+                publish_time,
+                &[],
+                cdr,
+            )
             .map_err(|source| WriteError::Io {
                 path: self.path.clone(),
                 source,
