@@ -1,6 +1,8 @@
 //! A run's MCAP opens in Foxglove: the shipped real-time set (depth camera) records `/tf`,
-//! `/dough` and `/scene`; the Python `mcap` reader decodes each by the schema embedded in the
-//! file, and every frame a message places something in resolves through `/tf` at its stamp.
+//! `/dough`, `/scene` and `/judge/surface`; the Python `mcap` reader decodes each by the
+//! schema embedded in the file, every frame a message places something in resolves through
+//! `/tf` at its stamp, and the shipped layout (tools/foxglove) passes its JSON schema and
+//! names only topics and numeric fields the log has.
 
 use std::process::Command;
 
@@ -21,6 +23,10 @@ fn every_foxglove_topic_decodes_and_every_frame_resolves_through_tf() {
     let out = Command::new(venv_python())
         .arg(root.join("tests/python/foxglove_check.py"))
         .arg(&mcap)
+        .arg("--layout")
+        .arg(root.join("tools/foxglove/knead-layout.json"))
+        .arg("--schema")
+        .arg(root.join("tools/foxglove/layout.schema.json"))
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
@@ -37,7 +43,8 @@ fn every_foxglove_topic_decodes_and_every_frame_resolves_through_tf() {
     for f in ["table", "ee", "camera", "network"] {
         assert!(frames.contains(&f), "/tf lacks `{f}`: {r}");
     }
-    for topic in ["/scene", "/tf", "/dough"] {
+    assert!(r["layout_topics"].as_u64().unwrap() >= 6, "{r}");
+    for topic in ["/scene", "/tf", "/dough", "/judge/surface"] {
         assert!(r["counts"][topic].as_u64().unwrap() > 10, "{r}");
     }
 }

@@ -3,7 +3,11 @@ decodes with the PyPI `mcap` reader and `mcap-ros2-support` by the schema embedd
 file, and every frame_id a message places something in resolves through /tf at its stamp
 (the 3D panel draws an entity only when a transform path to its frame exists then).
 
-usage: foxglove_check.py FILE.mcap
+With `--layout LAYOUT.json --schema SCHEMA.json` it also validates the layout against the
+JSON schema and resolves every topic and message path the layout names in this log (a plot
+of a field the log lacks shows nothing).
+
+usage: foxglove_check.py FILE.mcap [--layout LAYOUT.json --schema SCHEMA.json]
 prints one JSON object of counts; exit 1 on any failure."""
 
 import json
@@ -16,6 +20,7 @@ FOXGLOVE = {
     "/scene": "foxglove_msgs/msg/SceneUpdate",
     "/tf": "foxglove_msgs/msg/FrameTransforms",
     "/dough": "foxglove_msgs/msg/PointCloud",
+    "/judge/surface": "knead_msgs/msg/TopSurface",
 }
 ROOT = "world"
 
@@ -24,8 +29,66 @@ def ns(t):
     return t.sec * 1_000_000_000 + t.nanosec
 
 
+def check_layout(path, layout_path, schema_path, errors):
+    """The layout against its schema, and its topics and message paths against the log."""
+    import re
+
+    import jsonschema
+
+    layout = json.load(open(layout_path))
+    try:
+        jsonschema.validate(layout, json.load(open(schema_path)))
+    except jsonschema.ValidationError as e:
+        errors.append(f"{layout_path}: {e.message} at {list(e.absolute_path)}")
+        return 0
+    # Every panel in the mosaic has a config and every config is placed.
+    placed = []
+
+    def walk(node):
+        if isinstance(node, str):
+            placed.append(node)
+        else:
+            walk(node["first"])
+            walk(node["second"])
+
+    walk(layout["layout"])
+    if sorted(placed) != sorted(layout["configById"]):
+        errors.append(f"{layout_path}: panels {sorted(placed)} ≠ configs {sorted(layout['configById'])}")
+    wanted = {}
+    for pid, cfg in layout["configById"].items():
+        for topic in cfg.get("topics", {}):
+            wanted.setdefault(topic, []).append((pid, None))
+        for p in cfg.get("paths", []):
+            topic, field = p["value"].split(".", 1)
+            wanted.setdefault(topic, []).append((pid, field))
+    first = {}
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _schema, channel, _message, decoded in reader.iter_decoded_messages(topics=list(wanted)):
+            first.setdefault(channel.topic, decoded)
+            if len(first) == len(wanted):
+                break
+    for topic, uses in wanted.items():
+        if topic not in first:
+            errors.append(f"{layout_path}: {[u[0] for u in uses]} name {topic}, which the log lacks")
+            continue
+        for pid, field in uses:
+            if field is None:
+                continue
+            m = re.fullmatch(r"([A-Za-z_][A-Za-z0-9_]*)(?:\[([0-9]+)\])?", field)
+            value = getattr(first[topic], m.group(1), None)
+            if value is not None and m.group(2) is not None:
+                value = value[int(m.group(2))] if int(m.group(2)) < len(value) else None
+            if not isinstance(value, (int, float)):
+                errors.append(f"{layout_path}: {pid}: {topic}.{field} is not a number in the log ({value!r})")
+    return len(wanted)
+
+
 def main():
-    path = sys.argv[1]
+    args = sys.argv[1:]
+    path = args[0]
+    layout = args[args.index("--layout") + 1] if "--layout" in args else None
+    schema_file = args[args.index("--schema") + 1] if "--schema" in args else None
     errors = []
     counts = {t: 0 for t in FOXGLOVE}
     placed = []  # (topic, frame_id, stamp_ns)
@@ -55,6 +118,9 @@ def main():
                     errors.append(f"/dough: {len(decoded.data)} bytes for {n} points")
                 points += n
                 placed.append((topic, decoded.frame_id, ns(decoded.timestamp)))
+            elif topic == "/judge/surface":
+                if not (0 <= decoded.p50 <= decoded.p90 <= decoded.max and decoded.footprint > 0):
+                    errors.append(f"/judge/surface: p50 {decoded.p50} p90 {decoded.p90} max {decoded.max} footprint {decoded.footprint}")
             else:
                 for e in decoded.entities:
                     placed.append((topic, e.frame_id, ns(e.timestamp)))
@@ -81,7 +147,8 @@ def main():
         if n == 0:
             errors.append(f"{topic}: no messages")
     children = sorted({c for _, _, c in transforms})
-    print(json.dumps({"counts": counts, "frames": children, "placed": len(placed), "dough_points": points}), flush=True)
+    layout_topics = check_layout(path, layout, schema_file, errors) if layout else None
+    print(json.dumps({"counts": counts, "frames": children, "placed": len(placed), "dough_points": points, "layout_topics": layout_topics}), flush=True)
     if errors:
         print("\n".join(errors[:20]), file=sys.stderr)
         sys.exit(1)

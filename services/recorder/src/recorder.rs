@@ -298,6 +298,9 @@ fn writer_thread(
                 if let Some((stamp, seq)) = frames.observe(kind, &buf) {
                     log.write_view(ViewChannel::Tf, &frames.tf, seq, stamp, recv_ns)?;
                     log.write_view(ViewChannel::Dough, &frames.dough, seq, stamp, recv_ns)?;
+                    if !frames.surface.is_empty() {
+                        log.write_view(ViewChannel::Surface, &frames.surface, seq, stamp, recv_ns)?;
+                    }
                 }
                 let _ = free.send((kind, buf));
             }
@@ -313,7 +316,8 @@ fn writer_thread(
     Ok(written)
 }
 
-/// The frames of `/tf` and the particles of `/dough`, one of each per `sim/particles` frame:
+/// The frames of `/tf`, the particles of `/dough` and the judge's `/judge/surface`, one of
+/// each per `sim/particles` frame:
 /// the EE at its latest reported position, the camera at the pose its latest depth cloud
 /// carries (absent until one came), the table at its height, the network at the world's
 /// origin (its vertices are world coordinates).
@@ -323,8 +327,10 @@ struct FrameState {
     ee: Option<[f64; 3]>,
     camera: Option<[f64; 7]>,
     points: Vec<f64>,
+    heights: knead_judge::HeightMap,
     tf: Vec<u8>,
     dough: Vec<u8>,
+    surface: Vec<u8>,
     seq: u32,
 }
 
@@ -336,8 +342,10 @@ impl FrameState {
             ee: None,
             camera: None,
             points: Vec::new(),
+            heights: knead_judge::HeightMap::default(),
             tf: Vec::new(),
             dough: Vec::new(),
+            surface: Vec::new(),
             seq: 0,
         }
     }
@@ -423,6 +431,23 @@ impl FrameState {
                     &self.points,
                 );
                 self.encode_tf(stamp_ns);
+                let m = knead_judge::flatten_metrics(
+                    &self.points,
+                    self.table_height,
+                    &mut self.heights,
+                );
+                // A cloud that is no dough on a table (NaN measures) gets no surface message.
+                self.surface.clear();
+                if m.p90.is_finite() {
+                    knead_log::encode_top_surface(
+                        &mut self.surface,
+                        unix_ns,
+                        m.p50,
+                        m.p90,
+                        m.max,
+                        m.footprint,
+                    );
+                }
                 self.seq += 1;
                 Some((stamp_ns, self.seq))
             }

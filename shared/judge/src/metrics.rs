@@ -66,8 +66,14 @@ fn column(x: f64) -> i64 {
     (x / COLUMN).floor() as i64
 }
 
+/// Most columns a height map holds: 1 048 576, a 5.1 m square. Points spread wider are not
+/// a dough on a table (a corrupt or foreign cloud): their measures are NaN, nothing is
+/// allocated for them.
+pub const MAX_MAP_COLUMNS: usize = 1 << 20;
+
 /// The height map of `points` (x y z interleaved, world frame) above `table` into `map`,
-/// and its measures. Non-finite points are skipped (and not counted).
+/// and its measures. Non-finite points are skipped (and not counted); points spread over
+/// more than [`MAX_MAP_COLUMNS`] columns give NaN measures and an empty map.
 pub fn flatten_metrics(points: &[f64], table: f64, map: &mut HeightMap) -> FlattenMetrics {
     let mut lo = [i64::MAX; 2];
     let mut hi = [i64::MIN; 2];
@@ -85,7 +91,8 @@ pub fn flatten_metrics(points: &[f64], table: f64, map: &mut HeightMap) -> Flatt
     }
     map.heights.clear();
     map.sorted.clear();
-    if particles == 0 {
+    let span = |a: usize| (hi[a] as i128 - lo[a] as i128 + 1).max(0) as u128;
+    if particles == 0 || span(0) * span(1) > MAX_MAP_COLUMNS as u128 {
         map.origin = [0, 0];
         map.nx = 0;
         map.ny = 0;
@@ -93,6 +100,7 @@ pub fn flatten_metrics(points: &[f64], table: f64, map: &mut HeightMap) -> Flatt
             p50: f64::NAN,
             p90: f64::NAN,
             max: f64::NAN,
+            particles,
             ..FlattenMetrics::default()
         };
     }

@@ -176,3 +176,19 @@ fn push_measures_the_centroid_and_the_footprints_axis() {
     });
     assert!(judge.push_frame(0.0, &p).holds);
 }
+
+#[test]
+fn a_cloud_spread_over_kilometres_gets_nan_measures_and_no_map() {
+    // Two points 10 km apart would be a 2·10¹² column map: refused, nothing allocated.
+    let points = [0.0, 0.0, 0.01, 10_000.0, 10_000.0, 0.02];
+    let mut map = knead_judge::HeightMap::default();
+    let m = knead_judge::flatten_metrics(&points, 0.0, &mut map);
+    assert!(m.p50.is_nan() && m.p90.is_nan() && m.max.is_nan(), "{m:?}");
+    assert_eq!(m.particles, 2);
+    assert!(map.heights.is_empty() && map.nx == 0 && map.ny == 0);
+    // The same two points 1 m apart are a map.
+    let near = [0.0, 0.0, 0.01, 1.0, 1.0, 0.02];
+    let m = knead_judge::flatten_metrics(&near, 0.0, &mut map);
+    assert_eq!(m.columns, 2);
+    assert!((m.max - 0.02).abs() < 1e-12);
+}

@@ -139,3 +139,37 @@ pub fn encode_point_cloud(buf: &mut Vec<u8>, unix_ns: u64, frame_id: &str, point
         w.bytes(&(*v as f32).to_le_bytes());
     }
 }
+
+/// MCAP topic of the task judge's surface figures.
+pub const SURFACE_TOPIC: &str = "/judge/surface";
+/// Schema name of `/judge/surface` (knead's own: what the flatten judge measures per frame).
+pub const SURFACE_SCHEMA_NAME: &str = "knead_msgs/msg/TopSurface";
+
+/// ros2msg text of `knead_msgs/msg/TopSurface`: the flatten judge's figures of one frame of
+/// the simulator's particles (5 mm columns, each its highest particle; heights above the
+/// table), so a plot can show the surface the task is judged on.
+pub fn top_surface_schema() -> String {
+    ros2msg(&[
+        (
+            "",
+            "builtin_interfaces/Time timestamp\nfloat64 p50\nfloat64 p90\nfloat64 max\nfloat64 footprint\n",
+        ),
+        ("builtin_interfaces/Time", "int32 sec\nuint32 nanosec\n"),
+    ])
+}
+
+/// Encodes a `TopSurface` (heights in m, footprint in m²) into `buf` (CDR header included).
+pub fn encode_top_surface(
+    buf: &mut Vec<u8>,
+    unix_ns: u64,
+    p50: f64,
+    p90: f64,
+    max: f64,
+    footprint: f64,
+) {
+    let mut w = CdrWriter::new(buf);
+    w.time(unix_ns);
+    for v in [p50, p90, max, footprint] {
+        w.f64(v);
+    }
+}

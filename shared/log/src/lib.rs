@@ -2,8 +2,8 @@
 //!
 //! One file per run, profile `ros2`: every block sample on `/knead/<service>` with its
 //! ros2msg schema and CDR payload (`00 01 00 00` + the block's raw bytes), for Foxglove a
-//! `/scene` channel of `foxglove_msgs/msg/SceneUpdate`, `/tf` (`FrameTransforms`) and `/dough`
-//! (`PointCloud`), and metadata records (`knead`: clock
+//! `/scene` channel of `foxglove_msgs/msg/SceneUpdate`, `/tf` (`FrameTransforms`), `/dough`
+//! (`PointCloud`) and `/judge/surface` (the flatten judge's figures), and metadata records (`knead`: clock
 //! offset, layout hashes, scene/launch files, git revision, machine). The files read with
 //! any MCAP reader (Python `mcap` + `mcap-ros2-support`, `@mcap/core`, Foxglove).
 //!
@@ -25,7 +25,7 @@ pub use blocks::{BlockSample, BlockScan, read_blocks, read_blocks_with_metadata}
 pub use cdr::CdrWriter;
 pub use check::{LogReport, TopicReport, check};
 pub use error::{ReadError, WriteError};
-pub use foxglove::{Transform, encode_frame_transforms, encode_point_cloud};
+pub use foxglove::{Transform, encode_frame_transforms, encode_point_cloud, encode_top_surface};
 pub use reader::{StreamEnd, stream_records};
 pub use recover::{RecoverError, RecoverReport, recover};
 pub use scene::{SceneFrame, encode_scene_update};

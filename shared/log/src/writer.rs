@@ -20,8 +20,8 @@ use crate::stream_writer::StreamWriter;
 
 use crate::error::WriteError;
 use crate::foxglove::{
-    DOUGH_TOPIC, POINT_CLOUD_SCHEMA_NAME, TF_SCHEMA_NAME, TF_TOPIC, frame_transforms_schema,
-    point_cloud_schema,
+    DOUGH_TOPIC, POINT_CLOUD_SCHEMA_NAME, SURFACE_SCHEMA_NAME, SURFACE_TOPIC, TF_SCHEMA_NAME,
+    TF_TOPIC, frame_transforms_schema, point_cloud_schema, top_surface_schema,
 };
 use crate::scene::{SCENE_SCHEMA_NAME, SCENE_TOPIC, scene_update_schema};
 
@@ -34,6 +34,8 @@ pub enum ViewChannel {
     Tf = 1,
     /// `/dough`: the particles as a `PointCloud`, per camera frame.
     Dough = 2,
+    /// `/judge/surface`: the flatten judge's figures, per camera frame.
+    Surface = 3,
 }
 use crate::{CDR_HEADER, META_NAME, META_OFFSET_KEY};
 
@@ -70,7 +72,7 @@ pub struct LogWriter {
     mcap: StreamWriter<File>,
     path: PathBuf,
     block_channels: [u16; BlockKind::ALL.len()],
-    view_channels: [u16; 3],
+    view_channels: [u16; 4],
     offset_ns: i128,
 }
 
@@ -108,11 +110,12 @@ impl LogWriter {
                 .add_channel(schema, &kind.topic(), "cdr")
                 .map_err(io_err)?;
         }
-        let mut view_channels = [0u16; 3];
+        let mut view_channels = [0u16; 4];
         for (i, (name, text, topic)) in [
             (SCENE_SCHEMA_NAME, scene_update_schema(), SCENE_TOPIC),
             (TF_SCHEMA_NAME, frame_transforms_schema(), TF_TOPIC),
             (POINT_CLOUD_SCHEMA_NAME, point_cloud_schema(), DOUGH_TOPIC),
+            (SURFACE_SCHEMA_NAME, top_surface_schema(), SURFACE_TOPIC),
         ]
         .into_iter()
         .enumerate()
@@ -201,7 +204,7 @@ impl LogWriter {
         self.write_view(ViewChannel::Scene, cdr, seq, stamp_ns, recv_ns)
     }
 
-    /// Writes one message of a view channel (`/scene`, `/tf`, `/dough`; CDR header included),
+    /// Writes one message of a view channel (`/scene`, `/tf`, `/dough`, `/judge/surface`; CDR header included),
     /// its publish time `stamp_ns` and log time `recv_ns` (CLOCK_MONOTONIC) in UNIX time.
     pub fn write_view(
         &mut self,
