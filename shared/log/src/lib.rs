@@ -19,6 +19,7 @@ pub mod reader;
 pub mod recover;
 pub mod scene;
 pub mod stream_writer;
+pub mod views;
 pub mod writer;
 
 pub use blocks::{BlockSample, BlockScan, read_blocks, read_blocks_with_metadata};
@@ -29,6 +30,7 @@ pub use foxglove::{Transform, encode_frame_transforms, encode_point_cloud, encod
 pub use reader::{StreamEnd, stream_records};
 pub use recover::{RecoverError, RecoverReport, recover};
 pub use scene::{SceneFrame, encode_scene_update};
+pub use views::Views;
 pub use writer::{LogWriter, LogWriterOptions, RunMetadata, ViewChannel};
 
 /// ROS 2 CDR encapsulation header: CDR, little endian, no options.
