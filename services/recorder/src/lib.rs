@@ -6,5 +6,7 @@
 pub mod recorder;
 pub mod stats;
 
-pub use recorder::{RecorderConfig, RecorderError, Taps, open_taps, record, run};
+pub use recorder::{
+    RecorderConfig, RecorderError, Taps, open_taps, open_taps_buffered, record, run,
+};
 pub use stats::{RecorderStats, TopicStats};

@@ -142,6 +142,35 @@ pub fn open_taps(node: &BusNode) -> Result<Taps, RecorderError> {
     Ok(Taps(taps))
 }
 
+/// Opens a subscriber on every block service keeping `buffer` samples each (at most the
+/// service's QoS allows): for a consumer that may lose samples, such as a live viewer, which
+/// counts what it lost by the sequence numbers and takes nothing from the recorder's own.
+pub fn open_taps_buffered(node: &BusNode, buffer: usize) -> Result<Taps, RecorderError> {
+    let mut taps: Vec<Box<dyn Tap>> = Vec::new();
+    for kind in BlockKind::ALL {
+        with_block!(kind, B => {
+            let sub = node
+                .subscriber::<B>()
+                .on_service(kind.service())
+                .buffer(buffer.min(kind.qos().buffer))
+                .create()
+                .map_err(RecorderError::Open)?;
+            taps.push(Box::new(TypedTap(kind, sub)));
+        });
+    }
+    Ok(Taps(taps))
+}
+
+impl Taps {
+    /// Hands every buffered sample of every service to `sink(kind, bytes, recv_ns)`.
+    pub fn drain_all(&self, mut sink: impl FnMut(BlockKind, &[u8], u64)) {
+        for tap in &self.0 {
+            let kind = tap.kind();
+            tap.drain(&mut |bytes, recv_ns| sink(kind, bytes, recv_ns));
+        }
+    }
+}
+
 /// Records until SIGINT/SIGTERM (or `config.duration`), then finishes the file.
 pub fn run(node: &BusNode, config: RecorderConfig) -> Result<RecorderStats, RecorderError> {
     let taps = open_taps(node)?;

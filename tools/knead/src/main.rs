@@ -19,6 +19,7 @@ mod scene_text;
 mod script_plans;
 mod sim_cmd;
 mod stats;
+mod view_cmd;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -105,6 +106,8 @@ enum Command {
         #[command(subcommand)]
         command: judge_cmd::TaskCommand,
     },
+    /// The live view: every service over the Foxglove WebSocket protocol (127.0.0.1:8765).
+    View(view_cmd::ViewArgs),
     /// Block schemas and generated bindings.
     Blocks {
         #[command(subcommand)]
@@ -231,6 +234,7 @@ fn main() -> ExitCode {
                 ExitCode::FAILURE
             }
         }),
+        Command::View(args) => view_cmd::run(args).map(|_| ExitCode::SUCCESS),
         Command::ScriptPlans(args) => script_plans::run(args).map(|_| ExitCode::SUCCESS),
         Command::Replay(args) => replay_cmd::run(args).map(|_| ExitCode::SUCCESS),
         Command::Latency(args) => latency_cmd::run(args).map(|_| ExitCode::SUCCESS),
