@@ -127,34 +127,26 @@ pub struct Taps(Vec<Box<dyn Tap>>);
 /// Opens a subscriber on every block service. Once this returns, the services exist: the
 /// recorder is ready.
 pub fn open_taps(node: &BusNode) -> Result<Taps, RecorderError> {
-    let mut taps: Vec<Box<dyn Tap>> = Vec::new();
-    for kind in BlockKind::ALL {
-        with_block!(kind, B => {
-            let sub = node
-                .subscriber::<B>()
-                .on_service(kind.service())
-                .every_sample()
-                .create()
-                .map_err(RecorderError::Open)?;
-            taps.push(Box::new(TypedTap(kind, sub)));
-        });
-    }
-    Ok(Taps(taps))
+    open_taps_with(node, None)
 }
 
 /// Opens a subscriber on every block service keeping `buffer` samples each (at most the
 /// service's QoS allows): for a consumer that may lose samples, such as a live viewer, which
 /// counts what it lost by the sequence numbers and takes nothing from the recorder's own.
 pub fn open_taps_buffered(node: &BusNode, buffer: usize) -> Result<Taps, RecorderError> {
+    open_taps_with(node, Some(buffer))
+}
+
+fn open_taps_with(node: &BusNode, buffer: Option<usize>) -> Result<Taps, RecorderError> {
     let mut taps: Vec<Box<dyn Tap>> = Vec::new();
     for kind in BlockKind::ALL {
         with_block!(kind, B => {
-            let sub = node
-                .subscriber::<B>()
-                .on_service(kind.service())
-                .buffer(buffer.min(kind.qos().buffer))
-                .create()
-                .map_err(RecorderError::Open)?;
+            let builder = node.subscriber::<B>().on_service(kind.service());
+            let builder = match buffer {
+                Some(n) => builder.buffer(n.min(kind.qos().buffer)),
+                None => builder.every_sample(),
+            };
+            let sub = builder.create().map_err(RecorderError::Open)?;
             taps.push(Box::new(TypedTap(kind, sub)));
         });
     }

@@ -132,7 +132,7 @@ pub fn run(args: ViewArgs) -> Result<(), CliError> {
     let mut buf =
         Vec::with_capacity(BlockKind::ALL.iter().map(|k| k.size()).max().unwrap_or(0) + 4);
     let t0 = knead_bus::clock::monotonic_ns();
-    let _ = view_channels[ViewChannel::Tf as usize]
+    view_channels[ViewChannel::Tf as usize]
         .log_with_meta(views.tf_now(t0), PartialMetadata::with_log_time(unix(t0)));
     loop {
         taps.drain_all(|kind, bytes, recv_ns| {
