@@ -77,15 +77,27 @@ fn run(args: &Args) -> Result<(), String> {
     let mut have_last = false;
     let mut stale_published = 0u64;
     let mut silent = false;
+    let mut robot_scene_ns = i64::MIN;
     // The interval keeps systemd's watchdog fed while no camera frames come.
     let mut wait = WaitLoop::new().interval(std::time::Duration::from_millis(500));
     let id = wait.attach_with_deadline(&clouds, stale_after);
     wait.run(|wake| {
         notifier.keep_alive();
-        if wake == Wake::Deadline(id) && have_last {
+        // Stale in scene time, not wall time: the robot's clock went on and the camera's did
+        // not. A lockstep sim that pauses both (waiting for a plan) is not a silent camera.
+        while let Ok(Some(state)) = states.receive() {
+            if state.validate().is_ok() {
+                poses.push(state.header.scene_time_ns, state.ee_position);
+                robot_scene_ns = robot_scene_ns.max(state.header.scene_time_ns);
+            }
+        }
+        let camera_behind = have_last
+            && robot_scene_ns.saturating_sub(last.header.scene_time_ns)
+                > stale_after.as_nanos() as i64;
+        if wake == Wake::Deadline(id) && camera_behind {
             if !silent {
                 eprintln!(
-                    "knead-estimator: no camera/points for {} ms: republishing the last estimate flagged STALE_INPUT",
+                    "knead-estimator: no camera/points for {} ms of scene time: republishing the last estimate flagged STALE_INPUT",
                     stale_after.as_millis()
                 );
                 silent = true;
@@ -127,11 +139,6 @@ fn run(args: &Args) -> Result<(), String> {
         // A restarted sim: forget the old run's poses before taking the new ones.
         if last_scene_time.is_some_and(|last| cloud.header.scene_time_ns < last) {
             poses.clear();
-        }
-        while let Ok(Some(state)) = states.receive() {
-            if state.validate().is_ok() {
-                poses.push(state.header.scene_time_ns, state.ee_position);
-            }
         }
         let t = cloud.header.scene_time_ns;
         let pose = poses.nearest(t, knead_estimator::POSE_WITHIN_NS);
