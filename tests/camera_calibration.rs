@@ -3,6 +3,7 @@
 //! another, as a camera whose extrinsics are off); the calibration moves the EE sphere to ten
 //! positions, and the extrinsics it writes are the camera's real pose within 1 mm and 0.2°.
 
+use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
@@ -25,6 +26,39 @@ fn poses(scene: &knead_model::Scene) -> (CameraPose, CameraPose) {
     (reported, CameraPose::from_xyz_quat(&actual))
 }
 
+/// knead-bridge on `bus`, once it says it is ready.
+fn start_bridge(bus: &TestBus, scene: &Path) -> Guarded {
+    let mut bridge = Guarded::spawn(
+        Command::new(workspace_bin("knead-bridge"))
+            .arg("--scene")
+            .arg(scene)
+            .env(PREFIX_ENV, &bus.prefix)
+            .stderr(Stdio::piped()),
+    );
+    assert!(bridge.await_stderr("ready"), "knead-bridge did not start");
+    bridge
+}
+
+/// `knead calibrate camera` on `bus`, writing `out`; its stdout (it must succeed).
+fn calibrate(bus: &TestBus, scene: &Path, out: &Path) -> String {
+    let run = Command::new(workspace_bin("knead"))
+        .args(["calibrate", "camera", "--scene"])
+        .arg(scene)
+        .arg("--out")
+        .arg(out)
+        .args(["--timeout", "240"])
+        .env(PREFIX_ENV, &bus.prefix)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&run.stdout).into_owned();
+    assert!(
+        run.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    stdout
+}
+
 #[test]
 fn calibration_recovers_a_miscalibrated_camera_through_the_bridge() {
     let bus = TestBus::new("calib");
@@ -41,28 +75,10 @@ fn calibration_recovers_a_miscalibrated_camera_through_the_bridge() {
             .stderr(Stdio::piped()),
     );
     assert!(sim.await_stderr("ready"), "knead-sim did not start");
-    let mut bridge = Guarded::spawn(
-        Command::new(workspace_bin("knead-bridge"))
-            .arg("--scene")
-            .arg(&scene_path)
-            .env(PREFIX_ENV, &bus.prefix)
-            .stderr(Stdio::piped()),
-    );
-    assert!(bridge.await_stderr("ready"), "knead-bridge did not start");
+    let mut bridge = start_bridge(&bus, &scene_path);
     let dir = tempfile::tempdir().unwrap();
     let out_path = dir.path().join("camera.toml");
-    let out = Command::new(workspace_bin("knead"))
-        .args(["calibrate", "camera", "--scene"])
-        .arg(&scene_path)
-        .arg("--out")
-        .arg(&out_path)
-        .args(["--timeout", "240"])
-        .env(PREFIX_ENV, &bus.prefix)
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{stdout}{stderr}");
+    let stdout = calibrate(&bus, &scene_path, &out_path);
     bridge.signal(libc::SIGINT);
     sim.signal(libc::SIGINT);
     let _ = bridge.wait_timeout(Duration::from_secs(10));
@@ -132,30 +148,9 @@ fn calibration_through_knead_camera_recovers_the_pose_its_frames_come_from() {
             .stderr(Stdio::null()),
     );
     assert_eq!(camera.stdout_line(), "ready", "knead-camera did not start");
-    let mut bridge = Guarded::spawn(
-        Command::new(workspace_bin("knead-bridge"))
-            .arg("--scene")
-            .arg(&scene_path)
-            .env(PREFIX_ENV, &bus.prefix)
-            .stderr(Stdio::piped()),
-    );
-    assert!(bridge.await_stderr("ready"), "knead-bridge did not start");
+    let mut bridge = start_bridge(&bus, &scene_path);
     let out_path = dir.path().join("camera.toml");
-    let out = Command::new(workspace_bin("knead"))
-        .args(["calibrate", "camera", "--scene"])
-        .arg(&scene_path)
-        .arg("--out")
-        .arg(&out_path)
-        .args(["--timeout", "240"])
-        .env(PREFIX_ENV, &bus.prefix)
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{stdout}{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let stdout = calibrate(&bus, &scene_path, &out_path);
     for p in [&bridge, &camera, &sim] {
         p.signal(libc::SIGINT);
     }
