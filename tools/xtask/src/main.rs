@@ -36,6 +36,11 @@ pub fn run(cmd: &mut Command) -> Result<(), Fail> {
 fn cargo() -> Command {
     let mut cmd = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
     cmd.env("KNEAD_VENV_PYTHON", prereq::venv_python());
+    // The suite is built once, from clean, on CI's shared disk: incremental caches would add
+    // gigabytes and save nothing there. A caller who wants them sets CARGO_INCREMENTAL itself.
+    if std::env::var_os("CARGO_INCREMENTAL").is_none() {
+        cmd.env("CARGO_INCREMENTAL", "0");
+    }
     cmd.env(
         "KNEAD_FR3_MJCF",
         prereq::target_dir().join("franka-sim/fr3.xml"),
