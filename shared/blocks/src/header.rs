@@ -11,6 +11,11 @@ use crate::message;
 /// stamp it was recorded with and `stamp_ns` is the replay's own publish stamp.
 pub const HEADER_FLAG_REPLAYED: u64 = 1 << 0;
 
+/// Header flag: this sample was forwarded from another host by knead-gateway; its stamps are
+/// on this host's clock, `original_stamp_ns` holds the producer's publish stamp and
+/// `stamp_ns` the gateway's publish here (the hop is their difference).
+pub const HEADER_FLAG_FORWARDED: u64 = 1 << 1;
+
 message! {
     /// Provenance of one input a block was computed from.
     pub struct InputSlot as "knead_msgs/msg/InputSlot" {

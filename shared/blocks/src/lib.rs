@@ -34,7 +34,7 @@ pub mod truth;
 
 pub use block::{Block, Qos, RejectReason, Rejection, as_bytes, boxed_zeroed, from_bytes};
 pub use capacity::*;
-pub use header::{HEADER_FLAG_REPLAYED, Header, InputSlot};
+pub use header::{HEADER_FLAG_FORWARDED, HEADER_FLAG_REPLAYED, Header, InputSlot};
 pub use kind::{BlockKind, SIM_PARTICLES_SERVICE};
 pub use perception::{DeformableState, PointCloud, cloud_mode, deformable_flags};
 pub use plan::{Plan, plan_phase, plan_status};

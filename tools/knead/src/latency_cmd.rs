@@ -9,7 +9,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use knead_blocks::{BlockKind, Header};
+use knead_blocks::{BlockKind, HEADER_FLAG_FORWARDED, Header};
 use serde_json::{Value, json};
 
 use crate::CliError;
@@ -44,6 +44,20 @@ fn stage(kind: BlockKind) -> &'static str {
         BlockKind::BridgeStatus => "bridge_status",
         BlockKind::SimTruth => "sim_truth",
         BlockKind::SimParticles => "sim_particles",
+    }
+}
+
+/// The stage of the link a block crossed from another host to reach this log.
+fn hop_stage(kind: BlockKind) -> &'static str {
+    match kind {
+        BlockKind::RobotState => "hop robot",
+        BlockKind::RobotCommand => "hop bridge",
+        BlockKind::PointCloud => "hop camera",
+        BlockKind::DeformableState => "hop estimator",
+        BlockKind::Plan => "hop planner",
+        BlockKind::BridgeStatus => "hop bridge_status",
+        BlockKind::SimTruth => "hop sim_truth",
+        BlockKind::SimParticles => "hop sim_particles",
     }
 }
 
@@ -120,12 +134,26 @@ pub fn measure(path: &Path) -> Result<Latency, String> {
                 st.transport.push((input.recv_ns - input.stamp_ns) as f64);
             }
         }
+        // The producer's own publish: on another host for a forwarded block.
+        let forwarded = h.flags & HEADER_FLAG_FORWARDED != 0 && h.original_stamp_ns != 0;
+        let produced = if forwarded {
+            h.original_stamp_ns
+        } else {
+            h.stamp_ns
+        };
         let first = &h.inputs[0];
-        if first.stamp_ns != 0 && h.stamp_ns >= first.recv_ns {
-            st.compute.push((h.stamp_ns - first.recv_ns) as f64);
+        if first.stamp_ns != 0 && produced >= first.recv_ns {
+            st.compute.push((produced - first.recv_ns) as f64);
         }
-        if h.origin_stamp_ns != 0 && h.stamp_ns >= h.origin_stamp_ns && first.stamp_ns != 0 {
-            st.end_to_end.push((h.stamp_ns - h.origin_stamp_ns) as f64);
+        if h.origin_stamp_ns != 0 && produced >= h.origin_stamp_ns && first.stamp_ns != 0 {
+            st.end_to_end.push((produced - h.origin_stamp_ns) as f64);
+        }
+        if forwarded && h.stamp_ns >= h.original_stamp_ns {
+            out.stages
+                .entry(hop_stage(*kind))
+                .or_default()
+                .transport
+                .push((h.stamp_ns - h.original_stamp_ns) as f64);
         }
         let published_unix = h.stamp_ns as i128 + offset;
         if offset != 0 && (*log_time as i128) >= published_unix {
@@ -183,7 +211,7 @@ pub fn to_json(l: &mut Latency, deadline_us: f64) -> Value {
 fn print_table(title: &str, r: &Value) {
     println!("{title}");
     println!(
-        "{:<14} {:<10} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "{:<18} {:<10} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9}",
         "stage", "µs", "count", "p50", "p90", "p99", "p99.9", "max"
     );
     let f = |v: &Value| v.as_f64().map_or("—".to_string(), |x| format!("{x:.1}"));
@@ -195,7 +223,7 @@ fn print_table(title: &str, r: &Value) {
                     continue;
                 }
                 println!(
-                    "{:<14} {:<10} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9}",
+                    "{:<18} {:<10} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9}",
                     name,
                     metric.trim_end_matches("_us"),
                     m["count"],

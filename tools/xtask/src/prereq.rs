@@ -43,8 +43,9 @@ fn dpkg_installed(package: &str) -> bool {
         .unwrap_or(false)
 }
 
-/// Debian's libusb (pyrealsense2 does not import without it: the camera service) and
-/// systemd-analyze (the test that verifies the exported units).
+/// Debian's libusb (pyrealsense2 does not import without it: the camera service),
+/// systemd-analyze (the test that verifies the exported units) and iproute2's `ip` (the
+/// two-host test's network namespaces and veth pair).
 pub fn ensure_system_packages() -> Result<(), Fail> {
     let mut missing = Vec::new();
     if !dpkg_installed("libusb-1.0-0") {
@@ -58,12 +59,20 @@ pub fn ensure_system_packages() -> Result<(), Fail> {
     if !analyze {
         missing.push("systemd");
     }
+    let ip = Command::new("ip")
+        .arg("-V")
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    if !ip {
+        missing.push("iproute2");
+    }
     if missing.is_empty() {
         return Ok(());
     }
     apt_install(
         &missing,
-        "the camera service (libusb) and the systemd unit test",
+        "the camera service (libusb), the systemd unit test and the two-host test (iproute2)",
     )
 }
 

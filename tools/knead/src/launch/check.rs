@@ -43,6 +43,9 @@ pub fn check(
         if program.file_name().is_some_and(|n| n == "knead-camera") {
             out.extend(camera_service(name, program, args));
         }
+        if program.file_name().is_some_and(|n| n == "knead-gateway") && program.is_file() {
+            out.push(gateway_config(name, program, args));
+        }
         for (flag, value) in args.iter().zip(args.iter().skip(1)) {
             if INPUT_FILE_OPTIONS.contains(&flag.as_str()) {
                 out.push(input_file(name, flag, Path::new(value)));
@@ -155,6 +158,29 @@ fn camera_service(name: &str, program: &Path, args: &[String]) -> Vec<Finding> {
         });
     }
     found
+}
+
+/// The gateway validates its own configuration (`--check`): services, addresses, timings.
+fn gateway_config(name: &str, program: &Path, args: &[String]) -> Finding {
+    let Some(config) = args
+        .iter()
+        .zip(args.iter().skip(1))
+        .find(|(f, _)| *f == "--config")
+        .map(|(_, v)| v)
+    else {
+        return unmet(format!("{name}: no --config FILE"));
+    };
+    match std::process::Command::new(program)
+        .args(["--config", config, "--check"])
+        .output()
+    {
+        Ok(o) if o.status.success() => met(format!("{name}: gateway config {config} is valid")),
+        Ok(o) => unmet(format!(
+            "{name}: {}",
+            String::from_utf8_lossy(&o.stderr).trim()
+        )),
+        Err(e) => unmet(format!("{name}: {}: {e}", program.display())),
+    }
 }
 
 fn input_file(name: &str, flag: &str, path: &Path) -> Finding {
