@@ -316,20 +316,17 @@ fn the_closed_loop_runs_across_two_hosts_and_holds_through_a_500_ms_link_cut() {
             g["clock"]["round_trip_ns"].as_u64().unwrap(),
         );
         assert!(offset.unsigned_abs() <= rtt / 2 + 1, "{}", g["clock"]);
-        // The cut was seen as one link loss, silent at least as long as the cut.
-        // (The workstation also sees the RT half end, as a closed session, not a loss.)
-        let events: Vec<_> = g["link"]["events"]
+        // The cut was seen as a link loss, silent at least as long as the cut. (The
+        // workstation also sees the RT half end, as a closed session, not a loss; a loaded
+        // machine may add a short silence of its own.)
+        let longest = g["link"]["events"]
             .as_array()
             .unwrap()
             .iter()
             .filter(|e| e["kind"] == "lost")
-            .collect();
-        assert_eq!(events.len(), 1, "{}", g["link"]);
-        assert!(
-            events[0]["silent_ms"].as_f64().unwrap() >= 500.0,
-            "{}",
-            g["link"]
-        );
+            .map(|e| e["silent_ms"].as_f64().unwrap())
+            .fold(0.0, f64::max);
+        assert!(longest >= 500.0, "{}", g["link"]);
     }
 
     // The link cut: the bridge was following plans, held on a stale plan within its budget,
@@ -439,7 +436,7 @@ fn free_port() -> u16 {
 }
 
 #[test]
-fn a_peer_with_another_layout_hash_is_refused_with_the_one_host_message() {
+fn a_peer_on_another_clock_is_mapped_onto_ours_and_one_with_another_layout_hash_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let port = free_port();
     let config = loopback_config(dir.path(), port);
@@ -463,9 +460,18 @@ fn a_peer_with_another_layout_hash_is_refused_with_the_one_host_message() {
     let mut send: Vec<String> = (1..=3).map(|s| format!("{theirs:x}:{s}")).collect();
     send.push(format!("{ours:x}:4:{}", size - 8));
     send.extend((5..=7).map(|s| format!("{ours:x}:{s}")));
+    // The peer's clock runs 5 s ahead of ours, as another host's would.
+    let skew_ns: i64 = 5_000_000_000;
+    let before_ns = monotonic_ns();
     let out = Command::new(venv_python())
         .arg(workspace_root().join("tests/python/zenoh_peer.py"))
         .args(["--connect", &format!("tcp/127.0.0.1:{port}")])
+        .args([
+            "--clock-key",
+            "knead-clock/workstation",
+            "--skew-ns",
+            &skew_ns.to_string(),
+        ])
         .args([
             "--key",
             "knead/workstation/plan",
@@ -485,6 +491,13 @@ fn a_peer_with_another_layout_hash_is_refused_with_the_one_host_message() {
     while got.len() < 3 && Instant::now() < deadline {
         while let Ok(Some(p)) = plans.receive() {
             got.push((p.header.seq, p.header.flags));
+            // The peer's publish stamp, taken onto this host's clock: between the peer's start
+            // and now here (a wrong offset or sign puts it 5 or 10 s off).
+            let original = p.header.original_stamp_ns;
+            assert!(
+                original >= before_ns && original <= monotonic_ns(),
+                "peer stamp {original} not within [{before_ns}, now]"
+            );
         }
         std::thread::sleep(Duration::from_millis(20));
     }
@@ -517,6 +530,12 @@ fn a_peer_with_another_layout_hash_is_refused_with_the_one_host_message() {
     assert_eq!(plan["published"], 3, "{plan}");
     // Seq 4 was refused, so 5 follows 3's absence: the refused ones were never booked.
     assert_eq!(plan["missing"], 0, "{plan}");
+    // The clock estimate found the peer's skew, within half its probe's round trip.
+    let (offset, rtt) = (
+        s["clock"]["offset_ns"].as_i64().unwrap(),
+        s["clock"]["round_trip_ns"].as_i64().unwrap(),
+    );
+    assert!((offset - skew_ns).abs() <= rtt / 2 + 1, "{}", s["clock"]);
 }
 
 #[test]

@@ -45,7 +45,7 @@ pub trait Inbound {
     fn kind(&self) -> BlockKind;
     /// Publishes `body` (exactly one block's bytes, checked by the caller) with the peer's
     /// sequence number, its stamps moved onto this host's clock by `offset_ns` (the peer's
-    /// clock minus ours); returns the publish stamp and the header as published.
+    /// clock minus ours); returns the header as published.
     fn publish(&mut self, body: &[u8], offset_ns: i64) -> Result<Header, String>;
 }
 

@@ -4,8 +4,9 @@
 //! - **Out:** one thread per exported service, each waiting on its own subscriber (every sample
 //!   the QoS buffers), so a point cloud's fragments never hold up the robot's state; each
 //!   sample goes out as one zenoh `put` at its service's priority ([`priority`]) with
-//!   congestion control *drop*, so a dead link never blocks a thread: what is dropped shows at
-//!   the peer as a sequence gap.
+//!   congestion control *drop*, so a dead link holds a thread no longer than zenoh's drop
+//!   deadline (5 ms here; 50 ms for a fragmented point cloud): what is dropped shows at the
+//!   peer as a sequence gap.
 //! - **In:** zenoh's callback only queues the sample (a full queue is counted); a thread of its
 //!   own checks size and layout hash, books the sequence number, takes the stamps onto this
 //!   host's clock and publishes the block on the local bus with the peer's sequence number.
@@ -20,7 +21,7 @@ use std::thread;
 use std::time::{Duration, Instant};
 
 use crossbeam_channel::{RecvTimeoutError, bounded};
-use knead_blocks::BlockKind;
+use knead_blocks::{BlockKind, Header};
 use knead_bus::clock::monotonic_ns;
 use knead_bus::{BusNode, Flow, NodeError, OpenError, WaitLoop, Wake};
 use serde_json::Value;
@@ -34,7 +35,7 @@ use crate::stats::{ClockStats, ExportStats, ImportStats, LinkLoss, SeqStep, to_j
 use crate::wire;
 
 /// Samples queued between zenoh's callback and the publishing thread.
-const INBOUND_QUEUE: usize = 4096;
+const INBOUND_QUEUE: usize = 512;
 
 /// Probes the offset filter keeps.
 const OFFSET_WINDOW: usize = 32;
@@ -93,13 +94,38 @@ fn zenoh_config(config: &GatewayConfig) -> Result<zenoh::Config, GatewayError> {
             "retry": { "period_init_ms": 100, "period_max_ms": 1000, "period_increase_factor": 2 },
         },
         "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
-        // A point cloud is 13 batches of 64 kB: room for one whole at its priority.
-        "transport": { "link": { "tx": { "queue": { "size": {
-            "control": 2, "real_time": 2, "interactive_high": 4, "interactive_low": 2,
-            "data_high": 4, "data": 4, "data_low": 16, "background": 2,
-        } } } } },
+        "transport": { "link": {
+            // An express sample takes a batch of its own: 16 of them (zenoh's maximum) ride
+            // out a few ms of a starved transmit task at 1 kHz; a point cloud is 13 batches
+            // of 64 kB, room for one whole at its priority. Each export has a thread of its
+            // own, so waiting 5 ms for a batch before dropping holds up no other service.
+            "tx": { "queue": {
+                "size": {
+                    "control": 2, "real_time": 2, "interactive_high": 16, "interactive_low": 2,
+                    "data_high": 8, "data": 4, "data_low": 16, "background": 2,
+                },
+                "congestion_control": { "drop": { "wait_before_drop": 5000 } },
+            } },
+            // No message larger than the largest block (zenoh's default is 1 GiB): a peer
+            // cannot make this gateway buffer more than the inbound queue of blocks.
+            "rx": { "max_message_size": max_block_size() + 4096 },
+        } },
     });
     zenoh::Config::from_json5(&json.to_string()).map_err(|e| GatewayError::Session(e.to_string()))
+}
+
+/// Sets the stop flag when dropped: the threads of a `run` that returns early end too.
+struct StopOnDrop(Arc<AtomicBool>);
+
+impl Drop for StopOnDrop {
+    fn drop(&mut self) {
+        self.0.store(true, Ordering::Relaxed);
+    }
+}
+
+/// The largest block's size in bytes.
+fn max_block_size() -> usize {
+    BlockKind::ALL.iter().map(|k| k.size()).max().unwrap_or(0)
 }
 
 /// What the publishing thread hands back.
@@ -137,51 +163,12 @@ pub fn run(config: &GatewayConfig, stats_json: Option<&Path>) -> Result<Value, G
             .expect("spawn the clock thread")
     };
 
-    // In: zenoh's callback queues; a thread publishes.
-    let queue_full: Arc<Vec<AtomicU64>> =
-        Arc::new(config.import.iter().map(|_| AtomicU64::new(0)).collect());
-    let (tx, rx) = bounded::<zenoh::sample::Sample>(INBOUND_QUEUE);
-    let (ready_tx, ready_rx) = bounded::<Result<(), GatewayError>>(1);
-    let inbound_thread = {
-        let (stop, offset) = (stop.clone(), offset.clone());
-        let config = config.clone();
-        thread::Builder::new()
-            .name("gateway-in".into())
-            .spawn(move || publish_inbound(&config, rx, &stop, &offset, ready_tx))
-            .expect("spawn the inbound thread")
-    };
-    match ready_rx.recv() {
-        Ok(Ok(())) => {}
-        Ok(Err(e)) => {
-            stop.store(true, Ordering::Relaxed);
-            let _ = inbound_thread.join();
-            let _ = clock.join();
-            return Err(e);
-        }
-        Err(_) => panic!("the inbound thread died before it opened its ports"),
-    }
-    let peer_keys = wire::host_blocks(&config.peer);
-    let subscriber = {
-        let imports = config.import.clone();
-        let peer = config.peer.clone();
-        let queue_full = queue_full.clone();
-        session
-            .declare_subscriber(&peer_keys)
-            .callback(move |sample| {
-                let Some(i) = wire::kind_of_key(&peer, sample.key_expr().as_str())
-                    .and_then(|k| imports.iter().position(|&x| x == k))
-                else {
-                    return;
-                };
-                if tx.try_send(sample).is_err() {
-                    queue_full[i].fetch_add(1, Ordering::Relaxed);
-                }
-            })
-            .wait()
-            .map_err(declare("subscriber", &peer_keys))?
-    };
+    // Any early return below ends the threads already started.
+    let _stop_on_return = StopOnDrop(stop.clone());
 
-    // Out: a thread per exported service; this thread waits for the end.
+    // Out first: a thread per exported service. Its subscriber exists before the inbound
+    // services do, which is what a launcher waits for (`ready_services`): no sample a local
+    // producer publishes after that is missed.
     let node = BusNode::create("knead-gateway")?;
     node.cleanup_dead_nodes();
     let (opened_tx, opened_rx) = bounded::<Result<(), GatewayError>>(config.export.len());
@@ -197,12 +184,69 @@ pub fn run(config: &GatewayConfig, stats_json: Option<&Path>) -> Result<Value, G
                 .expect("spawn an export thread")
         })
         .collect();
-    let mut failed = None;
+    drop(opened_tx);
     for _ in 0..exports.len() {
-        if let Ok(Err(e)) = opened_rx.recv() {
-            failed.get_or_insert(e);
+        match opened_rx.recv() {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => return Err(e),
+            Err(_) => panic!("an export thread died before it opened its ports"),
         }
     }
+
+    // In: zenoh's callback checks the size and queues; a thread publishes.
+    let early_refusals: Arc<Vec<(AtomicU64, AtomicU64)>> = Arc::new(
+        config
+            .import
+            .iter()
+            .map(|_| (AtomicU64::new(0), AtomicU64::new(0)))
+            .collect(),
+    );
+    let (tx, rx) = bounded::<zenoh::sample::Sample>(INBOUND_QUEUE);
+    let (ready_tx, ready_rx) = bounded::<Result<(), GatewayError>>(1);
+    let inbound_thread = {
+        let (stop, offset) = (stop.clone(), offset.clone());
+        let config = config.clone();
+        thread::Builder::new()
+            .name("gateway-in".into())
+            .spawn(move || publish_inbound(&config, rx, &stop, &offset, ready_tx))
+            .expect("spawn the inbound thread")
+    };
+    match ready_rx.recv() {
+        Ok(Ok(())) => {}
+        Ok(Err(e)) => return Err(e),
+        Err(_) => panic!("the inbound thread died before it opened its ports"),
+    }
+    let peer_keys = wire::host_blocks(&config.peer);
+    let subscriber = {
+        let imports = config.import.clone();
+        let peer = config.peer.clone();
+        let early = early_refusals.clone();
+        session
+            .declare_subscriber(&peer_keys)
+            .callback(move |sample| {
+                let Some((i, kind)) = wire::kind_of_key(&peer, sample.key_expr().as_str())
+                    .and_then(|k| imports.iter().position(|&x| x == k).map(|i| (i, k)))
+                else {
+                    return;
+                };
+                // Only whole blocks are queued: a peer cannot fill the queue with other sizes.
+                let len = sample.payload().len();
+                if len != kind.size() {
+                    if early[i].0.fetch_add(1, Ordering::Relaxed) == 0 {
+                        eprintln!(
+                            "knead-gateway: {} from {peer}: refused: {len} bytes for a {}-byte {}",
+                            kind.service(),
+                            kind.size(),
+                            kind.info().name
+                        );
+                    }
+                } else if tx.try_send(sample).is_err() {
+                    early[i].1.fetch_add(1, Ordering::Relaxed);
+                }
+            })
+            .wait()
+            .map_err(declare("subscriber", &peer_keys))?
+    };
     eprintln!(
         "knead-gateway: {} ↔ {}: listening on {:?}, connecting to {:?}; out {:?}, in {:?}",
         config.host,
@@ -220,25 +264,19 @@ pub fn run(config: &GatewayConfig, stats_json: Option<&Path>) -> Result<Value, G
             .map(|k| k.service())
             .collect::<Vec<_>>(),
     );
-    if failed.is_none() {
-        while node.sleep(Duration::from_millis(100)) && !exports.iter().any(|t| t.is_finished()) {}
-    }
+
+    // This thread waits for the end.
+    while node.sleep(Duration::from_millis(100)) && !exports.iter().any(|t| t.is_finished()) {}
     stop.store(true, Ordering::Relaxed);
     let exported: Vec<ExportStats> = exports
         .into_iter()
         .map(|t| t.join().expect("an export thread panicked"))
         .collect();
-    if let Some(e) = failed {
-        drop(subscriber);
-        let _ = inbound_thread.join();
-        let _ = clock.join();
-        return Err(e);
-    }
-    stop.store(true, Ordering::Relaxed);
     drop(subscriber);
     let mut inbound = inbound_thread.join().expect("the inbound thread panicked");
     for (i, (_, s)) in inbound.stats.iter_mut().enumerate() {
-        s.queue_full = queue_full[i].load(Ordering::Relaxed);
+        s.refused_size += early_refusals[i].0.load(Ordering::Relaxed);
+        s.queue_full = early_refusals[i].1.load(Ordering::Relaxed);
     }
     let (clock_stats, losses) = clock.join().expect("the clock thread panicked");
     let _ = session.close().wait();
@@ -334,25 +372,33 @@ fn export(
     let hash = kind.info().layout_hash();
     let mut wait = WaitLoop::new().interval(Duration::from_millis(100));
     wait.attach(out.wakeable());
+    let mut last_seq = 0u64;
+    let mut send = |bytes: &[u8], seq: u64| {
+        if last_seq != 0 && seq > last_seq + 1 {
+            stats.local_missing += seq - last_seq - 1;
+        }
+        last_seq = seq;
+        let sent = publisher
+            .put(bytes.to_vec())
+            .attachment(wire::attachment(hash, seq).to_vec())
+            .wait();
+        match sent {
+            Ok(()) => {
+                stats.sent += 1;
+                stats.bytes += bytes.len() as u64;
+            }
+            Err(_) => stats.send_errors += 1,
+        }
+    };
     let exit = wait.run(|wake| {
         if wake == Wake::Tick && stop.load(Ordering::Relaxed) {
             return Flow::Stop;
         }
-        out.drain(&mut |bytes, seq| {
-            let sent = publisher
-                .put(bytes.to_vec())
-                .attachment(wire::attachment(hash, seq).to_vec())
-                .wait();
-            match sent {
-                Ok(()) => {
-                    stats.sent += 1;
-                    stats.bytes += bytes.len() as u64;
-                }
-                Err(_) => stats.send_errors += 1,
-            }
-        });
+        out.drain(&mut send);
         Flow::Continue
     });
+    // What arrived between the last wake-up and the end still goes out.
+    out.drain(&mut send);
     if let Err(e) = exit {
         eprintln!("knead-gateway: out {}: wait loop: {e}", kind.service());
     }
@@ -452,13 +498,33 @@ fn publish_inbound(
             s.refused_size += 1;
             continue;
         }
-        let current = offset.load(Ordering::Relaxed);
-        let offset_ns = if current == NO_OFFSET {
+        let header_seq = Header::read_from(&body).map(|h| h.seq);
+        if seq == 0 || header_seq != Some(seq) {
+            if s.refused_header == 0 {
+                eprintln!(
+                    "knead-gateway: {} from {}: refused: attachment seq {seq}, header seq {:?} (expected equal and ≥ 1)",
+                    kind.service(),
+                    config.peer,
+                    header_seq
+                );
+            }
+            s.refused_header += 1;
+            continue;
+        }
+        // Until the first clock estimate the peer's stamps cannot be put on this clock (two
+        // hosts' CLOCK_MONOTONIC differ by their uptimes): count, do not publish.
+        let offset_ns = offset.load(Ordering::Relaxed);
+        if offset_ns == NO_OFFSET {
+            if s.unsynced == 0 {
+                eprintln!(
+                    "knead-gateway: {} from {}: waiting for the first clock estimate; samples before it are counted as unsynced, not published",
+                    kind.service(),
+                    config.peer
+                );
+            }
             s.unsynced += 1;
-            0
-        } else {
-            current
-        };
+            continue;
+        }
         match s.step(seq) {
             SeqStep::Gap { missing } => {
                 let now = Instant::now();

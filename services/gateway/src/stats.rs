@@ -12,8 +12,13 @@ pub struct ExportStats {
     pub sent: u64,
     /// Their bytes.
     pub bytes: u64,
-    /// Samples zenoh refused to take (counted, never retried: the peer sees a sequence gap).
+    /// Samples zenoh's `put` returned an error for (never retried: the peer sees a sequence
+    /// gap). zenoh's *drop* congestion control drops without an error: those, too, show only
+    /// as the peer's gaps.
     pub send_errors: u64,
+    /// Sequence gaps in what this gateway itself received from the local service (its
+    /// subscriber's buffer overflowed): samples that never reached the link.
+    pub local_missing: u64,
 }
 
 /// Counts of one peer service published here.
@@ -31,9 +36,12 @@ pub struct ImportStats {
     pub refused_layout: u64,
     /// Samples refused: a payload or attachment of the wrong size.
     pub refused_size: u64,
+    /// Samples refused: sequence number 0, or the attachment's and the header's differ.
+    pub refused_header: u64,
     /// Samples the local publish failed on.
     pub publish_errors: u64,
-    /// Samples that arrived before the first clock estimate (stamps taken as offset 0).
+    /// Samples that arrived before the first clock estimate: not published (their stamps
+    /// could not be put on this host's clock), counted here.
     pub unsynced: u64,
     /// Samples lost because the gateway's inbound queue was full.
     pub queue_full: u64,
@@ -54,6 +62,7 @@ impl Default for ImportStats {
             restarts: 0,
             refused_layout: 0,
             refused_size: 0,
+            refused_header: 0,
             publish_errors: 0,
             unsynced: 0,
             queue_full: 0,
@@ -79,21 +88,24 @@ pub enum SeqStep {
 }
 
 impl ImportStats {
-    /// Books sequence number `seq` against the last one.
+    /// Books sequence number `seq` (≥ 1) against the last one.
     pub fn step(&mut self, seq: u64) -> SeqStep {
         if self.first_seq == 0 {
             self.first_seq = seq;
         }
-        let step = if self.last_seq == 0 || seq == self.last_seq + 1 {
-            SeqStep::Next
-        } else if seq > self.last_seq + 1 {
-            let missing = seq - self.last_seq - 1;
-            self.gaps += 1;
-            self.missing += missing;
-            SeqStep::Gap { missing }
-        } else {
-            self.restarts += 1;
-            SeqStep::Restart
+        let step = match self.last_seq.checked_add(1) {
+            _ if self.last_seq == 0 => SeqStep::Next,
+            Some(next) if seq == next => SeqStep::Next,
+            Some(next) if seq > next => {
+                let missing = seq - next;
+                self.gaps += 1;
+                self.missing += missing;
+                SeqStep::Gap { missing }
+            }
+            _ => {
+                self.restarts += 1;
+                SeqStep::Restart
+            }
         };
         self.last_seq = seq;
         step
@@ -118,6 +130,7 @@ impl ImportStats {
             "last_seq": self.last_seq,
             "refused_layout": self.refused_layout,
             "refused_size": self.refused_size,
+            "refused_header": self.refused_header,
             "publish_errors": self.publish_errors,
             "unsynced": self.unsynced,
             "queue_full": self.queue_full,
@@ -182,6 +195,7 @@ pub fn to_json(
         },
         "export": exports.iter().map(|(k, s)| json!({
             "service": k.service(), "sent": s.sent, "bytes": s.bytes, "send_errors": s.send_errors,
+            "local_missing": s.local_missing,
         })).collect::<Vec<_>>(),
         "import": imports.iter().map(|(k, s)| s.json(*k)).collect::<Vec<_>>(),
     })

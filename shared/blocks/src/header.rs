@@ -43,7 +43,9 @@ message! {
         pub inputs: [InputSlot; 2],
         /// HEADER_FLAG_* bits.
         pub flags: u64,
-        /// Under replay: the publish stamp the sample was recorded with (else 0).
+        /// Under replay: the publish stamp the sample was recorded with; forwarded from another
+        /// host: its producer's publish stamp, on this host's clock; else 0. (A replayed
+        /// forwarded sample keeps only the replay's meaning.)
         pub original_stamp_ns: u64,
     }
 }
