@@ -13,7 +13,9 @@ pub const HEADER_FLAG_REPLAYED: u64 = 1 << 0;
 
 /// Header flag: this sample was forwarded from another host by knead-gateway; its stamps are
 /// on this host's clock, `original_stamp_ns` holds the producer's publish stamp and
-/// `stamp_ns` the gateway's publish here (the hop is their difference).
+/// `stamp_ns` the gateway's publish here (the hop is their difference). (The field's own doc
+/// comment names replay only: it is part of the schema text, so of every layout hash. A
+/// replayed forwarded sample keeps only the replay's meaning.)
 pub const HEADER_FLAG_FORWARDED: u64 = 1 << 1;
 
 message! {
@@ -43,9 +45,7 @@ message! {
         pub inputs: [InputSlot; 2],
         /// HEADER_FLAG_* bits.
         pub flags: u64,
-        /// Under replay: the publish stamp the sample was recorded with; forwarded from another
-        /// host: its producer's publish stamp, on this host's clock; else 0. (A replayed
-        /// forwarded sample keeps only the replay's meaning.)
+        /// Under replay: the publish stamp the sample was recorded with (else 0).
         pub original_stamp_ns: u64,
     }
 }
