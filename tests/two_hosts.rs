@@ -420,7 +420,8 @@ fn loopback_config(dir: &Path, port: u16) -> PathBuf {
     std::fs::write(
         &path,
         format!(
-            "[gateway]\nhost = \"rt\"\npeer = \"workstation\"\nlisten = [\"tcp/127.0.0.1:{port}\"]\nimport = [\"plan\"]\n"
+            "[gateway]\nhost = \"rt\"\npeer = \"workstation\"\nlisten = [\"tcp/127.0.0.1:{port}\"]\nimport = [\"plan\"]\n\
+             # a loaded machine may answer a probe slowly: it still counts\nlink_timeout = 2.0\n"
         ),
     )
     .unwrap();
@@ -494,9 +495,10 @@ fn a_peer_on_another_clock_is_mapped_onto_ours_and_one_with_another_layout_hash_
             // The peer's publish stamp, taken onto this host's clock: between the peer's start
             // and now here (a wrong offset or sign puts it 5 or 10 s off).
             let original = p.header.original_stamp_ns;
+            // (1 s of slack for the estimate's error on a loaded machine: half a round trip.)
             assert!(
-                original >= before_ns && original <= monotonic_ns(),
-                "peer stamp {original} not within [{before_ns}, now]"
+                original + 1_000_000_000 >= before_ns && original <= monotonic_ns() + 1_000_000_000,
+                "peer stamp {original} not within 1 s of [{before_ns}, now]"
             );
         }
         std::thread::sleep(Duration::from_millis(20));

@@ -374,8 +374,8 @@ fn export(
     wait.attach(out.wakeable());
     let mut last_seq = 0u64;
     let mut send = |bytes: &[u8], seq: u64| {
-        if last_seq != 0 && seq > last_seq + 1 {
-            stats.local_missing += seq - last_seq - 1;
+        if last_seq != 0 && seq > last_seq.saturating_add(1) {
+            stats.local_missing = stats.local_missing.saturating_add(seq - last_seq - 1);
         }
         last_seq = seq;
         let sent = publisher
@@ -539,11 +539,18 @@ fn publish_inbound(
                     );
                 }
             }
-            SeqStep::Restart => eprintln!(
-                "knead-gateway: {} from {}: sequence restarted at {seq}",
-                kind.service(),
-                config.peer
-            ),
+            SeqStep::Restart => {
+                let now = Instant::now();
+                if last_gap_line[i].is_none_or(|t| now - t > Duration::from_secs(1)) {
+                    last_gap_line[i] = Some(now);
+                    eprintln!(
+                        "knead-gateway: {} from {}: sequence restarted at {seq} ({} restarts so far)",
+                        kind.service(),
+                        config.peer,
+                        s.restarts
+                    );
+                }
+            }
             SeqStep::Next => {}
         }
         match ends[i].publish(&body, offset_ns) {

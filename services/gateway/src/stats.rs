@@ -99,7 +99,7 @@ impl ImportStats {
             Some(next) if seq > next => {
                 let missing = seq - next;
                 self.gaps += 1;
-                self.missing += missing;
+                self.missing = self.missing.saturating_add(missing);
                 SeqStep::Gap { missing }
             }
             _ => {

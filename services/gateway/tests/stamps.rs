@@ -44,4 +44,20 @@ fn gaps_and_restarts_are_counted() {
     assert_eq!((s.gaps, s.missing), (2, 6));
     assert_eq!(s.step(1), SeqStep::Restart);
     assert_eq!(s.restarts, 1);
+    // A hostile peer's extremes are booked without overflow.
+    assert_eq!(
+        s.step(u64::MAX),
+        SeqStep::Gap {
+            missing: u64::MAX - 2
+        }
+    );
+    assert_eq!(s.step(u64::MAX), SeqStep::Restart);
+    assert_eq!(s.step(1), SeqStep::Restart);
+    assert_eq!(
+        s.step(u64::MAX),
+        SeqStep::Gap {
+            missing: u64::MAX - 2
+        }
+    );
+    assert_eq!(s.missing, u64::MAX);
 }
