@@ -525,33 +525,29 @@ fn publish_inbound(
             s.unsynced += 1;
             continue;
         }
-        match s.step(seq) {
-            SeqStep::Gap { missing } => {
-                let now = Instant::now();
-                if last_gap_line[i].is_none_or(|t| now - t > Duration::from_secs(1)) {
-                    last_gap_line[i] = Some(now);
-                    eprintln!(
-                        "knead-gateway: {} from {}: sequence gap before seq {seq}: {missing} samples missing ({} in {} gaps so far)",
-                        kind.service(),
-                        config.peer,
-                        s.missing,
-                        s.gaps
-                    );
-                }
-            }
-            SeqStep::Restart => {
-                let now = Instant::now();
-                if last_gap_line[i].is_none_or(|t| now - t > Duration::from_secs(1)) {
-                    last_gap_line[i] = Some(now);
-                    eprintln!(
-                        "knead-gateway: {} from {}: sequence restarted at {seq} ({} restarts so far)",
-                        kind.service(),
-                        config.peer,
-                        s.restarts
-                    );
-                }
-            }
-            SeqStep::Next => {}
+        let step = s.step(seq);
+        let line = match step {
+            SeqStep::Gap { missing } => Some(format!(
+                "sequence gap before seq {seq}: {missing} samples missing ({} in {} gaps so far)",
+                s.missing, s.gaps
+            )),
+            SeqStep::Restart => Some(format!(
+                "sequence restarted at {seq} ({} restarts so far)",
+                s.restarts
+            )),
+            SeqStep::Next => None,
+        };
+        // At most one line a second per service: a peer cannot flood the log.
+        let now = Instant::now();
+        if let Some(line) = line
+            && last_gap_line[i].is_none_or(|t| now - t > Duration::from_secs(1))
+        {
+            last_gap_line[i] = Some(now);
+            eprintln!(
+                "knead-gateway: {} from {}: {line}",
+                kind.service(),
+                config.peer
+            );
         }
         match ends[i].publish(&body, offset_ns) {
             Ok(h) => {
