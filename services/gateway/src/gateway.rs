@@ -460,69 +460,51 @@ fn publish_inbound(
             .attachment()
             .and_then(|a| wire::read_attachment(&a.to_bytes()))
         else {
-            if s.refused_size == 0 {
-                eprintln!(
-                    "knead-gateway: {} from {}: refused: no 16-byte layout-hash and sequence attachment",
-                    kind.service(),
-                    config.peer
-                );
-            }
-            s.refused_size += 1;
+            count(&mut s.refused_size, *kind, &config.peer, || {
+                "refused: no 16-byte layout-hash and sequence attachment".into()
+            });
             continue;
         };
         if hash != hashes[i] {
-            if s.refused_layout == 0 {
-                let refusal = OpenError::LayoutMismatch {
+            count(&mut s.refused_layout, *kind, &config.peer, || {
+                OpenError::LayoutMismatch {
                     service: knead_bus::service_name(kind.service()),
                     block: kind.info().name,
                     ours: format!("{:016x}", hashes[i]),
                     theirs: format!("{hash:016x}"),
-                };
-                eprintln!("knead-gateway: from {}: {refusal}", config.peer);
-            }
-            s.refused_layout += 1;
+                }
+                .to_string()
+            });
             continue;
         }
         let body = sample.payload().to_bytes();
         if body.len() != kind.size() {
-            if s.refused_size == 0 {
-                eprintln!(
-                    "knead-gateway: {} from {}: refused: {} bytes for a {}-byte {}",
-                    kind.service(),
-                    config.peer,
+            count(&mut s.refused_size, *kind, &config.peer, || {
+                format!(
+                    "refused: {} bytes for a {}-byte {}",
                     body.len(),
                     kind.size(),
                     kind.info().name
-                );
-            }
-            s.refused_size += 1;
+                )
+            });
             continue;
         }
         let header_seq = Header::read_from(&body).map(|h| h.seq);
         if seq == 0 || header_seq != Some(seq) {
-            if s.refused_header == 0 {
-                eprintln!(
-                    "knead-gateway: {} from {}: refused: attachment seq {seq}, header seq {:?} (expected equal and ≥ 1)",
-                    kind.service(),
-                    config.peer,
-                    header_seq
-                );
-            }
-            s.refused_header += 1;
+            count(&mut s.refused_header, *kind, &config.peer, || {
+                format!(
+                    "refused: attachment seq {seq}, header seq {header_seq:?} (expected equal and ≥ 1)"
+                )
+            });
             continue;
         }
         // Until the first clock estimate the peer's stamps cannot be put on this clock (two
         // hosts' CLOCK_MONOTONIC differ by their uptimes): count, do not publish.
         let offset_ns = offset.load(Ordering::Relaxed);
         if offset_ns == NO_OFFSET {
-            if s.unsynced == 0 {
-                eprintln!(
-                    "knead-gateway: {} from {}: waiting for the first clock estimate; samples before it are counted as unsynced, not published",
-                    kind.service(),
-                    config.peer
-                );
-            }
-            s.unsynced += 1;
+            count(&mut s.unsynced, *kind, &config.peer, || {
+                "waiting for the first clock estimate; samples before it are counted as unsynced, not published".into()
+            });
             continue;
         }
         let step = s.step(seq);
@@ -555,19 +537,21 @@ fn publish_inbound(
                 let hop_ns = h.stamp_ns.saturating_sub(h.original_stamp_ns);
                 let _ = s.hop_us.record((hop_ns / 1000).max(1));
             }
-            Err(e) => {
-                if s.publish_errors == 0 {
-                    eprintln!(
-                        "knead-gateway: {} from {}: not published: {e}",
-                        kind.service(),
-                        config.peer
-                    );
-                }
-                s.publish_errors += 1;
-            }
+            Err(e) => count(&mut s.publish_errors, *kind, &config.peer, || {
+                format!("not published: {e}")
+            }),
         }
     }
     Inbound { stats }
+}
+
+/// Counts one sample in `counter`; the first one's reason goes to stderr (a peer that sends
+/// nothing but bad samples writes one line, not one a sample).
+fn count(counter: &mut u64, kind: BlockKind, peer: &str, why: impl FnOnce() -> String) {
+    if *counter == 0 {
+        eprintln!("knead-gateway: {} from {peer}: {}", kind.service(), why());
+    }
+    *counter = counter.saturating_add(1);
 }
 
 /// The clock thread: probes the peer, keeps the offset estimate, reports link losses.
