@@ -21,7 +21,7 @@ use knead_blocks::{
     status::{bridge_mode, hold_reason},
 };
 use knead_bus::{BusNode, PREFIX_ENV};
-use knead_tests::{Guarded, SimSet, TestBus, wait_until, workspace_bin, workspace_root};
+use knead_tests::{Guarded, SimSet, TestBus, knead_ok, wait_until, workspace_bin, workspace_root};
 
 /// The simulated set, every binary by absolute path, the run folder in `dir`.
 fn launch_file(dir: &Path, bridge_required: bool) -> std::path::PathBuf {
@@ -401,17 +401,12 @@ fn a_killed_recorder_is_restarted_and_its_file_recovers() {
         "the killed recorder's file is cut"
     );
     let recovered = dir.path().join("recovered.mcap");
-    let out = Command::new(workspace_bin("knead"))
-        .args(["log", "recover"])
-        .arg(&first)
-        .arg(&recovered)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    knead_ok(&[
+        "log".as_ref(),
+        "recover".as_ref(),
+        first.as_os_str(),
+        recovered.as_os_str(),
+    ]);
     let a = knead_log::check(&recovered).unwrap();
     let b = knead_log::check(&second).unwrap();
     assert!(a.end.is_complete() && b.end.is_complete());

@@ -12,7 +12,7 @@ use knead_blocks::{
 };
 use knead_bus::{BusNode, PREFIX_ENV};
 use knead_log::{LogWriter, LogWriterOptions, RunMetadata};
-use knead_tests::{TestBus, wait_until, workspace_bin};
+use knead_tests::{TestBus, knead_ok, wait_until, workspace_bin};
 
 fn state(seq: u64, stamp: u64) -> Box<RobotState> {
     let mut s = boxed_zeroed::<RobotState>();
@@ -162,18 +162,14 @@ fn latency_percentiles_equal_the_exact_ones() {
             .unwrap();
     }
     w.finish().unwrap();
-    let out = Command::new(workspace_bin("knead"))
-        .arg("latency")
-        .arg(&file)
-        .args(["--json", "--deadline-us", "1500"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let out = knead_ok(&[
+        "latency".as_ref(),
+        file.as_os_str(),
+        "--json".as_ref(),
+        "--deadline-us".as_ref(),
+        "1500".as_ref(),
+    ]);
+    let r: serde_json::Value = serde_json::from_slice(&out).unwrap();
     let bridge = &r["stages"]["bridge"];
     let mut want: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
     want.insert("transport_us", transport);

@@ -16,7 +16,9 @@ use knead_blocks::{
 };
 use knead_bus::PREFIX_ENV;
 use knead_bus::clock::monotonic_ns;
-use knead_tests::{Guarded, TestBus, shipped_launch, venv_python, workspace_bin, workspace_root};
+use knead_tests::{
+    Guarded, TestBus, knead_ok, shipped_launch, venv_python, workspace_bin, workspace_root,
+};
 
 fn ip(args: &[&str]) {
     let out = Command::new("ip")
@@ -364,18 +366,8 @@ fn the_closed_loop_runs_across_two_hosts_and_holds_through_a_500_ms_link_cut() {
     assert!(task["reached"].is_boolean(), "{task}");
 
     // The hop is a stage of its own in `knead latency`.
-    let out = Command::new(workspace_bin("knead"))
-        .arg("latency")
-        .arg(&mcap)
-        .arg("--json")
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let latency: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let out = knead_ok(&["latency".as_ref(), mcap.as_os_str(), "--json".as_ref()]);
+    let latency: serde_json::Value = serde_json::from_slice(&out).unwrap();
     for stage in ["hop planner", "hop estimator"] {
         assert!(
             latency["stages"][stage]["transport_us"]["count"]

@@ -27,37 +27,28 @@ def _floats(n, what):
     return parse
 
 
-def _positive(kind):
+def _number(kind, accept, expected, unparsable=None):
+    """An argparse type: `kind(text)` that `accept`s, else "expected {expected}" (or
+    `unparsable` when the text is not a number at all)."""
+
     def parse(text):
         try:
             v = kind(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
-        if not (v > 0 and math.isfinite(v)):
-            raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+            raise argparse.ArgumentTypeError(f"expected {unparsable or expected}, got {text!r}")
+        if not (math.isfinite(v) and accept(v)):
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
         return v
 
     return parse
 
 
-def _non_negative(text):
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number ≥ 0, got {text!r}")
-    if not (v >= 0 and math.isfinite(v)):
-        raise argparse.ArgumentTypeError(f"expected a number ≥ 0, got {text!r}")
-    return v
+def _positive(kind):
+    return _number(kind, lambda v: v > 0, "a positive number")
 
 
-def _finite(text):
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}")
-    if not math.isfinite(v):
-        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
-    return v
+_non_negative = _number(float, lambda v: v >= 0, "a number ≥ 0")
+_finite = _number(float, lambda v: True, "a finite number", unparsable="a number")
 
 
 def _splat(text):
