@@ -18,18 +18,23 @@ Checks:
   a     every point lies on the box's surface: p99 ≤ 3σ and max ≤ 6σ of the distance (a
         Gaussian's largest of ~10⁶ draws is ≈ 5σ: "every point within 3σ" cannot hold for
         Gaussian noise, so 3σ is asked of the p99); no point within 3σ of the table, none
-        within r + 3σ of the sphere's centre; the box's top is seen (coverage); again with
+        within r + 3σ of the sphere's centre (nor on the clutter boxes outside the workspace
+        box: the crop); the box's top is seen (coverage); again with
         the table raised 1 cm off z = 0 (the fit finds it: it is not assumed);
-  b     header: seq strictly increasing, received + gaps in seq = published, frames_in =
+  b     header: seq strictly increasing within 1 … published (misses reported), frames_in =
         published + lost; origin_stamp_ns strictly increasing and ≤ stamp_ns; global_time
-        stamps (CLOCK_REALTIME, like a D4xx): the mapped exposure within 20 ms of the true one
-        (the source's --inject-log, matched by frame number through the service's
-        $KNEAD_CAMERA_FRAME_LOG; µs when right, reported) and not clamped to the arrival
-        (a wrong mapping is: every frame);
+        stamps (CLOCK_REALTIME of the readout, like a D4xx, 4–6 ms after the exposure's
+        middle, which the frames' sensor_timestamp/frame_timestamp metadata give): the
+        mapped exposure within 1 ms of the true one for 9 frames in 10 (the source's
+        --inject-log, matched by frame number through the service's $KNEAD_CAMERA_FRAME_LOG;
+        µs when right, reported; a stamp of the readout or the arrival is ≥ 4 ms off every
+        frame) and not clamped to the arrival (a wrong mapping is: every frame);
         scene_time_ns = origin − (state stamp − state scene time) of the robot/state this
         driver publishes; inputs[0] is one of its samples; mode, pose, σ as configured;
   clock_hw  --timestamp-domain hardware (the estimator): origin strictly increasing, ≤
-        stamp_ns, never after the arrival, within 20 ms of the true exposure after 10 frames;
+        stamp_ns, never after the arrival, within 3 ms of the true exposure for 9 frames in
+        10 after the first 10 (its error is the least transport delay, 0.1 ms here; the
+        readout or the arrival is ≥ 4 ms off);
   c     --drop-every 5: frames_dropped ≥ the skipped frame numbers and exactly the skipped
         plus those injected but not received (the inject log against the stats and the
         frame numbers published);
@@ -75,6 +80,9 @@ SCENE = REPO / "shared" / "scenes" / "flatten.toml"
 SIGMA = 0.001
 BOX = (0.0, 0.0, 0.02, 0.06, 0.06, 0.04)  # the scene's dough block
 SPHERE = (0.085, -0.03, 0.055, 0.02)  # in view, 3.5 cm clear of the box
+# Two boxes on the table in view but outside the scene's workspace box (x, y within ±0.3 m):
+# only the crop removes them (≈ 6000 pixels each), and one point of theirs left fails (a).
+CLUTTER = ((-0.36, 0.0, 0.03, 0.06, 0.06, 0.06), (0.0, 0.36, 0.03, 0.06, 0.06, 0.06))
 TABLE = 0.0  # the scene's table
 # The "raised" run: the table 1 cm above the world's z = 0 (the fit must find it, not assume
 # it), the box on it.
@@ -265,6 +273,8 @@ def software_args(tmp, name, *extra, sphere=True, box=BOX, table=TABLE):
         "--box", ",".join(map(str, box)), "--table-height", table, "--quiet",
         "--stats-json", tmp / f"{name}.json",
     ]
+    for c in CLUTTER:
+        a.append("--clutter=" + ",".join(map(str, c)))  # "=": the value starts with "-"
     if sphere:
         a += ["--sphere", ",".join(map(str, SPHERE[:2] + (SPHERE[2] + table - TABLE, SPHERE[3])))]
     return a + list(extra)
@@ -282,16 +292,17 @@ def table(path, cols):
 
 
 def seq_accounting(tag, seq, published):
-    """The reader (buffer 8, safe overflow) may miss clouds under load: seq must increase
-    strictly and every published cloud be received or a gap in seq (nothing unaccounted)."""
+    """The reader (buffer 8, safe overflow) may miss clouds under load, so how many it
+    missed is a figure (published − received). What must hold: seq increases strictly and
+    stays within 1 … published (the service numbers its clouds 1, 2, … as it publishes them,
+    so a seq beyond the published count, or a repeat, is a numbering fault)."""
     n = len(seq)
     F.check(bool(np.all(np.diff(seq) > 0)), f"{tag}: seq not strictly increasing")
     if not n:
         return 0
-    gaps = int(seq[0] - 1) + int(np.sum(np.diff(seq) - 1)) + int(published - seq[-1])
-    F.check(seq[0] >= 1 and seq[-1] <= published and n + gaps == published,
-            f"{tag}: {n} received + {gaps} missed in seq ≠ {published} published (seq {int(seq[0])} … {int(seq[-1])})")
-    return gaps
+    F.check(seq[0] >= 1 and seq[-1] <= published and n <= published,
+            f"{tag}: {n} received with seq {int(seq[0])} … {int(seq[-1])}, {published} published")
+    return int(published - n)
 
 
 def match_frames(tag, hdr, flog, inj):
@@ -316,8 +327,16 @@ def match_frames(tag, hdr, flog, inj):
 def ms_figures(a):
     a = np.asarray(a, float)
     if not len(a):
-        return {"p50": None, "p99": None, "max": None}
-    return {"p50": float(np.median(a)), "p99": float(np.percentile(a, 99)), "max": float(a.max())}
+        return {"p50": None, "p90": None, "p99": None, "max": None}
+    return {"p50": float(np.median(a)), "p90": float(np.percentile(a, 90)), "p99": float(np.percentile(a, 99)), "max": float(a.max())}
+
+
+def check_exposure_metadata(name, st):
+    """Every frame's exposure came from its metadata: the lag the source injects (4–6 ms)."""
+    F.check(st.get("frames_without_exposure_metadata") == 0,
+            f"{name}: {st.get('frames_without_exposure_metadata')} frames stamped without their exposure metadata")
+    lag = st.get("exposure_lag_ns")
+    F.check(lag is not None and 4_000_000 <= lag <= 6_000_000, f"{name}: exposure lag {lag} ns, expected 4–6 ms")
 
 
 # ---- geometry ------------------------------------------------------------------------------
@@ -465,7 +484,10 @@ def check_main(tmp, prefix, figures):
     e = ms_figures(err_ms)
     figures["exposure_error_global_ms_p50"] = e["p50"]
     figures["exposure_error_global_ms_max"] = e["max"]
-    F.check(len(err_ms) > 0 and e["max"] <= 20.0, f"b: mapped exposure (global_time) up to {e['max']} ms from the true one (> 20 ms)")
+    # p90, not max: a preemption between the two clock reads of a realtime − monotonic
+    # sample (the source's or the service's) can move a single frame on a loaded machine.
+    F.check(len(err_ms) > 0 and e["p90"] <= 1.0, f"b: mapped exposure (global_time) {e['p90']} ms from the true one at p90 (> 1 ms)")
+    check_exposure_metadata("b", st)
     # The service clamps an exposure mapped after the frame's arrival to the arrival, which
     # is within the transport delay of the truth: a wrong mapping would pass the bound above
     # clamped. Right, a frame is clamped only if both realtime − monotonic samples (the
@@ -529,7 +551,12 @@ def check_clock_hw(tmp, prefix, figures):
     e = ms_figures(err_ms)
     figures["exposure_error_hw_ms_p50"] = e["p50"]
     figures["exposure_error_hw_ms_max"] = e["max"]
-    F.check(len(err_ms) > 0 and e["max"] <= 20.0, f"clock_hw: mapped exposure up to {e['max']} ms from the true one after 10 frames (> 20 ms)")
+    # p90: a frame that waited in librealsense's queue while the service was descheduled
+    # arrives late, and the filtered minimum's leak moves later frames by µs only. Its error
+    # here is 0.7–1.1 ms (the GIL hand-over from the in-process injecting thread is in every
+    # arrival); 3 ms still fails a stamp of the readout or arrival (≥ 4.1 ms off).
+    F.check(len(err_ms) > 0 and e["p90"] <= 3.0, f"clock_hw: mapped exposure {e['p90']} ms from the true one at p90 after 10 frames (> 3 ms)")
+    check_exposure_metadata("clock_hw", st)
     # The filtered minimum never maps after the arrival (its offset ≤ arrival − device).
     F.check(st["exposure_after_arrival"] == 0, f"clock_hw: {st['exposure_after_arrival']} exposures mapped after their arrival")
 

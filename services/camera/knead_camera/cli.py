@@ -83,6 +83,8 @@ def parse_args(argv=None):
     p.add_argument("--keep-ee", action="store_true", help="keep the EE sphere's points (for `knead calibrate camera`, which fits them)")
     p.add_argument("--box", type=_floats(6, "cx,cy,cz,sx,sy,sz"), help="software: the box (default: the scene's dough block)")
     p.add_argument("--sphere", type=_floats(4, "x,y,z,r"), help="software: the EE sphere drawn (default: none)")
+    p.add_argument("--clutter", type=_floats(6, "cx,cy,cz,sx,sy,sz"), action="append", default=[],
+                   help="software: another box drawn, e.g. outside the workspace (for the crop); repeatable")
     p.add_argument("--table-height", type=_finite, help="software/sim: the table plane z (default: the scene's)")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--dropout", type=_non_negative, help="software/sim: fraction of pixels without return (default: software 0, sim the scene's)")

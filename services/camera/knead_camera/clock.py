@@ -49,9 +49,20 @@ Scene time: the latest `robot/state` sample says which scene time was current wh
 published (`stamp_ns ↔ header.scene_time_ns`), so a frame exposed at origin_mono has
 scene_time = origin_mono − (state.stamp_ns − state.scene_time_ns). With no robot/state yet
 (a camera on its own), the service's start is scene time 0: scene_time = origin_mono − start.
-The sim source uses the sim cloud's own scene time instead (it *is* the frame's scene)."""
+The sim source uses the sim cloud's own scene time instead (it *is* the frame's scene).
+
+Exposure, not readout: a D4xx stamps a frame (`get_timestamp()`, metadata `frame_timestamp`)
+when its readout and transmission begin; the middle of the exposure is the metadata
+`sensor_timestamp`, earlier by about half the exposure time plus the readout. Both are µs on
+the device's 32-bit counter. The clock mapping above is fed the frame timestamp (the instant
+nearest the transport, so the filtered minimum sees the smallest delay), and the exposure is
+then that minus `exposure_lag_ns(frame)`: (frame_timestamp − sensor_timestamp) modulo 2³²
+µs. Without both metadata fields (no kernel patch, the sim source) the lag is unknown and
+the stamp is the frame timestamp (the service says so once)."""
 
 import time
+
+import pyrealsense2 as rs
 
 #: Domains whose timestamps are CLOCK_REALTIME ms (rs.timestamp_domain names).
 REALTIME_DOMAINS = ("global_time", "system_time")
@@ -138,6 +149,23 @@ class ExposureClock:
         if note:
             self._logged_ns = self.offset_ns
         return device_ns + self.offset_ns, note
+
+
+#: frame_timestamp − sensor_timestamp above this is not a lag but broken metadata (µs).
+MAX_EXPOSURE_LAG_US = 1_000_000
+
+
+def exposure_lag_ns(frame) -> int | None:
+    """How long before the frame's timestamp its exposure's middle was (ns), from the two
+    metadata stamps of the device's µs counter (wrap-safe); None when the frame lacks one
+    of them or they disagree by more than a second (broken metadata)."""
+    md = rs.frame_metadata_value
+    if not (frame.supports_frame_metadata(md.frame_timestamp) and frame.supports_frame_metadata(md.sensor_timestamp)):
+        return None
+    lag_us = (int(frame.get_frame_metadata(md.frame_timestamp)) - int(frame.get_frame_metadata(md.sensor_timestamp))) % (1 << 32)
+    if lag_us > MAX_EXPOSURE_LAG_US:
+        return None
+    return lag_us * 1000
 
 
 def scene_time_ns(origin_mono_ns: int, state, start_ns: int) -> int:

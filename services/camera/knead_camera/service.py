@@ -180,6 +180,7 @@ def _loop(args, log, stop_flag, source, pub, pipe, states, offset, stats, pose7,
     last_frame = time.monotonic()
     first = True
     warned_arrival = False
+    warned_lag = False
     intr_cache = {}
     next_log = time.monotonic() + 30.0
     max_age_ns = int(args.ee_max_age * 1e9)
@@ -213,6 +214,20 @@ def _loop(args, log, stop_flag, source, pub, pipe, states, offset, stats, pose7,
             if meta is not None and meta.origin_stamp_ns is not None:
                 origin = meta.origin_stamp_ns
             else:
+                # The clock maps the frame timestamp (its readout); the exposure's middle
+                # was the metadata's lag before it (see clock.py).
+                lag = clk.exposure_lag_ns(frame)
+                if lag is None:
+                    stats.frames_without_exposure_metadata += 1
+                    if not warned_lag:
+                        warned_lag = True
+                        log.info(
+                            f"{source.device}: frames without sensor_timestamp/frame_timestamp metadata: "
+                            "stamped at their readout, not at the middle of their exposure"
+                        )
+                else:
+                    mapped -= lag
+                    stats.exposure_lag_ns = lag
                 origin = mapped
                 if mapped > arrival:
                     # Nothing is exposed after it arrived: a wrong clock mapping (every frame)

@@ -57,10 +57,12 @@ class SoftwareDepthDevice:
         self._lock = threading.Lock()
         self._closed = False
 
-    def inject(self, raw, timestamp_ms, frame_number, domain):
+    def inject(self, raw, timestamp_ms, frame_number, domain, metadata=()):
         """Hands one z16 image (uint16, height × width, C-contiguous) to librealsense, as
         the camera's USB thread would; `timestamp_ms` is in `domain` (rs.timestamp_domain:
-        global_time is CLOCK_REALTIME, hardware_clock an arbitrary device epoch)."""
+        global_time is CLOCK_REALTIME, hardware_clock an arbitrary device epoch).
+        `metadata`: (rs.frame_metadata_value, int) pairs the frame carries (the sensor
+        holds them for every later frame, so they are set under the same lock)."""
         f = rs.software_video_frame()
         f.pixels = raw
         f.bpp = 2
@@ -72,6 +74,8 @@ class SoftwareDepthDevice:
         f.profile = self.profile
         with self._lock:
             if not self._closed:
+                for key, value in metadata:
+                    self.sensor.set_metadata(key, int(value))
                 self.sensor.on_video_frame(f)
 
     def close(self):

@@ -17,6 +17,8 @@ class Stats:
         self.frames_unmasked = 0
         self.exposure_after_arrival = 0  # mapped exposure later than the arrival: clamped to it
         self.frame_number_restarts = 0
+        self.frames_without_exposure_metadata = 0  # stamped at readout: no sensor_timestamp
+        self.exposure_lag_ns = None  # the last frame's frame_timestamp − sensor_timestamp
         self.first_frame_number = None
         self.last_frame_number = None
         self.latency_ns = array("q")  # 8 bytes a frame: a day at 30 Hz is 21 MB
@@ -56,6 +58,8 @@ class Stats:
             "frames_unmasked": self.frames_unmasked,
             "exposure_after_arrival": self.exposure_after_arrival,
             "frame_number_restarts": self.frame_number_restarts,
+            "frames_without_exposure_metadata": self.frames_without_exposure_metadata,
+            "exposure_lag_ns": self.exposure_lag_ns,
             "frame_numbers": [self.first_frame_number, self.last_frame_number],
         }
         d.update(self.extra)

@@ -2,22 +2,28 @@
 for measuring the pipeline without a camera. The table plane (z = table height), an
 axis-aligned box and optionally the EE sphere are ray-cast in numpy from the scene camera's
 pose (the true pose: the extrinsics the service is given may differ, as a miscalibration
-would) with Gaussian range noise σ, seeded.
+would) with Gaussian range noise σ, seeded. `--clutter` boxes are drawn beside them (things
+outside the workspace box, which only the crop removes).
 
 Images: the geometry is static, so the clean depth is ray-cast once and `--noise-frames`
 (default 8) noisy z16 images are drawn from it up front; frames cycle through them. The
 renderer then costs nothing while the service runs: on two cores it would otherwise take
 CPU and the GIL from the pipeline being measured.
 
-Frames are injected from a thread at `--fps`, like a camera's USB thread. Each carries frame
-number i (1, 2, …) and a device timestamp of its exposure (when the thread woke for it), in
-ms, stamped like a real camera's: `--timestamp-domain global` (the default, a D4xx's
-global_time) the exposure in the host's CLOCK_REALTIME (the realtime − monotonic offset
-sampled at the exposure); `--timestamp-domain hardware` (hardware_clock) the exposure on a
-device clock of an arbitrary epoch, minus a fixed, unknown offset (the service estimates it).
-It is injected after a transport delay, as a USB camera's frames arrive: 0.1–1 ms for most,
-4–8 ms for one frame in ten, and 6 ms for the very first (so that an estimator that trusts
-one frame, or averages, is visibly wrong; the service's filtered minimum is not). Test
+Frames are injected from a thread at `--fps`, like a camera's USB thread, stamped as a D4xx
+stamps them. The middle of frame i's exposure is when the thread woke for it; its readout
+starts 4–6 ms later (half an auto exposure plus the readout). The frame carries frame number
+i (1, 2, …), a timestamp of its readout in ms, and the metadata `sensor_timestamp` (the
+exposure) and `frame_timestamp` (the readout) in µs of a 32-bit device counter that wraps
+half a second into the run. The timestamp's domain: `--timestamp-domain global` (the
+default, a D4xx's global_time) the host's CLOCK_REALTIME (the realtime − monotonic offset
+sampled then); `--timestamp-domain hardware` (hardware_clock) a device clock of an
+arbitrary epoch, minus a fixed, unknown offset (the service estimates it). A service that
+stamped the readout, or the arrival, would be 4 ms or more off the exposure. The frame is
+injected after a transport delay from its readout, as a USB camera's frames arrive: 0.1–1 ms
+for most, 4–8 ms for one frame in ten, and 6 ms for the very first (so that an estimator
+that trusts one frame, or averages, is visibly wrong; the service's filtered minimum is
+not). Test
 knobs: `--drop-every K` skips frame numbers K, 2K, … (gaps the service must count);
 `--vanish-after N` stops injecting after N frames, as an unplugged camera (the service must
 notice within `--timeout`). `--inject-log FILE` writes "frame_number exposure_ns
@@ -52,6 +58,8 @@ class SoftwareSource(Source):
         grid = render.RayGrid(w, h, fx, fy, ppx, ppy, true_rotation, true_translation)
         depth = render.hit_plane_z(grid, args.table_height)
         np.minimum(depth, render.hit_box(grid, args.box[:3], args.box[3:]), out=depth)
+        for c in args.clutter:
+            np.minimum(depth, render.hit_box(grid, c[:3], c[3:]), out=depth)
         if args.sphere is not None:
             np.minimum(depth, render.hit_sphere(grid, args.sphere[:3], args.sphere[3]), out=depth)
         self.bank = [
@@ -66,6 +74,9 @@ class SoftwareSource(Source):
         d[slow] = 0.004 + 0.004 * rng.random(int(slow.sum()))
         d[1] = 0.006
         self._delay = d
+        # Exposure middle → readout (s), per frame; the device's 32-bit µs counter.
+        self._lag = 0.004 + 0.002 * rng.random(1 << 16)
+        self._counter_us0 = (1 << 32) - 500_000
         self.dev = dev = SoftwareDepthDevice(self.serial, "knead software depth", w, h, args.fps, fx, fy, ppx, ppy, DEPTH_UNITS, record=args.record)
         self.stream_info = (dev.profile.get_intrinsics(), DEPTH_UNITS)
         self._stop = threading.Event()
@@ -87,6 +98,7 @@ class SoftwareSource(Source):
         a = self.args
         period = 1.0 / a.fps
         t0 = time.monotonic() + 0.01
+        self._t0_ns = int(t0 * 1e9)
         i = 0
         while not self._stop.is_set():
             i += 1
@@ -98,11 +110,19 @@ class SoftwareSource(Source):
             if a.drop_every and i % a.drop_every == 0:
                 continue
             exposure = time.monotonic_ns()
-            stamp_ns = exposure + realtime_offset_ns() if self._global else exposure - self._epoch_ns
+            readout = exposure + int(self._lag[i & 0xFFFF] * 1e9)
+            if self._stop.wait(self._lag[i & 0xFFFF]):
+                break
+            stamp_ns = readout + realtime_offset_ns() if self._global else readout - self._epoch_ns
             if self._stop.wait(self._delay[i & 0xFFFF]):
                 break
             now = time.monotonic_ns()
-            self.dev.inject(self.bank[(i - 1) % len(self.bank)], stamp_ns / 1e6, i, self._domain)
+            md = rs.frame_metadata_value
+            counter = [(self._counter_us0 + (t - self._t0_ns) // 1000) % (1 << 32) for t in (exposure, readout)]
+            self.dev.inject(
+                self.bank[(i - 1) % len(self.bank)], stamp_ns / 1e6, i, self._domain,
+                ((md.sensor_timestamp, counter[0]), (md.frame_timestamp, counter[1])),
+            )
             self.injected += 1
             if self._log:
                 self._log.write(f"{i} {exposure} {now}\n")
