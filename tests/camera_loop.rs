@@ -190,25 +190,20 @@ fn knead_camera_on_the_software_device_feeds_the_closed_loop_against_the_sim() {
         );
     }
     let r = &knead_camera;
-    // camera/points came from knead-camera only: depth frames, a good share of the sim's
-    // (its renderer takes the newest sim frame; a loaded machine makes it skip some).
+    // camera/points came from knead-camera only: depth frames (`run` checks their share).
     assert!(
         r.clouds > 0 && r.depth == r.clouds,
         "{} of {} clouds are depth",
         r.depth,
         r.clouds
     );
-    assert!(
-        r.clouds as f64 >= 0.25 * r.frames as f64,
-        "{} camera frames for {} sim frames",
-        r.clouds,
-        r.frames
-    );
     // The loop closed on them: plans were made and the bridge followed them.
     assert!(r.plans > 0, "no plan from knead-camera's frames");
     assert!(r.armed_ticks > 0, "the bridge never followed a plan");
+    // A flag here is a frame without an EE pose near it (UNMASKED) or nearly empty: a
+    // descheduled camera may cause a few, the loop must not live on them.
     assert!(
-        r.flagged * 2 <= r.estimates,
+        r.flagged * 10 <= r.estimates,
         "{} of {} flagged",
         r.flagged,
         r.estimates
@@ -221,10 +216,21 @@ fn knead_camera_on_the_software_device_feeds_the_closed_loop_against_the_sim() {
         r.median * 1e3,
         sim_camera.median * 1e3
     );
-    // The judge applies: a verdict on the sim's truth.
+    // The judge applies: a verdict on the sim's truth, every frame of it in the log, its
+    // surface measures finite numbers.
     let task = &r.summary["task"];
     assert!(task.is_object(), "no task verdict: {}", r.summary);
     assert!(task["reached"].is_boolean(), "{task}");
+    assert!(task["frames"].as_u64().is_some_and(|n| n > 0), "{task}");
+    assert_eq!(task["missing_frames"].as_u64(), Some(0), "{task}");
+    let metrics = task["metrics"].as_object().expect("task.metrics");
+    assert!(
+        !metrics.is_empty()
+            && metrics
+                .values()
+                .all(|v| !v.is_number() || v.as_f64().is_some_and(f64::is_finite)),
+        "{task}"
+    );
 }
 
 /// The camera dies mid-run (SIGKILL: a vanished device or a crashed service looks the same
@@ -299,7 +305,10 @@ fn a_silent_camera_is_flagged_by_the_estimator_and_the_bridge_holds() {
 
     let mcap = dir.path().join("run/run.mcap");
     let mut last_cloud_ns = 0i64;
+    let mut last_cloud_stamp = 0u64;
+    let mut stale_seqs = std::collections::HashSet::new();
     let mut stale_after_cloud = 0usize;
+    let mut plan_inputs = Vec::new();
     let mut plans_after = Vec::new();
     let mut holds_after = Vec::new();
     let mut armed_before = false;
@@ -307,18 +316,25 @@ fn a_silent_camera_is_flagged_by_the_estimator_and_the_bridge_holds() {
         BlockKind::PointCloud => {
             if let Some(c) = from_bytes::<PointCloud>(m.body) {
                 last_cloud_ns = last_cloud_ns.max(c.header.scene_time_ns);
+                last_cloud_stamp = last_cloud_stamp.max(c.header.stamp_ns);
             }
         }
         BlockKind::DeformableState => {
             if let Some(e) = from_bytes::<DeformableState>(m.body)
                 && e.flags & deformable_flags::STALE_INPUT != 0
             {
-                stale_after_cloud += 1;
+                stale_seqs.insert(e.header.seq);
+                // Published (wall clock) after the camera's last cloud: the silence, not
+                // an earlier flag.
+                if e.header.stamp_ns > last_cloud_stamp {
+                    stale_after_cloud += 1;
+                }
             }
         }
         BlockKind::Plan => {
             if let Some(p) = from_bytes::<Plan>(m.body) {
                 plans_after.push(p.header.scene_time_ns);
+                plan_inputs.push(p.header.inputs[0].seq);
             }
         }
         BlockKind::BridgeStatus => {
@@ -346,7 +362,28 @@ fn a_silent_camera_is_flagged_by_the_estimator_and_the_bridge_holds() {
         stale_after_cloud > 0,
         "no STALE_INPUT estimate after the camera died"
     );
-    // No plan from the silence: every plan stands on a frame the camera published.
+    // No plan from the silence. A republished estimate keeps its scene time, so a plan's
+    // stamp cannot tell: its input can. No plan stands on a STALE_INPUT estimate, and the
+    // planner counted the ones it refused.
+    let on_stale = plan_inputs
+        .iter()
+        .filter(|s| stale_seqs.contains(s))
+        .count();
+    assert_eq!(
+        on_stale, 0,
+        "{on_stale} plans made from STALE_INPUT estimates"
+    );
+    let planner: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("run/planner.json")).expect("planner.json"),
+    )
+    .unwrap();
+    let refused = planner["no_plan"]["flagged"]
+        .as_u64()
+        .expect("no_plan.flagged");
+    assert!(
+        refused > 0,
+        "the planner refused no flagged estimate; {stale_after_cloud} were published after the camera died"
+    );
     let late_plans = plans_after.iter().filter(|t| **t > last_cloud_ns).count();
     assert_eq!(late_plans, 0, "plans stamped after the last camera frame");
     // The bridge holds on its stale plan after the last frame.
