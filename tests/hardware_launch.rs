@@ -137,6 +137,63 @@ fn check_passes_once_every_requirement_is_met() {
     );
 }
 
+/// `--require-rt` refuses before it starts anything and names every setting that cannot
+/// take effect; `--check` lists the same. CPUs no machine has make the unmet lines the same
+/// on every machine.
+#[test]
+fn require_rt_names_each_unmet_setting_and_starts_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let franka =
+        std::fs::read_to_string(workspace_root().join("shared/launch/franka.toml")).unwrap();
+    let far = franka
+        .replace(
+            "rt = { priority = 90, thread = \"bridge-loop\", cpus = [1]",
+            "rt = { priority = 90, thread = \"bridge-loop\", cpus = [4000]",
+        )
+        .replace(
+            "rt = { thread = \"planner\", cpus = [2, 3] }",
+            "rt = { thread = \"planner\", cpus = [4001, 4002] }",
+        );
+    assert!(
+        far.contains("[4000]") && far.contains("[4001, 4002]"),
+        "{far}"
+    );
+    let file = dir.path().join("franka-far.toml");
+    std::fs::write(&file, far).unwrap();
+    let runs = dir.path().join("runs");
+    let run_dir = format!("run_dir = \"{}/{{stamp}}\"", runs.display());
+    let text_ = std::fs::read_to_string(&file)
+        .unwrap()
+        .replace("run_dir = \"runs/{stamp}\"", &run_dir);
+    assert!(text_.contains(&run_dir));
+    std::fs::write(&file, text_).unwrap();
+    let offline = "CPUs 4000, 4001, 4002 are not online (online: ";
+    let isolated =
+        "bridge: CPU 4000 is not isolated: add `isolcpus=4000 nohz_full=4000 rcu_nocbs=4000`";
+
+    let out = knead(&["launch", file.to_str().unwrap(), "--require-rt"]);
+    let (stdout, stderr) = text(&out);
+    assert_eq!(out.status.code(), Some(2), "{stdout}{stderr}");
+    for needle in ["--require-rt: ", offline, isolated] {
+        assert!(stderr.contains(needle), "missing `{needle}`:\n{stderr}");
+    }
+    assert!(
+        !stderr.contains("knead launch: started"),
+        "a process started:\n{stderr}"
+    );
+    assert!(!runs.exists(), "a run folder was made");
+
+    let out = knead(&["launch", file.to_str().unwrap(), "--check"]);
+    let (stdout, stderr) = text(&out);
+    assert_eq!(out.status.code(), Some(1), "{stdout}{stderr}");
+    for needle in [offline, isolated] {
+        assert!(
+            stdout.contains(&format!("FAIL real-time: {needle}")),
+            "missing `FAIL real-time: {needle}`:\n{stdout}"
+        );
+    }
+}
+
 /// The units of one export, by file name.
 fn units(launch: &str, calibration: &Path) -> BTreeMap<String, String> {
     let out = knead(&[

@@ -231,3 +231,46 @@ fn print_systemd_writes_units_with_the_real_time_limits() {
         assert!(text.contains(needle), "missing {needle}:\n{text}");
     }
 }
+
+/// A process's `cpus` pins the whole process before its binary starts (what the Python
+/// camera service needs: it reads no `KNEAD_RT_*`); an offline CPU is named, not ignored.
+#[test]
+fn process_cpus_pin_the_whole_process() {
+    let bus = TestBus::new("lcpus");
+    let dir = tempfile::tempdir().unwrap();
+    let file = |cpu: usize| {
+        write(
+            dir.path(),
+            &format!("cpus{cpu}.toml"),
+            &format!(
+                r#"[launch]
+name = "t"
+run_dir = "{run}"
+[[process]]
+name = "pinned"
+binary = "/bin/sh"
+args = ["-c", "grep Cpus_allowed_list /proc/self/status"]
+cpus = [{cpu}]
+"#,
+                run = dir.path().join("run").display(),
+            ),
+        )
+    };
+    let out = launch(&bus, &file(0), &[]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr
+            .lines()
+            .any(|l| l.starts_with("[pinned] Cpus_allowed_list:")
+                && l.split_whitespace().last() == Some("0")),
+        "{stderr}"
+    );
+    let out = launch(&bus, &file(1000), &[]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("pinned: cannot start ")
+            && stderr.contains(" pinned to CPUs [1000] (`cpus`): Invalid argument"),
+        "{stderr}"
+    );
+}

@@ -142,7 +142,16 @@ pub struct ProcessSpec {
     /// Real-time settings.
     #[serde(default)]
     pub rt: Option<RtSpec>,
+    /// The whole process's CPU affinity, set by the launcher before it starts the binary
+    /// (inherited by every thread; systemd's `CPUAffinity=`): for processes that keep off
+    /// the real-time CPUs and do not read `KNEAD_RT_*`, such as the Python camera service.
+    /// Empty (the default): any CPU.
+    #[serde(default)]
+    pub cpus: Vec<usize>,
 }
+
+/// The largest CPU number a process's `cpus` may name (a `cpu_set_t` holds 1024).
+pub const MAX_CPU: usize = 1023;
 
 /// A launch file.
 #[derive(Debug, Clone, Deserialize)]
@@ -266,6 +275,12 @@ pub fn parse(
             if !(v.is_finite() && (0.0..=3600.0).contains(&v)) {
                 return Err(field(f(k), format!("expected 0 … 3600 s, got {v}")));
             }
+        }
+        if let Some(c) = p.cpus.iter().find(|c| **c > MAX_CPU) {
+            return Err(field(
+                f("cpus"),
+                format!("expected CPU numbers 0 ..= {MAX_CPU}, got {c}"),
+            ));
         }
         if let Some(rt) = &p.rt {
             if let Some(prio) = rt.priority

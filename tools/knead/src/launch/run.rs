@@ -160,6 +160,29 @@ fn rt_env(rt: &RtSpec, cmd: &mut Command) {
     }
 }
 
+/// The child's CPU affinity, set between fork and exec so that every thread the binary
+/// makes inherits it. An offline CPU fails the spawn (EINVAL), named by the caller.
+fn pin_before_exec(cmd: &mut Command, cpus: &[usize]) {
+    use std::os::unix::process::CommandExt;
+    // SAFETY: an all-zero cpu_set_t is the empty set; CPU_SET is given numbers ≤ MAX_CPU
+    // (checked when the file was read), inside the set's 1024 bits.
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    for &c in cpus {
+        unsafe { libc::CPU_SET(c, &mut set) };
+    }
+    // SAFETY: sched_setaffinity is async-signal-safe and touches only the set, which the
+    // closure owns; nothing is allocated between fork and exec.
+    unsafe {
+        cmd.pre_exec(move || {
+            if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0 {
+                Ok(())
+            } else {
+                Err(std::io::Error::last_os_error())
+            }
+        });
+    }
+}
+
 fn spawn(p: &mut Proc) -> Result<(), String> {
     let mut cmd = Command::new(&p.program);
     // `{restart}`: how often this process was restarted (so a restarted recorder writes a new
@@ -173,9 +196,21 @@ fn spawn(p: &mut Proc) -> Result<(), String> {
     if let Some(rt) = &p.spec.rt {
         rt_env(rt, &mut cmd);
     }
-    let mut child = cmd
-        .spawn()
-        .map_err(|e| format!("{}: cannot start {}: {e}", p.spec.name, p.program.display()))?;
+    if !p.spec.cpus.is_empty() {
+        pin_before_exec(&mut cmd, &p.spec.cpus);
+    }
+    let mut child = cmd.spawn().map_err(|e| {
+        let pin = if p.spec.cpus.is_empty() {
+            String::new()
+        } else {
+            format!(" pinned to CPUs {:?} (`cpus`)", p.spec.cpus)
+        };
+        format!(
+            "{}: cannot start {}{pin}: {e}",
+            p.spec.name,
+            p.program.display()
+        )
+    })?;
     let pid = child.id() as i32;
     // Each line of the child's output, prefixed with its name.
     for stream in [
@@ -327,13 +362,24 @@ pub fn rt_preconditions(file: &LaunchFile) -> (Vec<String>, Vec<String>) {
         .process
         .iter()
         .any(|p| p.rt.as_ref().is_some_and(|r| r.mlockall));
-    let wants_cpus: Vec<usize> = file
+    let mut wants_cpus: Vec<usize> = file
         .process
         .iter()
-        .filter_map(|p| p.rt.as_ref())
-        .flat_map(|r| r.cpus.clone())
+        .flat_map(|p| {
+            let rt = p.rt.iter().flat_map(|r| r.cpus.iter());
+            rt.chain(p.cpus.iter()).copied()
+        })
         .collect();
-    if wants_prio.is_none() && !wants_lock && wants_cpus.is_empty() {
+    wants_cpus.sort_unstable();
+    wants_cpus.dedup();
+    // A process pinned whole (`cpus`) asks for no real-time kernel; a real-time thread does.
+    let wants_rt = wants_prio.is_some()
+        || wants_lock
+        || file
+            .process
+            .iter()
+            .any(|p| p.rt.as_ref().is_some_and(|r| !r.cpus.is_empty()));
+    if !wants_rt && wants_cpus.is_empty() {
         return (facts, problems);
     }
     // SAFETY: geteuid has no preconditions.
@@ -346,19 +392,21 @@ pub fn rt_preconditions(file: &LaunchFile) -> (Vec<String>, Vec<String>) {
         r.rlim_cur
     };
     let rt_kernel = knead_rt::preempt_rt();
-    facts.push(format!(
-        "kernel: {}",
-        if rt_kernel {
-            "PREEMPT_RT"
-        } else {
-            "not PREEMPT_RT (/sys/kernel/realtime absent or 0)"
-        }
-    ));
-    if !rt_kernel {
-        problems.push(
+    if wants_rt {
+        facts.push(format!(
+            "kernel: {}",
+            if rt_kernel {
+                "PREEMPT_RT"
+            } else {
+                "not PREEMPT_RT (/sys/kernel/realtime absent or 0)"
+            }
+        ));
+        if !rt_kernel {
+            problems.push(
             "the kernel is not PREEMPT_RT: SCHED_FIFO still applies, without its latency bounds"
                 .into(),
         );
+        }
     }
     if let Some(p) = wants_prio {
         let rtprio = limit(libc::RLIMIT_RTPRIO);
@@ -396,9 +444,17 @@ pub fn rt_preconditions(file: &LaunchFile) -> (Vec<String>, Vec<String>) {
                 .unwrap_or(1);
             (0..n).collect()
         });
-    if let Some(c) = wants_cpus.iter().find(|c| !online.contains(c)) {
+    let offline: Vec<String> = wants_cpus
+        .iter()
+        .filter(|c| !online.contains(c))
+        .map(|c| c.to_string())
+        .collect();
+    if !offline.is_empty() {
         problems.push(format!(
-            "CPU {c} is not online (online: {})",
+            "CPU{} {} {} not online (online: {})",
+            if offline.len() > 1 { "s" } else { "" },
+            offline.join(", "),
+            if offline.len() > 1 { "are" } else { "is" },
             online
                 .iter()
                 .map(|c| c.to_string())

@@ -142,6 +142,12 @@ pub fn units(file: &LaunchFile, resolved: &[(PathBuf, Vec<String>)], cwd: &Path)
         if let Ok(prefix) = std::env::var(knead_bus::PREFIX_ENV) {
             env.insert(knead_bus::PREFIX_ENV.into(), prefix);
         }
+        // The real-time thread's CPUs, else the whole process's.
+        let rt_cpus = p.rt.as_ref().map(|r| r.cpus.as_slice()).unwrap_or(&[]);
+        if rt_cpus.is_empty() && !p.cpus.is_empty() {
+            let cpus: Vec<String> = p.cpus.iter().map(|c| c.to_string()).collect();
+            let _ = writeln!(out, "CPUAffinity={}", cpus.join(" "));
+        }
         if let Some(rt) = &p.rt {
             if let Some(prio) = rt.priority {
                 env.insert(knead_rt::env::PRIORITY.into(), prio.to_string());
