@@ -67,7 +67,13 @@ def depth_of(frames, what: str):
 
 def check_depth_profile(profile, what: str):
     """Refuses a pipeline profile without a z16 depth stream, naming the device or file."""
-    streams = list(profile.get_streams())
+    return find_depth_profile(profile.get_streams(), what)
+
+
+def find_depth_profile(stream_profiles, what: str):
+    """The first z16 depth stream of `stream_profiles`, or a CameraError naming `what` and
+    listing the streams there are."""
+    streams = list(stream_profiles)
     for s in streams:
         if s.stream_type() == rs.stream.depth and s.format() == rs.format.z16:
             return s.as_video_stream_profile()

@@ -12,14 +12,19 @@ frames 1 and 5. It is neither the recorder (all 5 frames are in the file; the fi
 complete once the recorder is destroyed), nor timestamps or frame numbers (equal ones play
 back too). The fix: `playback.set_real_time(False)` right after start: the player then
 waits for the consumer and hands over every frame, at whatever pace the service takes
-them. The end of the file is the playback status `stopped` with no frame pending."""
+them. Set on the device before any sensor starts (`rs.context().load_device`, not
+rs.pipeline, which starts playing before its device can be reached), so not even the first
+frames race the switch; and the frames are handed over through a callback that blocks while
+the service has two waiting, so a slow service slows the player instead of losing frames.
+The end of the file is the playback status `stopped` with no frame pending."""
 
 import os
+import queue
 
 import pyrealsense2 as rs
 
 from ..errors import CameraError
-from .base import Source, check_depth_profile, depth_of
+from .base import Source, depth_of, find_depth_profile
 
 
 class PlaybackSource(Source):
@@ -31,41 +36,68 @@ class PlaybackSource(Source):
         self.path = path
         if not os.path.isfile(path):
             raise CameraError(f"{path}: recording not found")
-        self.pipeline = rs.pipeline()
-        cfg = rs.config()
         try:
-            cfg.enable_device_from_file(path, repeat_playback=False)
-            profile = self.pipeline.start(cfg)
+            dev = rs.context().load_device(path)
         except RuntimeError as e:
             raise CameraError(f"{path}: cannot play the recording: {e}") from None
-        dev = profile.get_device()
         self.playback = dev.as_playback()
         self.playback.set_real_time(False)
-        self.depth_profile = check_depth_profile(profile, path)
+        sensors = list(dev.query_sensors())
+        profiles = [(s, p) for s in sensors for p in s.get_stream_profiles()]
+        self.depth_profile = find_depth_profile((p for _, p in profiles), path)
+        self._sensor = next(s for s, p in profiles if p.unique_id() == self.depth_profile.unique_id())
         try:
-            units = dev.first_depth_sensor().get_depth_scale()
+            units = self._sensor.as_depth_sensor().get_depth_scale()
             self.stream_info = (self.depth_profile.get_intrinsics(), units)
         except RuntimeError:
             pass  # prepared on the first frame instead
         self.serial = dev.get_info(rs.camera_info.serial_number) if dev.supports(rs.camera_info.serial_number) else ""
         name = dev.get_info(rs.camera_info.name) if dev.supports(rs.camera_info.name) else "device"
         self.device = f"{path} ({name}, serial {self.serial or '?'})"
+        self._frames = queue.Queue(maxsize=2)
         self._ended = False
+        self._started = False
+        self._closing = False
+        self._received = 0
+
+    def start(self):
+        def hand_over(frame):
+            # Blocks the player (not real time) while two frames wait; never past close().
+            frame.keep()
+            while not self._closing:
+                try:
+                    self._frames.put(frame, timeout=0.1)
+                    return
+                except queue.Full:
+                    continue
+
+        try:
+            self._sensor.open(self.depth_profile)
+            self._sensor.start(hand_over)
+        except RuntimeError as e:
+            raise CameraError(f"{self.path}: cannot play the recording: {e}") from None
+        self._started = True
 
     def wait(self, timeout_s):
-        ok, frames = self.pipeline.try_wait_for_frames(max(1, int(timeout_s * 1000)))
-        if ok:
-            return depth_of(frames, self.path)
-        if self.playback.current_status() == rs.playback_status.stopped:
-            self._ended = True
-        return None
+        try:
+            frame = self._frames.get(timeout=timeout_s)
+        except queue.Empty:
+            # `stopped` is also the status before the player's first frame.
+            if self._received and self.playback.current_status() == rs.playback_status.stopped:
+                self._ended = True
+            return None
+        self._received += 1
+        return depth_of(frame, self.path)
 
     def ended(self):
         return self._ended
 
     def close(self):
-        try:
-            self.pipeline.stop()
-        except RuntimeError:
-            pass
+        if self._started:
+            self._closing = True  # a player blocked in hand_over returns within 0.1 s
+            try:
+                self._sensor.stop()
+                self._sensor.close()
+            except RuntimeError:
+                pass
         return {}
