@@ -56,6 +56,8 @@ fn calibrate(bus: &TestBus, scene: &Path, out: &Path) -> String {
         "{stdout}{}",
         String::from_utf8_lossy(&run.stderr)
     );
+    // The residual per position and their rms / max: the README's figures (--no-capture).
+    eprintln!("{stdout}");
     stdout
 }
 

@@ -83,7 +83,8 @@ impl CameraPose {
 pub struct CalibrationSettings {
     /// Points a sphere fit needs (default 30): fewer cannot average the depth noise down.
     pub min_points: usize,
-    /// Positions the pose solve needs after rejection (default 6).
+    /// Positions the pose solve needs after rejection (default 8: every pose stands on at
+    /// least 8 pairs, whatever was rejected).
     pub min_positions: usize,
     /// The depth noise σ (m, default 1 mm): sphere points whose residual exceeds 3σ are
     /// dropped (flying pixels, the dough beside the tool).
@@ -102,7 +103,7 @@ impl Default for CalibrationSettings {
     fn default() -> Self {
         Self {
             min_points: 30,
-            min_positions: 6,
+            min_positions: 8,
             noise_sigma: 0.001,
             reject_sigmas: 3.0,
             min_reject: 0.002,

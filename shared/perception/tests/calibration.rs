@@ -130,7 +130,7 @@ fn too_few_positions_and_too_few_points_are_refused() {
     let world = positions();
     let err =
         solve_camera_pose(&world[..4], &world[..4], &CalibrationSettings::default()).unwrap_err();
-    assert_eq!(err, CalibrationError::TooFewPositions { got: 4, needed: 6 });
+    assert_eq!(err, CalibrationError::TooFewPositions { got: 4, needed: 8 });
     // The sphere outside the image: no points to fit.
     let mut cam = camera();
     let points = sphere_points(&mut cam, &Vector3::new(2.0, 2.0, 0.1));

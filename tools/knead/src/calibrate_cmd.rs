@@ -253,6 +253,22 @@ fn camera(args: CameraArgs) -> Result<(), CliError> {
     let mut captures: Vec<Capture> = Vec::with_capacity(positions.len());
     let mut reported_pose: Option<CameraPose> = None;
     let mut here = Vector3::from(state.ee_position);
+    // Every segment stays in the box only if it starts there: the lift goes straight up.
+    if (0..3).any(|k| here[k] < lo[k] || here[k] > hi[k]) {
+        return Err(CliError::input(format!(
+            "knead calibrate camera: the EE is at ({:.3}, {:.3}, {:.3}) m, outside the workspace box ({:.3}, {:.3}, {:.3}) … ({:.3}, {:.3}, {:.3}) of {}: move it inside first (nothing was moved)",
+            here.x,
+            here.y,
+            here.z,
+            lo[0],
+            lo[1],
+            lo[2],
+            hi[0],
+            hi[1],
+            hi[2],
+            args.scene.display()
+        )));
+    }
     // First up, clear of the dough, if the EE starts lower.
     let mut waypoints: Vec<(Vector3<f64>, bool)> = Vec::new();
     if here.z < low {
