@@ -377,12 +377,14 @@ fn a_silent_camera_is_flagged_by_the_estimator_and_the_bridge_holds() {
         &std::fs::read_to_string(dir.path().join("run/planner.json")).expect("planner.json"),
     )
     .unwrap();
-    let refused = planner["no_plan"]["flagged"]
+    // The planner's period gate would also pass over a republication (its scene time is
+    // old): the count of STALE_INPUT refusals shows the flag itself was read.
+    let refused = planner["no_plan"]["stale_input"]
         .as_u64()
-        .expect("no_plan.flagged");
+        .expect("no_plan.stale_input");
     assert!(
         refused > 0,
-        "the planner refused no flagged estimate; {stale_after_cloud} were published after the camera died"
+        "the planner refused no STALE_INPUT estimate; {stale_after_cloud} were published after the camera died"
     );
     let late_plans = plans_after.iter().filter(|t| **t > last_cloud_ns).count();
     assert_eq!(late_plans, 0, "plans stamped after the last camera frame");

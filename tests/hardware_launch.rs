@@ -154,8 +154,10 @@ fn require_rt_names_each_unmet_setting_and_starts_nothing() {
             "rt = { thread = \"planner\", cpus = [2, 3] }",
             "rt = { thread = \"planner\", cpus = [4001, 4002] }",
         );
+    // … and the recorder, pinned whole, onto one no machine has either.
+    let far = far.replacen("\ncpus = [0]\n", "\ncpus = [1000]\n", 1);
     assert!(
-        far.contains("[4000]") && far.contains("[4001, 4002]"),
+        far.contains("[4000]") && far.contains("[4001, 4002]") && far.contains("[1000]"),
         "{far}"
     );
     let file = dir.path().join("franka-far.toml");
@@ -167,7 +169,7 @@ fn require_rt_names_each_unmet_setting_and_starts_nothing() {
         .replace("run_dir = \"runs/{stamp}\"", &run_dir);
     assert!(text_.contains(&run_dir));
     std::fs::write(&file, text_).unwrap();
-    let offline = "CPUs 4000, 4001, 4002 are not online (online: ";
+    let offline = "CPUs 1000, 4000, 4001, 4002 are not online (online: ";
     let isolated =
         "bridge: CPU 4000 is not isolated: add `isolcpus=4000 nohz_full=4000 rcu_nocbs=4000`";
 

@@ -224,12 +224,36 @@ fn print_systemd_writes_units_with_the_real_time_limits() {
         "LimitMEMLOCK=infinity",
         "CPUAffinity=1",
         "Environment=\"KNEAD_RT_PRIORITY=90\"",
+        // A process pinned whole (`cpus`, the camera service) is pinned by systemd too.
+        "# file: knead-franka-camera.service",
         "Type=notify",
         "WatchdogSec=",
         "Restart=on-failure",
     ] {
         assert!(text.contains(needle), "missing {needle}:\n{text}");
     }
+    let unit = |name: &str| {
+        text.split("# file: ")
+            .find(|u| u.starts_with(name))
+            .unwrap_or_else(|| panic!("no {name}:\n{text}"))
+            .to_string()
+    };
+    for name in [
+        "knead-franka-camera.service",
+        "knead-franka-estimator.service",
+    ] {
+        assert!(
+            unit(name).lines().any(|l| l == "CPUAffinity=0"),
+            "{name} not pinned to CPU 0:\n{}",
+            unit(name)
+        );
+    }
+    assert!(
+        unit("knead-franka-bridge.service")
+            .lines()
+            .any(|l| l == "CPUAffinity=1"),
+        "the bridge not on CPU 1"
+    );
 }
 
 /// A process's `cpus` pins the whole process before its binary starts (what the Python

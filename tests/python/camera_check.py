@@ -23,18 +23,20 @@ Checks:
         the table raised 1 cm off z = 0 (the fit finds it: it is not assumed);
   b     header: seq strictly increasing within 1 … published (misses reported), frames_in =
         published + lost; origin_stamp_ns strictly increasing and ≤ stamp_ns; global_time
-        stamps (CLOCK_REALTIME of the readout, like a D4xx, 4–6 ms after the exposure's
-        middle, which the frames' sensor_timestamp/frame_timestamp metadata give): the
-        mapped exposure within 1 ms of the true one for 9 frames in 10 (the source's
-        --inject-log, matched by frame number through the service's $KNEAD_CAMERA_FRAME_LOG;
-        µs when right, reported; a stamp of the readout or the arrival is ≥ 4 ms off every
-        frame) and not clamped to the arrival (a wrong mapping is: every frame);
+        stamps (CLOCK_REALTIME of the readout, like a D4xx, 2–8 ms after the exposure's
+        middle, drawn per frame, which the frames' sensor_timestamp/frame_timestamp metadata
+        give): the mapped exposure within 1 ms of the true one for 9 frames in 10 (the
+        source's --inject-log, matched by frame number through the service's
+        $KNEAD_CAMERA_FRAME_LOG; µs when right, reported; a stamp of the readout or the
+        arrival is ≥ 2 ms off every frame and ≈ 7 ms at p90, a constant lag subtracted ≈
+        2.4 ms at p90); the frame whose lag spans the counter's wrap within 2 ms; not
+        clamped to the arrival (a wrong mapping is: every frame);
         scene_time_ns = origin − (state stamp − state scene time) of the robot/state this
         driver publishes; inputs[0] is one of its samples; mode, pose, σ as configured;
   clock_hw  --timestamp-domain hardware (the estimator): origin strictly increasing, ≤
         stamp_ns, never after the arrival, within 3 ms of the true exposure for 9 frames in
         10 after the first 10 (its error is the least transport delay, 0.1 ms here; the
-        readout or the arrival is ≥ 4 ms off);
+        readout or the arrival is ≈ 7 ms off at p90);
   c     --drop-every 5: frames_dropped ≥ the skipped frame numbers and exactly the skipped
         plus those injected but not received (the inject log against the stats and the
         frame numbers published);
@@ -73,6 +75,9 @@ REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO / "tools" / "python"))
 import iceoryx2 as iox2  # noqa: E402
 import knead_blocks as kb  # noqa: E402
+
+sys.path.insert(0, str(REPO / "services" / "camera"))
+from knead_camera.sources.software import WRAP_FRAME  # noqa: E402
 
 CAMERA = REPO / "services" / "camera" / "knead-camera"
 EXTRINSICS = REPO / "services" / "camera" / "sim-camera.toml"
@@ -331,12 +336,21 @@ def ms_figures(a):
     return {"p50": float(np.median(a)), "p90": float(np.percentile(a, 90)), "p99": float(np.percentile(a, 99)), "max": float(a.max())}
 
 
-def check_exposure_metadata(name, st):
-    """Every frame's exposure came from its metadata: the lag the source injects (4–6 ms)."""
+def check_exposure_metadata(name, st, frames, inject_log, figures):
+    """Every frame's exposure came from its metadata: the lag the source injects (2–8 ms);
+    the frame whose lag spans the device counter's wrap (WRAP_FRAME) is stamped within 2 ms
+    of its exposure (a wrap not undone is off by 71 min, or clamped to the arrival ≥ 2 ms
+    late). `frames` is the service's frame log; returns whether the wrap frame was in it."""
     F.check(st.get("frames_without_exposure_metadata") == 0,
             f"{name}: {st.get('frames_without_exposure_metadata')} frames stamped without their exposure metadata")
     lag = st.get("exposure_lag_ns")
-    F.check(lag is not None and 4_000_000 <= lag <= 6_000_000, f"{name}: exposure lag {lag} ns, expected 4–6 ms")
+    F.check(lag is not None and 2_000_000 <= lag <= 8_000_000, f"{name}: exposure lag {lag} ns, expected 2–8 ms")
+    exposure = {int(r[0]): int(r[1]) for r in inject_log}
+    wrap = [int(r[3]) - exposure[int(r[1])] for r in frames if int(r[1]) == WRAP_FRAME and int(r[1]) in exposure]
+    if wrap:
+        figures[f"{name}_wrap_frame_error_ms"] = wrap[0] / 1e6
+        F.check(abs(wrap[0]) <= 2_000_000, f"{name}: frame {WRAP_FRAME} (its lag spans the counter's wrap) stamped {wrap[0] / 1e6} ms off its exposure")
+    return bool(wrap)
 
 
 # ---- geometry ------------------------------------------------------------------------------
@@ -487,7 +501,7 @@ def check_main(tmp, prefix, figures):
     # p90, not max: a preemption between the two clock reads of a realtime − monotonic
     # sample (the source's or the service's) can move a single frame on a loaded machine.
     F.check(len(err_ms) > 0 and e["p90"] <= 1.0, f"b: mapped exposure (global_time) {e['p90']} ms from the true one at p90 (> 1 ms)")
-    check_exposure_metadata("b", st)
+    figures["wrap_checked"] = check_exposure_metadata("b", st, frames, table(log, 3), figures)
     # The service clamps an exposure mapped after the frame's arrival to the arrival, which
     # is within the transport delay of the truth: a wrong mapping would pass the bound above
     # clamped. Right, a frame is clamped only if both realtime − monotonic samples (the
@@ -554,9 +568,12 @@ def check_clock_hw(tmp, prefix, figures):
     # p90: a frame that waited in librealsense's queue while the service was descheduled
     # arrives late, and the filtered minimum's leak moves later frames by µs only. Its error
     # here is 0.7–1.1 ms (the GIL hand-over from the in-process injecting thread is in every
-    # arrival); 3 ms still fails a stamp of the readout or arrival (≥ 4.1 ms off).
+    # arrival); 3 ms still fails a stamp of the readout or arrival (≈ 7 ms off at p90).
     F.check(len(err_ms) > 0 and e["p90"] <= 3.0, f"clock_hw: mapped exposure {e['p90']} ms from the true one at p90 after 10 frames (> 3 ms)")
-    check_exposure_metadata("clock_hw", st)
+    # The software device may drop a frame under a stall: the wrap frame is asked of one
+    # of the two runs (main and this), not of each.
+    wrapped = check_exposure_metadata("clock_hw", st, frames, table(log, 3), figures)
+    F.check(wrapped or figures.get("wrap_checked", True), f"clock_hw and b: frame {WRAP_FRAME} (the counter's wrap) published in neither run")
     # The filtered minimum never maps after the arrival (its offset ≤ arrival − device).
     F.check(st["exposure_after_arrival"] == 0, f"clock_hw: {st['exposure_after_arrival']} exposures mapped after their arrival")
 

@@ -223,7 +223,7 @@ def _loop(args, log, stop_flag, source, pub, pipe, states, offset, stats, pose7,
                         warned_lag = True
                         log.info(
                             f"{source.device}: frames without sensor_timestamp/frame_timestamp metadata: "
-                            "stamped at their readout, not at the middle of their exposure"
+                            "stamped at their timestamp (the readout; for system_time the arrival), not at the middle of their exposure"
                         )
                 else:
                     mapped -= lag

@@ -58,6 +58,8 @@ fn main() -> ExitCode {
 struct Refusals {
     invalid: u64,
     flagged: u64,
+    /// Of `flagged`: the estimator's STALE_INPUT republications (a silent camera).
+    stale_input: u64,
     stale: u64,
     no_robot_state: u64,
     failed: u64,
@@ -168,6 +170,7 @@ fn run(args: &Args) -> Result<(), String> {
             != 0
         {
             refusals.flagged += 1;
+            refusals.stale_input += (est.flags & deformable_flags::STALE_INPUT != 0) as u64;
             return Flow::Continue;
         }
         if next_ns.is_some_and(|n| t < n - half_frame_ns) {
@@ -287,6 +290,7 @@ fn run(args: &Args) -> Result<(), String> {
             "no_plan": {
                 "invalid": refusals.invalid,
                 "flagged": refusals.flagged,
+                "stale_input": refusals.stale_input,
                 "stale": refusals.stale,
                 "no_robot_state": refusals.no_robot_state,
                 "failed": refusals.failed,

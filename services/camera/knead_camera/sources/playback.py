@@ -20,11 +20,16 @@ The end of the file is the playback status `stopped` with no frame pending."""
 
 import os
 import queue
+import time
 
 import pyrealsense2 as rs
 
 from ..errors import CameraError
 from .base import Source, depth_of, find_depth_profile
+
+
+#: s without a frame after the player said `stopped`: the end of the recording.
+END_QUIET_S = 0.25
 
 
 class PlaybackSource(Source):
@@ -59,6 +64,7 @@ class PlaybackSource(Source):
         self._started = False
         self._closing = False
         self._received = 0
+        self._stopped_since = None
 
     def start(self):
         def hand_over(frame):
@@ -82,11 +88,18 @@ class PlaybackSource(Source):
         try:
             frame = self._frames.get(timeout=timeout_s)
         except queue.Empty:
-            # `stopped` is also the status before the player's first frame.
+            # `stopped` is also the status before the player's first frame, and the player
+            # says it before its last frames have passed the sensor's dispatcher: the end
+            # is a stop with nothing handed over for END_QUIET_S.
             if self._received and self.playback.current_status() == rs.playback_status.stopped:
-                self._ended = True
+                now = time.monotonic()
+                if self._stopped_since is None:
+                    self._stopped_since = now
+                elif now - self._stopped_since >= END_QUIET_S:
+                    self._ended = True
             return None
         self._received += 1
+        self._stopped_since = None
         return depth_of(frame, self.path)
 
     def ended(self):
@@ -95,9 +108,9 @@ class PlaybackSource(Source):
     def close(self):
         if self._started:
             self._closing = True  # a player blocked in hand_over returns within 0.1 s
-            try:
-                self._sensor.stop()
-                self._sensor.close()
-            except RuntimeError:
-                pass
+            for step in (self._sensor.stop, self._sensor.close):
+                try:
+                    step()
+                except RuntimeError:
+                    pass
         return {}

@@ -12,14 +12,16 @@ CPU and the GIL from the pipeline being measured.
 
 Frames are injected from a thread at `--fps`, like a camera's USB thread, stamped as a D4xx
 stamps them. The middle of frame i's exposure is when the thread woke for it; its readout
-starts 4–6 ms later (half an auto exposure plus the readout). The frame carries frame number
-i (1, 2, …), a timestamp of its readout in ms, and the metadata `sensor_timestamp` (the
-exposure) and `frame_timestamp` (the readout) in µs of a 32-bit device counter that wraps
-half a second into the run. The timestamp's domain: `--timestamp-domain global` (the
+starts 2–8 ms later, drawn per frame (half an auto exposure plus the readout: a service
+that subtracted a constant lag instead of each frame's would be up to 3 ms off). The frame
+carries frame number i (1, 2, …), a timestamp of its readout in ms, and the metadata
+`sensor_timestamp` (the exposure) and `frame_timestamp` (the readout) in µs of a 32-bit
+device counter. The counter wraps inside frame WRAP_FRAME's lag: it is re-based once, at
+that frame, so that its exposure reads 2³² − 1 ms (a wrap a service must undo). The timestamp's domain: `--timestamp-domain global` (the
 default, a D4xx's global_time) the host's CLOCK_REALTIME (the realtime − monotonic offset
 sampled then); `--timestamp-domain hardware` (hardware_clock) a device clock of an
 arbitrary epoch, minus a fixed, unknown offset (the service estimates it). A service that
-stamped the readout, or the arrival, would be 4 ms or more off the exposure. The frame is
+stamped the readout, or the arrival, would be 2 ms or more off the exposure (≈ 7 ms at p90). The frame is
 injected after a transport delay from its readout, as a USB camera's frames arrive: 0.1–1 ms
 for most, 4–8 ms for one frame in ten, and 6 ms for the very first (so that an estimator
 that trusts one frame, or averages, is visibly wrong; the service's filtered minimum is
@@ -40,6 +42,9 @@ from .. import render
 from ..clock import realtime_offset_ns
 from ..errors import CameraError
 from .base import Source, depth_of
+
+#: The frame whose exposure and readout lie on either side of the device counter's wrap.
+WRAP_FRAME = 11
 
 DEPTH_UNITS = 0.0001  # m: 0.1 mm steps (quantisation σ 0.03 mm, far below the noise); z16 reaches 6.5 m
 
@@ -75,8 +80,8 @@ class SoftwareSource(Source):
         d[1] = 0.006
         self._delay = d
         # Exposure middle → readout (s), per frame; the device's 32-bit µs counter.
-        self._lag = 0.004 + 0.002 * rng.random(1 << 16)
-        self._counter_us0 = (1 << 32) - 500_000
+        self._lag = 0.002 + 0.006 * rng.random(1 << 16)
+        self._counter_us0 = int(rng.integers(0, 1 << 31))
         self.dev = dev = SoftwareDepthDevice(self.serial, "knead software depth", w, h, args.fps, fx, fy, ppx, ppy, DEPTH_UNITS, record=args.record)
         self.stream_info = (dev.profile.get_intrinsics(), DEPTH_UNITS)
         self._stop = threading.Event()
@@ -118,6 +123,8 @@ class SoftwareSource(Source):
                 break
             now = time.monotonic_ns()
             md = rs.frame_metadata_value
+            if i == WRAP_FRAME:
+                self._counter_us0 = (1 << 32) - 1000 - (exposure - self._t0_ns) // 1000
             counter = [(self._counter_us0 + (t - self._t0_ns) // 1000) % (1 << 32) for t in (exposure, readout)]
             self.dev.inject(
                 self.bank[(i - 1) % len(self.bank)], stamp_ns / 1e6, i, self._domain,

@@ -161,7 +161,9 @@ fn rt_env(rt: &RtSpec, cmd: &mut Command) {
 }
 
 /// The child's CPU affinity, set between fork and exec so that every thread the binary
-/// makes inherits it. An offline CPU fails the spawn (EINVAL), named by the caller.
+/// makes inherits it. A list with no online CPU fails the spawn (EINVAL), named by the
+/// caller; offline CPUs beside an online one are dropped by the kernel, so `--check` and
+/// the real-time report name them.
 fn pin_before_exec(cmd: &mut Command, cpus: &[usize]) {
     use std::os::unix::process::CommandExt;
     // SAFETY: an all-zero cpu_set_t is the empty set; CPU_SET is given numbers ≤ MAX_CPU
@@ -372,13 +374,9 @@ pub fn rt_preconditions(file: &LaunchFile) -> (Vec<String>, Vec<String>) {
         .collect();
     wants_cpus.sort_unstable();
     wants_cpus.dedup();
-    // A process pinned whole (`cpus`) asks for no real-time kernel; a real-time thread does.
-    let wants_rt = wants_prio.is_some()
-        || wants_lock
-        || file
-            .process
-            .iter()
-            .any(|p| p.rt.as_ref().is_some_and(|r| !r.cpus.is_empty()));
+    // Affinity alone (a process's `cpus`, a thread's `rt.cpus`) asks for no real-time
+    // kernel; SCHED_FIFO and locked memory do.
+    let wants_rt = wants_prio.is_some() || wants_lock;
     if !wants_rt && wants_cpus.is_empty() {
         return (facts, problems);
     }

@@ -142,9 +142,10 @@ pub fn units(file: &LaunchFile, resolved: &[(PathBuf, Vec<String>)], cwd: &Path)
         if let Ok(prefix) = std::env::var(knead_bus::PREFIX_ENV) {
             env.insert(knead_bus::PREFIX_ENV.into(), prefix);
         }
-        // The real-time thread's CPUs, else the whole process's.
-        let rt_cpus = p.rt.as_ref().map(|r| r.cpus.as_slice()).unwrap_or(&[]);
-        if rt_cpus.is_empty() && !p.cpus.is_empty() {
+        // The whole process's CPUs as the launcher sets them (its real-time thread re-pins
+        // itself through KNEAD_RT_CPUS); a process with only a real-time thread's CPUs is
+        // placed on them whole.
+        if !p.cpus.is_empty() {
             let cpus: Vec<String> = p.cpus.iter().map(|c| c.to_string()).collect();
             let _ = writeln!(out, "CPUAffinity={}", cpus.join(" "));
         }
@@ -156,7 +157,9 @@ pub fn units(file: &LaunchFile, resolved: &[(PathBuf, Vec<String>)], cwd: &Path)
             if !rt.cpus.is_empty() {
                 let cpus: Vec<String> = rt.cpus.iter().map(|c| c.to_string()).collect();
                 env.insert(knead_rt::env::CPUS.into(), cpus.join(","));
-                let _ = writeln!(out, "CPUAffinity={}", cpus.join(" "));
+                if p.cpus.is_empty() {
+                    let _ = writeln!(out, "CPUAffinity={}", cpus.join(" "));
+                }
             }
             if rt.mlockall {
                 env.insert(knead_rt::env::MLOCKALL.into(), "1".into());
