@@ -70,6 +70,7 @@ fn a_realtime_launch_that_cannot_keep_up_reports_its_overruns() {
     // The planner ran against its deadline: its misses are counted (a number, not the null
     // of a lockstep run).
     assert!(r["planner_deadline_misses"].is_u64(), "{r}");
+    assert!(r["planner_truncated"].is_u64(), "{r}");
     assert!(r["planner_missed_periods"].is_u64(), "{r}");
     let shares = r["cpu_share"].as_object().unwrap();
     for name in ["recorder", "estimator", "planner", "bridge", "sim"] {

@@ -18,7 +18,7 @@
 //! warm-starts one job from another, so a result does not depend on which solver (or
 //! thread) ran it.
 
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use knead_blocks::capacity::MODE_WORDS;
 use knead_c3::{Bounds, C3Plus, C3Settings, Cost, Lcs, LcsStepper, Projection, QpPath};
@@ -60,8 +60,13 @@ pub struct Job<'a> {
     pub cost: &'a TaskCost,
     /// Settings.
     pub settings: &'a LocalSettings,
-    /// Stop ADMM iterating past this (the best iterate so far is planned).
+    /// The cycle's deadline: ADMM stops early enough for the rollouts to end by it (the best
+    /// iterate so far is planned).
     pub deadline: Option<Instant>,
+    /// Whether the job may be skipped ([`PlanError::Skipped`]) when it would not finish
+    /// before `deadline`: every candidate but the first (the EE where it is), which is
+    /// always planned.
+    pub skippable: bool,
     /// An EE goal and its weight (the bench's scripted baseline only).
     pub goal: Option<([f64; 3], f64)>,
 }
@@ -118,9 +123,33 @@ pub struct LocalSolver {
     c3: Option<C3Plus>,
     /// The rollouts' LCP solver, kept between steps and jobs (re-made when m changes).
     stepper: Option<LcsStepper>,
+    /// How long a job's work outside ADMM took (linearisation, rollouts), and its rollouts
+    /// alone: peaks held, decaying by a tenth a job. Only a wall-clock deadline reads them
+    /// (a lockstep plan never depends on them).
+    fixed_time: StageTime,
+    rollout_time: StageTime,
 }
 
 const MODE_THRESHOLD: f64 = 1e-9;
+
+/// A stage's duration as a deadline should plan for it: a new peak at once, then a tenth
+/// of the way down per job (one fast job does not make the next look cheap).
+#[derive(Debug, Default, Clone, Copy)]
+struct StageTime(Duration);
+
+impl StageTime {
+    fn record(&mut self, took: Duration) {
+        self.0 = if took >= self.0 {
+            took
+        } else {
+            self.0 - (self.0 - took) / 10
+        };
+    }
+
+    fn get(self) -> Duration {
+        self.0
+    }
+}
 
 impl LocalSolver {
     /// A solver (its controller is built on the first job).
@@ -128,11 +157,20 @@ impl LocalSolver {
         LocalSolver {
             c3: None,
             stepper: None,
+            fixed_time: StageTime::default(),
+            rollout_time: StageTime::default(),
         }
     }
 
     /// Plans one job.
     pub fn solve(&mut self, job: &Job<'_>) -> Result<LocalPlan, PlanError> {
+        let started = Instant::now();
+        if let Some(deadline) = job.deadline
+            && job.skippable
+            && started + self.fixed_time.get() >= deadline
+        {
+            return Err(PlanError::Skipped);
+        }
         let s = job.settings;
         let CandidateLcs {
             world,
@@ -172,9 +210,15 @@ impl LocalSolver {
                 ))
             }
         };
+        // ADMM ends early enough for this job's rollouts to finish by the deadline.
+        let admm_deadline = job
+            .deadline
+            .map(|d| d - self.rollout_time.get().min(d - started));
+        let admm_start = Instant::now();
         let plan = c3
-            .solve_until(&x0, job.deadline)
+            .solve_until(&x0, admm_deadline)
             .map_err(|e| PlanError::Qp(e.status))?;
+        let admm_end = Instant::now();
         let violation = c3.complementarity_violation(0, &plan.z[0]);
         if self.stepper.as_ref().is_none_or(|st| st.nlambda() != m) {
             self.stepper = LcsStepper::new(m);
@@ -258,6 +302,10 @@ impl LocalSolver {
             };
             idle_cost += job.cost.task_part(&cost, &x, n, k + 1 == horizon);
         }
+        let done = Instant::now();
+        self.rollout_time.record(done - admm_end);
+        self.fixed_time
+            .record((admm_start - started) + (done - admm_end));
         let nc = sel.contacts.len();
         let nf = world.friction_directions;
         let plastic_joints = world.network.plastic_joints();

@@ -211,7 +211,8 @@ fn run(args: &Args) -> Result<(), String> {
         let r = match result {
             Ok(r) => r,
             Err(err @ (PlanError::Qp(_) | PlanError::Model(_) | PlanError::Lcs(_)))
-            | Err(err @ (PlanError::NonFinite(_) | PlanError::VertexCount { .. })) => {
+            | Err(err @ (PlanError::NonFinite(_) | PlanError::VertexCount { .. }))
+            | Err(err @ PlanError::Skipped) => {
                 refusals.failed += 1;
                 if refusals.failed <= 5 || refusals.failed.is_multiple_of(100) {
                     eprintln!("knead-planner: no plan at t {:.3} s: {err}", input.time);
@@ -281,6 +282,7 @@ fn run(args: &Args) -> Result<(), String> {
             "over_budget": c.over_budget,
             "clipped": c.clipped,
             "failed_candidates": c.failed_candidates,
+            "skipped_candidates": c.skipped_candidates,
             "modes": {
                 "c3": c.modes[0],
                 "reposition": c.modes[1],

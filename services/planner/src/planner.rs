@@ -58,6 +58,10 @@ pub enum PlanError {
     /// A QP of C3+ failed: no plan (never a stale or zero one).
     #[error("QP: {0}")]
     Qp(String),
+    /// A candidate other than the first was not planned: what it would take (linearisation
+    /// and rollouts, as the solver last measured them) no longer fit before the deadline.
+    #[error("skipped: it would not finish before the cycle's deadline")]
+    Skipped,
 }
 
 /// How long a solve may run.
@@ -156,6 +160,9 @@ pub struct PlannerCounters {
     pub model_failures: u64,
     /// Candidates whose plan failed (the cycle went on without them).
     pub failed_candidates: u64,
+    /// Candidates not planned because they would not finish before the deadline (a slow
+    /// cycle plans fewer candidates rather than publishing late); not in `failed_candidates`.
+    pub skipped_candidates: u64,
     /// Cycles per mode (C3, reposition, retreat, done).
     pub modes: [u64; 4],
     /// Cycles whose latency prediction failed (they started from the measured state).
@@ -479,8 +486,13 @@ impl Planner {
         };
         let plans = self.solve_candidates(&state, &candidates, deadline, goal);
         self.cycle += 1;
+        let skipped = plans
+            .iter()
+            .filter(|p| matches!(p, Err(PlanError::Skipped)))
+            .count();
         let failed = plans.iter().filter(|p| p.is_err()).count();
-        self.counters.failed_candidates += failed as u64;
+        self.counters.failed_candidates += (failed - skipped) as u64;
+        self.counters.skipped_candidates += skipped as u64;
         if failed == plans.len() {
             let e = plans
                 .into_iter()
@@ -591,9 +603,11 @@ impl Planner {
             plan_mode::DONE => plan_phase::DONE,
             _ => plan_phase::ACT,
         };
-        let over = plans
-            .iter()
-            .any(|p| p.as_ref().is_ok_and(|p| p.over_budget));
+        // Cut short by the deadline: fewer ADMM iterations, or fewer candidates.
+        let over = skipped > 0
+            || plans
+                .iter()
+                .any(|p| p.as_ref().is_ok_and(|p| p.over_budget));
         self.counters.plans += 1;
         self.counters.over_budget += u64::from(over);
         self.counters.clipped += u64::from(clipped);

@@ -42,6 +42,7 @@ impl Cycle {
             cost: &self.cost,
             settings: &self.settings,
             deadline: self.deadline,
+            skippable: i > 0,
             goal: self.goal,
         }
     }

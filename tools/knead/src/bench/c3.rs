@@ -430,6 +430,7 @@ fn flatten_scene_cases(
         cost: planner.task_cost(),
         settings: &settings,
         deadline: None,
+        skippable: false,
         goal: None,
     })
     .map_err(|e| e.to_string())?;

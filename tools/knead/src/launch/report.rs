@@ -5,7 +5,10 @@
 //! sequence numbers, the `knead latency` object, and the `realtime` object: the sim's
 //! real-time factor and overruns (its own count from `sim/truth`, and the count the log's
 //! `robot/state` stamps give against scene time, so the claim is checked), the planner's
-//! deadline misses and missed periods; the launcher adds each process's CPU share.
+//! deadline misses (plans whose cycle, `plan.solve_ns`, ran past `planner.budget`: late),
+//! the cycles its deadline cut short (`planner_truncated`: status OVER_BUDGET, on time but
+//! with fewer ADMM iterations or candidates) and missed periods; the launcher adds each
+//! process's CPU share.
 //!
 //! The `task` object is the judge's (`task`, `reached`, `reached_at_s`, `metrics`, …); the
 //! mean height of the network's top extreme points stays beside it as a diagnostic of the
@@ -156,6 +159,11 @@ pub fn report(
             &plan_times,
             scene.map(|s| s.spec.planner.period),
             planner_deadline.then_some(over_budget),
+            // A miss: the cycle ran past its budget, so the plan came late.
+            planner_deadline
+                .then(|| scene.map(|s| s.spec.planner.budget * 1e6))
+                .flatten()
+                .map(|budget_us| solve_us.iter().filter(|us| **us > budget_us).count() as u64),
         ),
     }))
 }
@@ -228,6 +236,7 @@ fn realtime_json(
     states: &[(u64, i64)],
     plan_times: &[i64],
     planner_period: Option<f64>,
+    truncated: Option<u64>,
     deadline_misses: Option<u64>,
 ) -> Value {
     let paced = pace.is_some_and(|p| p > 0.0);
@@ -263,6 +272,8 @@ fn realtime_json(
         "late_states_in_log": paced.then_some(late),
         "late_states_max_lag_ms": paced.then_some(late_max as f64 * 1e-6),
         "planner_plans": plan_times.len(),
+        "planner_truncated": truncated,
+        "planner_truncated_fraction": truncated.and_then(|n| fraction(n, plan_times.len() as u64)),
         "planner_deadline_misses": deadline_misses,
         "planner_deadline_miss_fraction": deadline_misses.and_then(|n| fraction(n, plan_times.len() as u64)),
         "planner_missed_periods": planner_period.map(|p| missed_periods(plan_times, p)),
@@ -311,7 +322,7 @@ pub fn print(v: &Value) {
     let r = &v["realtime"];
     if r["paced"].as_bool() == Some(true) {
         println!(
-            "real time (pace ×{}): sim overruns {} ({:.1} % of periods, {} slow; max lag {:.1} ms; the log's stamps: {} of {} late, max {:.1} ms); planner deadline misses {} of {} plans, {} periods without a plan",
+            "real time (pace ×{}): sim overruns {} ({:.1} % of periods, {} slow; max lag {:.1} ms; the log's stamps: {} of {} late, max {:.1} ms); planner deadline misses {} of {} plans ({} cut short by the deadline), {} periods without a plan",
             r["pace"].as_f64().unwrap_or(0.0),
             r["sim_overruns"],
             r["sim_overrun_fraction"].as_f64().unwrap_or(0.0) * 100.0,
@@ -322,6 +333,7 @@ pub fn print(v: &Value) {
             r["late_states_max_lag_ms"].as_f64().unwrap_or(0.0),
             r["planner_deadline_misses"],
             r["planner_plans"],
+            r["planner_truncated"],
             r["planner_missed_periods"]
         );
     }
