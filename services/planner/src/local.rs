@@ -16,7 +16,8 @@
 //! A [`LocalSolver`] keeps its C3+ controller (and its Riccati workspace) between jobs: a
 //! scene's candidates all have the same n_x and m, so the buffers are sized once. It never
 //! warm-starts one job from another, so a result does not depend on which solver (or
-//! thread) ran it.
+//! thread) ran it — except under a wall-clock deadline, where the times a solver measured
+//! on its earlier jobs decide how soon its ADMM stops and whether a job is skipped.
 
 use std::time::{Duration, Instant};
 
@@ -128,12 +129,14 @@ pub struct LocalSolver {
     /// (a lockstep plan never depends on them).
     fixed_time: StageTime,
     rollout_time: StageTime,
+    /// One ADMM iteration (with its QP): the least a job that runs does inside ADMM.
+    iteration_time: StageTime,
 }
 
 const MODE_THRESHOLD: f64 = 1e-9;
 
-/// A stage's duration as a deadline should plan for it: a new peak at once, then a tenth
-/// of the way down per job (one fast job does not make the next look cheap).
+/// A stage's duration as a deadline should plan for it: a new peak at once; a shorter time
+/// moves it a tenth of the way down (one fast job does not make the next look cheap).
 #[derive(Debug, Default, Clone, Copy)]
 struct StageTime(Duration);
 
@@ -144,6 +147,11 @@ impl StageTime {
         } else {
             self.0 - (self.0 - took) / 10
         };
+    }
+
+    /// A tenth of the way down to zero: a job that did not run, so measured nothing.
+    fn relax(&mut self) {
+        self.0 -= self.0 / 10;
     }
 
     fn get(self) -> Duration {
@@ -159,6 +167,7 @@ impl LocalSolver {
             stepper: None,
             fixed_time: StageTime::default(),
             rollout_time: StageTime::default(),
+            iteration_time: StageTime::default(),
         }
     }
 
@@ -167,8 +176,13 @@ impl LocalSolver {
         let started = Instant::now();
         if let Some(deadline) = job.deadline
             && job.skippable
-            && started + self.fixed_time.get() >= deadline
+            && started + self.fixed_time.get() + self.iteration_time.get() >= deadline
         {
+            // A skip measures nothing: the estimates relax instead, so one long stall
+            // cannot keep a solver skipping for ever (a worker thread gets no first
+            // candidate, which always runs).
+            self.fixed_time.relax();
+            self.iteration_time.relax();
             return Err(PlanError::Skipped);
         }
         let s = job.settings;
@@ -219,6 +233,8 @@ impl LocalSolver {
             .solve_until(&x0, admm_deadline)
             .map_err(|e| PlanError::Qp(e.status))?;
         let admm_end = Instant::now();
+        self.iteration_time
+            .record((admm_end - admm_start) / plan.stats.iterations.max(1) as u32);
         let violation = c3.complementarity_violation(0, &plan.z[0]);
         if self.stepper.as_ref().is_none_or(|st| st.nlambda() != m) {
             self.stepper = LcsStepper::new(m);

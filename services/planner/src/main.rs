@@ -35,7 +35,8 @@ struct Args {
     /// planner.budget.
     #[arg(long)]
     lockstep: bool,
-    /// Solver threads (default: planner.threads of the scene). Plans do not depend on it.
+    /// Solver threads (default: planner.threads of the scene). Lockstep plans do not
+    /// depend on it.
     #[arg(long)]
     threads: Option<usize>,
     /// Write the run's counters and solve-time percentiles as JSON to this file at exit.
@@ -261,7 +262,7 @@ fn run(args: &Args) -> Result<(), String> {
     let c = planner.counters().clone();
     solve_us.sort_by(f64::total_cmp);
     eprintln!(
-        "knead-planner: {} plans ({} over budget, {} clipped), solve median {:.0} µs p99 {:.0} µs; no plan: {} invalid, {} flagged, {} stale, {} without robot state, {} failed; {} resets",
+        "knead-planner: {} plans ({} cut short by the deadline, {} clipped), solve median {:.0} µs p99 {:.0} µs; no plan: {} invalid, {} flagged, {} stale, {} without robot state, {} failed; {} resets",
         c.plans,
         c.over_budget,
         c.clipped,

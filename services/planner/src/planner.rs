@@ -150,7 +150,7 @@ pub struct PlanResult {
 pub struct PlannerCounters {
     /// Plans made.
     pub plans: u64,
-    /// Of which over budget.
+    /// Of which cut short by the deadline (ADMM stopped early, or candidates skipped).
     pub over_budget: u64,
     /// Of which with a clipped force.
     pub clipped: u64,

@@ -4,7 +4,9 @@
 //!
 //! Candidate i goes to thread i mod `threads`; results come back in candidate order. A
 //! solver never carries anything from one job to the next that changes its result, so the
-//! plans do not depend on the thread count or on scheduling.
+//! plans do not depend on the thread count or on scheduling — under an iteration budget.
+//! Under a wall-clock deadline each solver's measured stage times decide when its ADMM
+//! stops and whether it skips a candidate, so those plans depend on timing anyway.
 
 use std::sync::Arc;
 use std::sync::mpsc::{Receiver, Sender, channel};

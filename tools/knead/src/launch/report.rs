@@ -302,7 +302,7 @@ pub fn print(v: &Value) {
         p["median_us"].as_f64().unwrap_or(0.0),
         p["p99_us"].as_f64().unwrap_or(0.0),
         match p["over_budget"].as_u64() {
-            Some(n) => format!("{n} over budget"),
+            Some(n) => format!("{n} cut short by the deadline"),
             None => "no deadline (lockstep)".to_string(),
         }
     );
