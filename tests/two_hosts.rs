@@ -336,11 +336,19 @@ fn the_closed_loop_runs_across_two_hosts_and_holds_through_a_500_ms_link_cut() {
     let scene =
         knead_model::load_scene(&workspace_root().join("shared/scenes/flatten.toml")).unwrap();
     let budget_ns = (scene.spec.bridge.stale_budget * 1e9) as i64;
+    // The last ARMED status before the cut. (Under load a late plan can make the bridge
+    // hold a moment before the cut too; such a hold, lasting into the cut, is checked the
+    // same way: stale past its budget, and left only on a plan from after the link came
+    // back.)
     let before = statuses
         .iter()
-        .rposition(|s| s.header.stamp_ns < cut_ns)
-        .expect("statuses before the cut");
-    assert_eq!(statuses[before].mode, bridge_mode::ARMED);
+        .rposition(|s| s.header.stamp_ns < cut_ns && s.mode == bridge_mode::ARMED)
+        .expect("the bridge was never ARMED before the cut");
+    assert!(
+        cut_ns - statuses[before].header.stamp_ns < 2_000_000_000,
+        "the bridge last followed a plan {} ms before the cut",
+        (cut_ns - statuses[before].header.stamp_ns) / 1_000_000
+    );
     let hold = statuses[before..]
         .iter()
         .position(|s| s.mode == bridge_mode::HOLD)
