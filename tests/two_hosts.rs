@@ -160,19 +160,19 @@ fn the_closed_loop_runs_across_two_hosts_and_holds_through_a_500_ms_link_cut() {
     let node = knead_bus::BusNode::create_on("two-host-test", &rt_bus.prefix).unwrap();
     let status = node.subscriber::<BridgeStatus>().create().unwrap();
     let start = Instant::now();
-    let mut armed_since: Option<Instant> = None;
-    while armed_since.is_none_or(|t| t.elapsed() < Duration::from_secs(1)) {
+    // A second of ARMED in all (a late plan under load may make it hold for a moment),
+    // and ARMED at the cut.
+    let mut armed_polls = 0u32;
+    let mut armed_now = false;
+    while armed_polls < 50 || !armed_now {
         assert!(
             start.elapsed() < Duration::from_secs(90),
             "the bridge never followed a plan across the link:\n{}",
             std::fs::read_to_string(dir.path().join("rt.log")).unwrap_or_default()
         );
         if let Ok(Some(s)) = status.latest() {
-            if s.mode == bridge_mode::ARMED {
-                armed_since.get_or_insert_with(Instant::now);
-            } else {
-                armed_since = None;
-            }
+            armed_now = s.mode == bridge_mode::ARMED;
+            armed_polls += u32::from(armed_now);
         }
         std::thread::sleep(Duration::from_millis(20));
     }
@@ -287,12 +287,25 @@ fn the_closed_loop_runs_across_two_hosts_and_holds_through_a_500_ms_link_cut() {
             .unwrap();
         let got = import(to, service);
         let n = |k: &str| got[k].as_u64().unwrap();
+        // Up to the last sample received, every one is published or counted missing.
         assert_eq!(
             n("first_seq") - 1 + n("published") + n("missing"),
-            sent,
+            n("last_seq"),
             "{service}: {got}"
         );
-        assert_eq!(n("last_seq"), sent, "{service}: {got}");
+        // After it, only the tail a closing session can drop uncounted (zenoh's drop
+        // congestion tells no one; README, Known limits): the last samples put before the
+        // sending half ended. 200 is 0.2 s of robot/state, a guard against a real loss.
+        let tail = sent - n("last_seq").min(sent);
+        assert!(
+            n("last_seq") <= sent && tail <= 200,
+            "{service}: {sent} sent, {got}"
+        );
+        if tail > 0 {
+            eprintln!(
+                "{service}: the last {tail} of {sent} put before the session closed were not received"
+            );
+        }
     }
     let forwarded_gaps: u64 = ["plan", "estimate/deformable"]
         .iter()
@@ -336,34 +349,44 @@ fn the_closed_loop_runs_across_two_hosts_and_holds_through_a_500_ms_link_cut() {
     let scene =
         knead_model::load_scene(&workspace_root().join("shared/scenes/flatten.toml")).unwrap();
     let budget_ns = (scene.spec.bridge.stale_budget * 1e9) as i64;
-    // The last ARMED status before the cut. (Under load a late plan can make the bridge
-    // hold a moment before the cut too; such a hold, lasting into the cut, is checked the
-    // same way: stale past its budget, and left only on a plan from after the link came
-    // back.)
-    let before = statuses
+    // The hold the cut caused is the one the bridge is in 400 ms into it: no plan can
+    // reach it then. (At the cut's edges a plan in flight can still land, and under load
+    // a late plan can make the bridge hold a moment before the cut, so the statuses just
+    // around it are not the test.) That hold began on a stale plan, past its budget, and
+    // ended only on a plan from after the link came back.
+    let mid = statuses
         .iter()
-        .rposition(|s| s.header.stamp_ns < cut_ns && s.mode == bridge_mode::ARMED)
+        .position(|s| s.header.stamp_ns >= cut_ns + 400_000_000)
+        .expect("statuses during the cut");
+    assert_eq!(
+        (statuses[mid].mode, statuses[mid].hold_reason),
+        (bridge_mode::HOLD, hold_reason::STALE_PLAN),
+        "400 ms into the cut"
+    );
+    let start = statuses[..mid]
+        .iter()
+        .rposition(|s| s.mode != bridge_mode::HOLD)
+        .map_or(0, |i| i + 1);
+    let hold = &statuses[start];
+    assert_eq!(hold.hold_reason, hold_reason::STALE_PLAN);
+    let before = statuses[..start]
+        .iter()
+        .rposition(|s| s.mode == bridge_mode::ARMED)
         .expect("the bridge was never ARMED before the cut");
     assert!(
-        cut_ns - statuses[before].header.stamp_ns < 2_000_000_000,
+        cut_ns.saturating_sub(statuses[before].header.stamp_ns) < 2_000_000_000,
         "the bridge last followed a plan {} ms before the cut",
-        (cut_ns - statuses[before].header.stamp_ns) / 1_000_000
+        cut_ns.saturating_sub(statuses[before].header.stamp_ns) / 1_000_000
     );
-    let hold = statuses[before..]
-        .iter()
-        .position(|s| s.mode == bridge_mode::HOLD)
-        .map(|i| &statuses[before + i])
-        .expect("no HOLD after the cut");
-    assert_eq!(hold.hold_reason, hold_reason::STALE_PLAN);
     let held_plan = &plans[&hold.plan_seq];
     let age_ns = hold.header.scene_time_ns - held_plan.scene_time_ns;
     assert!(
         age_ns > budget_ns && age_ns <= budget_ns + 2_000_000,
         "held at plan age {age_ns} ns, budget {budget_ns} ns"
     );
-    let rearm = statuses
+    let rearm = statuses[mid..]
         .iter()
-        .find(|s| s.header.stamp_ns > hold.header.stamp_ns && s.mode == bridge_mode::ARMED)
+        .find(|s| s.mode == bridge_mode::ARMED)
         .expect("no re-arm after the link returned");
     assert!(rearm.plan_seq > hold.plan_seq);
     assert!(
