@@ -164,13 +164,17 @@ fn the_closed_loop_runs_across_two_hosts_and_holds_through_a_500_ms_link_cut() {
     // and ARMED at the cut.
     let mut armed_polls = 0u32;
     let mut armed_now = false;
+    let mut last_seq = 0;
     while armed_polls < 50 || !armed_now {
         assert!(
             start.elapsed() < Duration::from_secs(90),
             "the bridge never followed a plan across the link:\n{}",
             std::fs::read_to_string(dir.path().join("rt.log")).unwrap_or_default()
         );
-        if let Ok(Some(s)) = status.latest() {
+        if let Ok(Some(s)) = status.latest()
+            && s.header.seq != last_seq
+        {
+            last_seq = s.header.seq;
             armed_now = s.mode == bridge_mode::ARMED;
             armed_polls += u32::from(armed_now);
         }
@@ -271,11 +275,12 @@ fn the_closed_loop_runs_across_two_hosts_and_holds_through_a_500_ms_link_cut() {
     }
     // Across the link, both ways: every sample the sending gateway put is published by the
     // receiving one or counted missing in a gap (the ones before the link first came up aside).
-    for (from, to, service) in [
-        (&gw_rt, &gw_ws, "robot/state"),
-        (&gw_rt, &gw_ws, "camera/points"),
-        (&gw_ws, &gw_rt, "estimate/deformable"),
-        (&gw_ws, &gw_rt, "plan"),
+    // The tail bound: 0.2 s of each service's rate (1 kHz, 50 Hz, 20 Hz), plus 2.
+    for (from, to, service, max_tail) in [
+        (&gw_rt, &gw_ws, "robot/state", 202),
+        (&gw_rt, &gw_ws, "camera/points", 12),
+        (&gw_ws, &gw_rt, "estimate/deformable", 6),
+        (&gw_ws, &gw_rt, "plan", 6),
     ] {
         let sent = from["export"]
             .as_array()
@@ -295,10 +300,10 @@ fn the_closed_loop_runs_across_two_hosts_and_holds_through_a_500_ms_link_cut() {
         );
         // After it, only the tail a closing session can drop uncounted (zenoh's drop
         // congestion tells no one; README, Known limits): the last samples put before the
-        // sending half ended. 200 is 0.2 s of robot/state, a guard against a real loss.
+        // sending half ended: at most 0.2 s of samples, a guard against a real loss.
         let tail = sent - n("last_seq").min(sent);
         assert!(
-            n("last_seq") <= sent && tail <= 200,
+            n("last_seq") <= sent && tail <= max_tail,
             "{service}: {sent} sent, {got}"
         );
         if tail > 0 {
@@ -384,6 +389,18 @@ fn the_closed_loop_runs_across_two_hosts_and_holds_through_a_500_ms_link_cut() {
         age_ns > budget_ns && age_ns <= budget_ns + 2_000_000,
         "held at plan age {age_ns} ns, budget {budget_ns} ns"
     );
+    // Whenever the bridge followed a plan, that plan was within its budget (the bridge
+    // publishes a status every tick: a re-arm on a stale plan, even for one tick, shows).
+    for st in statuses.iter().filter(|s| s.mode == bridge_mode::ARMED) {
+        if let Some(p) = plans.get(&st.plan_seq) {
+            let age = st.header.scene_time_ns - p.scene_time_ns;
+            assert!(
+                age <= budget_ns + 1_000_000,
+                "ARMED on plan {} at age {age} ns, budget {budget_ns} ns",
+                st.plan_seq
+            );
+        }
+    }
     let rearm = statuses[mid..]
         .iter()
         .find(|s| s.mode == bridge_mode::ARMED)
