@@ -190,3 +190,52 @@ fn calibration_refuses_too_few_positions_before_moving_anything() {
         "{err}"
     );
 }
+
+/// An EE that starts outside the workspace box: refused by name before anything moves (no
+/// plan is published, no file written). The robot here is this test publishing its state.
+#[test]
+fn calibration_refuses_an_ee_outside_the_workspace_before_moving_anything() {
+    use knead_blocks::{Plan, RobotState};
+    let bus = TestBus::new("calibws");
+    let node = knead_bus::BusNode::create_on("calib-ws-test", &bus.prefix).unwrap();
+    let mut states = node.publisher::<RobotState>().create().unwrap();
+    let plans = node.subscriber::<Plan>().create().unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let out_path = dir.path().join("camera.toml");
+    let mut calibrate = Guarded::spawn(
+        Command::new(workspace_bin("knead"))
+            .args(["calibrate", "camera", "--scene"])
+            .arg(workspace_root().join("shared/scenes/flatten.toml"))
+            .arg("--out")
+            .arg(&out_path)
+            .env(PREFIX_ENV, &bus.prefix)
+            .stderr(Stdio::piped()),
+    );
+    // x = 0.5 m, past the scene's workspace_max x of 0.3 m.
+    let started = std::time::Instant::now();
+    let status = loop {
+        assert!(
+            started.elapsed() < Duration::from_secs(120),
+            "knead calibrate camera did not end"
+        );
+        states
+            .publish(|s| {
+                s.header.scene_time_ns = 1_000_000;
+                s.ee_position = [0.5, 0.0, 0.2];
+            })
+            .unwrap();
+        if let Some(status) = calibrate.wait_timeout(Duration::from_millis(20)) {
+            break status;
+        }
+    };
+    let mut stderr = String::new();
+    std::io::Read::read_to_string(&mut calibrate.0.stderr.take().unwrap(), &mut stderr).unwrap();
+    assert_eq!(status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("the EE is at (0.500, 0.000, 0.200) m, outside the workspace box")
+            && stderr.contains("nothing was moved"),
+        "{stderr}"
+    );
+    assert!(matches!(plans.latest(), Ok(None)), "a plan was published");
+    assert!(!out_path.exists(), "an extrinsics file was written");
+}
