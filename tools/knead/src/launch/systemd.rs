@@ -145,9 +145,10 @@ pub fn units(file: &LaunchFile, resolved: &[(PathBuf, Vec<String>)], cwd: &Path)
         // The whole process's CPUs as the launcher sets them (its real-time thread re-pins
         // itself through KNEAD_RT_CPUS); a process with only a real-time thread's CPUs is
         // placed on them whole.
-        if !p.cpus.is_empty() {
-            let cpus: Vec<String> = p.cpus.iter().map(|c| c.to_string()).collect();
-            let _ = writeln!(out, "CPUAffinity={}", cpus.join(" "));
+        let rt_cpus = p.rt.as_ref().map_or(&[][..], |r| r.cpus.as_slice());
+        let affinity = if p.cpus.is_empty() { rt_cpus } else { &p.cpus };
+        if !affinity.is_empty() {
+            let _ = writeln!(out, "CPUAffinity={}", join(affinity, " "));
         }
         if let Some(rt) = &p.rt {
             if let Some(prio) = rt.priority {
@@ -155,11 +156,7 @@ pub fn units(file: &LaunchFile, resolved: &[(PathBuf, Vec<String>)], cwd: &Path)
                 let _ = writeln!(out, "LimitRTPRIO={prio}");
             }
             if !rt.cpus.is_empty() {
-                let cpus: Vec<String> = rt.cpus.iter().map(|c| c.to_string()).collect();
-                env.insert(knead_rt::env::CPUS.into(), cpus.join(","));
-                if p.cpus.is_empty() {
-                    let _ = writeln!(out, "CPUAffinity={}", cpus.join(" "));
-                }
+                env.insert(knead_rt::env::CPUS.into(), join(&rt.cpus, ","));
             }
             if rt.mlockall {
                 env.insert(knead_rt::env::MLOCKALL.into(), "1".into());
@@ -172,4 +169,12 @@ pub fn units(file: &LaunchFile, resolved: &[(PathBuf, Vec<String>)], cwd: &Path)
         let _ = writeln!(out);
     }
     out
+}
+
+/// CPU numbers joined by `sep` (systemd's lists take spaces, KNEAD_RT_CPUS commas).
+fn join(cpus: &[usize], sep: &str) -> String {
+    cpus.iter()
+        .map(|c| c.to_string())
+        .collect::<Vec<_>>()
+        .join(sep)
 }
