@@ -220,6 +220,7 @@ impl LocalSolver {
                         projection: Projection::C3Plus,
                         scale_lcs: true,
                         linalg: knead_c3::Linalg::default(),
+                        stage_solve: knead_c3::StageSolve::default(),
                     },
                 ))
             }

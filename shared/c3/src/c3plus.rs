@@ -26,7 +26,7 @@ use crate::lcs::Lcs;
 use crate::miqp::{MiqpError, project_miqp};
 use crate::problem::{Projection, QpPath};
 use crate::qp::{Bounds, Cost, QpError, QpSolution, solve_qp};
-use crate::riccati::RiccatiWorkspace;
+use crate::riccati::{RiccatiWorkspace, StageSolve};
 
 /// Settings.
 #[derive(Debug, Clone, PartialEq)]
@@ -46,6 +46,9 @@ pub struct C3Settings {
     pub scale_lcs: bool,
     /// The Riccati path's dense kernels (default [`Linalg::Auto`]: the faster on this CPU).
     pub linalg: Linalg,
+    /// The Riccati path's stage solve (default [`StageSolve::Auto`]: through B̄'s rank where
+    /// that pays).
+    pub stage_solve: StageSolve,
 }
 
 impl Default for C3Settings {
@@ -58,6 +61,7 @@ impl Default for C3Settings {
             projection: Projection::C3Plus,
             scale_lcs: true,
             linalg: Linalg::Auto,
+            stage_solve: StageSolve::Auto,
         }
     }
 }
@@ -77,6 +81,9 @@ pub struct C3Stats {
     pub total: Duration,
     /// QPs whose Riccati input block needed regularising.
     pub regularised_qps: usize,
+    /// QPs the Riccati path solved through B̄'s rank ([`StageSolve::Auto`]'s low-rank
+    /// recursion).
+    pub low_rank_qps: usize,
     /// The QP path used.
     pub qp: Option<QpPath>,
     /// The returned input was clipped to its bounds.
@@ -315,6 +322,7 @@ impl C3Plus {
             total: Duration::ZERO,
             clipped: false,
             regularised_qps: 0,
+            low_rank_qps: 0,
             qp: None,
             iterations: 0,
             over_budget: false,
@@ -449,13 +457,15 @@ impl C3Plus {
                     self.lcs.nu(),
                     self.lcs.horizon(),
                 );
-                let linalg = self.settings.linalg;
-                if !self
-                    .riccati
-                    .as_ref()
-                    .is_some_and(|ws| ws.fits(n, m, p, big_n) && ws.linalg() == linalg)
-                {
-                    let ws = RiccatiWorkspace::new(n, m, p, big_n).with_linalg(linalg);
+                let (linalg, stage_solve) = (self.settings.linalg, self.settings.stage_solve);
+                if !self.riccati.as_ref().is_some_and(|ws| {
+                    ws.fits(n, m, p, big_n)
+                        && ws.linalg() == linalg
+                        && ws.stage_solve() == stage_solve
+                }) {
+                    let ws = RiccatiWorkspace::new(n, m, p, big_n)
+                        .with_linalg(linalg)
+                        .with_stage_solve(stage_solve);
                     self.last_qp = ws.solution();
                     self.riccati = Some(ws);
                 }
@@ -476,6 +486,7 @@ impl C3Plus {
                     &mut self.last_qp,
                 )?;
                 stats.regularised_qps += usize::from(report.regularised_stages > 0);
+                stats.low_rank_qps += usize::from(report.low_rank.is_some());
             }
         }
         Ok(())

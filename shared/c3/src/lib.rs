@@ -25,3 +25,4 @@ pub use dense::Linalg;
 pub use lcs::{Lcs, LcsError, LcsStepper, Stage};
 pub use problem::{Problem, ProblemFileError, Projection, QpPath, load_problem, parse_problem};
 pub use qp::{Bounds, Cost, QpError, QpSolution};
+pub use riccati::StageSolve;

@@ -29,11 +29,39 @@ use crate::dense::{DenseScratch, Linalg, cholesky, mm, solve_right};
 use crate::lcs::{Lcs, Stage};
 use crate::qp::{Cost, QpError, QpSolution};
 
+mod lowrank;
+
+use lowrank::LowRank;
+
 /// What the recursion had to do beyond the plain factorisation.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct RiccatiReport {
     /// Stages whose (m + k)-square block needed a diagonal shift to factor.
     pub regularised_stages: usize,
+    /// The rank r of B̄ = [D B] the input was eliminated through ([`StageSolve::Auto`]'s
+    /// low-rank recursion), or `None` when every stage factored its full (m + k) block.
+    pub low_rank: Option<usize>,
+}
+
+/// How each stage of the backward pass solves for its input v = [λ; u].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum StageSolve {
+    /// Through B̄'s rank where that pays (the default): for a time-invariant LCS with the same
+    /// G at every stage whose B̄ has r distinct rows up to scale, r below the input size m + k
+    /// (the model's λ act on the state through its velocities, or its positions when the
+    /// dough is quasi-static), the stage cost's input block Q_vv is factored once per QP and
+    /// each stage factors an r-square block instead of its (m + k)-square one
+    /// (`riccati/lowrank.rs`; taken when its count of multiply-adds is under 0.8 of the
+    /// dense recursion's). Falls back to [`StageSolve::Dense`] — the same QP, the same
+    /// answer to rounding — when Q_vv is not positive definite.
+    #[default]
+    Auto,
+    /// Through B̄'s rank wherever it applies (time-invariant, one G, the factorisations
+    /// succeed), whatever the count says: for tests of small problems.
+    LowRank,
+    /// Every stage factors its (m + k)-square block T_vv (the recursion before the low-rank
+    /// one; the reference in tests and the baseline in `knead bench c3`).
+    Dense,
 }
 
 /// Every buffer of one problem size (n_x, m, n_u, N).
@@ -105,6 +133,9 @@ pub struct RiccatiWorkspace {
     /// The dense kernels' back end and the faer Cholesky's scratch (sized once).
     linalg: Linalg,
     scratch: DenseScratch,
+    /// The stage solve, and the low-rank recursion's buffers.
+    stage_solve: StageSolve,
+    low: LowRank,
 }
 
 impl RiccatiWorkspace {
@@ -167,6 +198,8 @@ impl RiccatiWorkspace {
             v: DVector::zeros(nv),
             linalg: Linalg::default(),
             scratch: DenseScratch::new(nv),
+            stage_solve: StageSolve::default(),
+            low: LowRank::new(n, nv, big_n),
         }
     }
 
@@ -180,6 +213,17 @@ impl RiccatiWorkspace {
     /// The back end of the dense kernels.
     pub fn linalg(&self) -> Linalg {
         self.linalg
+    }
+
+    /// The same workspace with another stage solve (default [`StageSolve::Auto`]).
+    pub fn with_stage_solve(mut self, stage_solve: StageSolve) -> Self {
+        self.stage_solve = stage_solve;
+        self
+    }
+
+    /// The stage solve.
+    pub fn stage_solve(&self) -> StageSolve {
+        self.stage_solve
     }
 
     /// Whether this workspace is sized for the problem.
@@ -372,52 +416,156 @@ impl RiccatiWorkspace {
                 ),
             });
         }
-        let nv = m + p;
-        let la = self.linalg;
-        let mut report = RiccatiReport::default();
-        // Backward pass from P_N = 2 Q_N, p_N = −2 Q_N x_des.
+        let invariant = lcs_invariant && g.iter().all(|gk| gk == &g[0]);
+        let mut terms_ready = false;
+        if invariant && self.stage_solve != StageSolve::Dense {
+            self.stage_terms(lcs.stage(big_n - 1), cost, &g[big_n - 1], true);
+            terms_ready = true;
+            if let Some(r) = self.solve_low_rank(lcs, cost, x_init, g, target, out)? {
+                return Ok(RiccatiReport {
+                    regularised_stages: 0,
+                    low_rank: Some(r),
+                });
+            }
+        }
+        self.solve_dense(lcs, invariant, terms_ready, cost, x_init, g, target, out)
+    }
+
+    /// The stage's quadratic terms q_xx, q_vv, q_vx: from the kept products, rescaled, when
+    /// the LCS is time-invariant and they were formed of this stage; else formed afresh.
+    fn stage_terms(&mut self, st: &Stage, cost: &Cost, gk: &DVector<f64>, invariant: bool) {
+        let scale = if invariant {
+            self.product_scale(st, gk)
+        } else {
+            None
+        };
+        match scale {
+            Some(sc) => self.assemble(cost, gk, sc),
+            None => {
+                self.form_products(st, gk);
+                self.assemble(cost, gk, 1.0);
+            }
+        }
+    }
+
+    /// The backward pass's start: P_N = 2 Q_N, p_N = −2 Q_N x_des (and Q x_des for the
+    /// stages' linear terms).
+    fn terminal_cost(&mut self, cost: &Cost) {
         self.pm.copy_from(&cost.qn);
         self.pm.scale_mut(2.0);
         self.pv.gemv(-2.0, &cost.qn, &cost.x_des, 0.0);
         self.qdes.gemv(1.0, &cost.q, &cost.x_des, 0.0);
-        let invariant = lcs_invariant && g.iter().all(|gk| gk == &g[0]);
+    }
+
+    /// The stage's linear terms q_x, q_v: the targets through G and g_η ∘ (c − t_η) through
+    /// Eᵀ, Fᵀ, Hᵀ.
+    fn linear_terms(&mut self, st: &Stage, gk: &DVector<f64>, tk: &DVector<f64>) {
+        let (n, m, p) = (self.n, self.m, self.p);
+        for j in 0..m {
+            self.gce[j] = (st.c[j] - tk[n + m + p + j]) * gk[n + m + p + j];
+        }
+        for i in 0..n {
+            self.qx[i] = -2.0 * self.qdes[i] - 2.0 * gk[i] * tk[i];
+        }
+        self.qx.gemv(2.0, &self.et, &self.gce, 1.0);
+        for j in 0..m + p {
+            self.qv[j] = -2.0 * gk[n + j] * tk[n + j];
+        }
+        {
+            let mut ql = self.qv.rows_mut(0, m);
+            ql.gemv(2.0, &self.ft, &self.gce, 1.0);
+        }
+        {
+            let mut qu = self.qv.rows_mut(m, p);
+            qu.gemv(2.0, &self.ht, &self.gce, 1.0);
+        }
+    }
+
+    /// Uᵀ P U, Uᵀ (P A) and Uᵀ lin into `prr`, `pa_rows`, `lin_rows` (their first r rows):
+    /// B̄ᵀ P B̄ = B̃ᵀ (Uᵀ P U) B̃ and B̄ᵀ P A = B̃ᵀ Uᵀ (P A) through B̄'s distinct rows.
+    fn rows_through_u(&mut self) {
+        let (n, r) = (self.n, self.r);
+        self.prr.view_mut((0, 0), (r, r)).fill(0.0);
+        self.pa_rows.view_mut((0, 0), (r, n)).fill(0.0);
+        self.lin_rows.fill(0.0);
+        for i in 0..n {
+            let Some((a, ai)) = self.basis[i] else {
+                continue;
+            };
+            for j in 0..n {
+                if let Some((b, aj)) = self.basis[j] {
+                    self.prr[(a, b)] += ai * aj * self.pm[(i, j)];
+                }
+            }
+            for c in 0..n {
+                self.pa_rows[(a, c)] += ai * self.pa[(i, c)];
+            }
+            self.lin_rows[a] += ai * self.lin[i];
+        }
+    }
+
+    /// The forward pass's stage k with its input in `self.v`: stores [x; λ; u; η] in `out`
+    /// and steps x to x_{k+1} = A x + B u + D λ + d.
+    fn store_and_step(
+        &mut self,
+        st: &Stage,
+        k: usize,
+        out: &mut QpSolution,
+    ) -> Result<(), QpError> {
+        let (n, m, p) = (self.n, self.m, self.p);
+        let nv = m + p;
+        let z = &mut out.stages[k];
+        z.rows_mut(0, n).copy_from(&self.x);
+        z.rows_mut(n, nv).copy_from(&self.v);
+        {
+            let lam = self.v.rows(0, m);
+            let u = self.v.rows(m, p);
+            let mut eta = z.rows_mut(n + nv, m);
+            eta.copy_from(&st.c);
+            eta.gemv(1.0, &st.e, &self.x, 1.0);
+            eta.gemv(1.0, &st.f, &lam, 1.0);
+            eta.gemv(1.0, &st.h, &u, 1.0);
+            self.xn.copy_from(&st.d0);
+            self.xn.gemv(1.0, &st.a, &self.x, 1.0);
+            self.xn.gemv(1.0, &st.b, &u, 1.0);
+            self.xn.gemv(1.0, &st.d, &lam, 1.0);
+        }
+        std::mem::swap(&mut self.x, &mut self.xn);
+        if !self.x.iter().all(|v| v.is_finite()) {
+            return Err(QpError {
+                status: format!("stage {k}: non-finite state in the forward pass"),
+            });
+        }
+        Ok(())
+    }
+
+    /// The recursion that factors every stage's (m + k)-square block T_vv (`terms_ready`: the
+    /// last stage's quadratic terms are assembled already).
+    #[allow(clippy::too_many_arguments)]
+    fn solve_dense(
+        &mut self,
+        lcs: &Lcs,
+        invariant: bool,
+        terms_ready: bool,
+        cost: &Cost,
+        x_init: &DVector<f64>,
+        g: &[DVector<f64>],
+        target: &[DVector<f64>],
+        out: &mut QpSolution,
+    ) -> Result<RiccatiReport, QpError> {
+        let (n, m, p) = (self.n, self.m, self.p);
+        let big_n = self.big_n;
+        let nv = m + p;
+        let la = self.linalg;
+        let mut report = RiccatiReport::default();
+        self.terminal_cost(cost);
         for k in (0..big_n).rev() {
             let st = lcs.stage(k);
             let gk = &g[k];
-            let tk = &target[k];
-            if k == big_n - 1 || !invariant {
-                let scale = if invariant {
-                    self.product_scale(st, gk)
-                } else {
-                    None
-                };
-                match scale {
-                    Some(sc) => self.assemble(cost, gk, sc),
-                    None => {
-                        self.form_products(st, gk);
-                        self.assemble(cost, gk, 1.0);
-                    }
-                }
+            if (k == big_n - 1 && !terms_ready) || !invariant {
+                self.stage_terms(st, cost, gk, invariant);
             }
-            // Linear terms: g_η ∘ (c − t_η) through Eᵀ, Fᵀ, Hᵀ.
-            for j in 0..m {
-                self.gce[j] = (st.c[j] - tk[n + m + p + j]) * gk[n + m + p + j];
-            }
-            for i in 0..n {
-                self.qx[i] = -2.0 * self.qdes[i] - 2.0 * gk[i] * tk[i];
-            }
-            self.qx.gemv(2.0, &self.et, &self.gce, 1.0);
-            for j in 0..nv {
-                self.qv[j] = -2.0 * gk[n + j] * tk[n + j];
-            }
-            {
-                let mut ql = self.qv.rows_mut(0, m);
-                ql.gemv(2.0, &self.ft, &self.gce, 1.0);
-            }
-            {
-                let mut qu = self.qv.rows_mut(m, p);
-                qu.gemv(2.0, &self.ht, &self.gce, 1.0);
-            }
+            self.linear_terms(st, gk, &target[k]);
             // The cost-to-go through the dynamics x' = A x + B̄ v + d.
             mm(la, &mut self.pa, 1.0, &self.pm, &st.a, 0.0);
             self.lin.copy_from(&self.pv);
@@ -430,24 +578,7 @@ impl RiccatiWorkspace {
             self.tvv.copy_from(&self.qvv);
             self.tvx.copy_from(&self.qvx);
             if compressed {
-                // Uᵀ P U, Uᵀ (P A), Uᵀ lin.
-                self.prr.view_mut((0, 0), (r, r)).fill(0.0);
-                self.pa_rows.view_mut((0, 0), (r, n)).fill(0.0);
-                self.lin_rows.fill(0.0);
-                for i in 0..n {
-                    let Some((a, ai)) = self.basis[i] else {
-                        continue;
-                    };
-                    for j in 0..n {
-                        if let Some((b, aj)) = self.basis[j] {
-                            self.prr[(a, b)] += ai * aj * self.pm[(i, j)];
-                        }
-                    }
-                    for c in 0..n {
-                        self.pa_rows[(a, c)] += ai * self.pa[(i, c)];
-                    }
-                    self.lin_rows[a] += ai * self.lin[i];
-                }
+                self.rows_through_u();
                 let bc = self.bc.view((0, 0), (r, nv));
                 let bct = self.bct.view((0, 0), (nv, r));
                 {
@@ -531,35 +662,13 @@ impl RiccatiWorkspace {
         // Forward pass: v_k = −Z_xᵀ x_k − z_n, x_{k+1} = A x + B u + D λ + d.
         self.x.copy_from(x_init);
         for k in 0..big_n {
-            let st = lcs.stage(k);
             let zt = &self.zt[k];
             self.v
                 .gemv_tr(-1.0, &zt.view((0, 0), (n, nv)), &self.x, 0.0);
             for j in 0..nv {
                 self.v[j] -= zt[(n, j)];
             }
-            let z = &mut out.stages[k];
-            z.rows_mut(0, n).copy_from(&self.x);
-            z.rows_mut(n, nv).copy_from(&self.v);
-            {
-                let lam = self.v.rows(0, m);
-                let u = self.v.rows(m, p);
-                let mut eta = z.rows_mut(n + nv, m);
-                eta.copy_from(&st.c);
-                eta.gemv(1.0, &st.e, &self.x, 1.0);
-                eta.gemv(1.0, &st.f, &lam, 1.0);
-                eta.gemv(1.0, &st.h, &u, 1.0);
-                self.xn.copy_from(&st.d0);
-                self.xn.gemv(1.0, &st.a, &self.x, 1.0);
-                self.xn.gemv(1.0, &st.b, &u, 1.0);
-                self.xn.gemv(1.0, &st.d, &lam, 1.0);
-            }
-            std::mem::swap(&mut self.x, &mut self.xn);
-            if !self.x.iter().all(|v| v.is_finite()) {
-                return Err(QpError {
-                    status: format!("stage {k}: non-finite state in the forward pass"),
-                });
-            }
+            self.store_and_step(lcs.stage(k), k, out)?;
         }
         out.x_terminal.copy_from(&self.x);
         Ok(report)

@@ -1,6 +1,7 @@
-//! The Riccati recursion gives the same solution on every back end of its dense kernels:
-//! faer, and knead's own on each kernel this CPU runs, against the default (knead's own on
-//! the fastest kernel, the path the recursion always took before faer), to 1e-12 of the
+//! The Riccati recursion gives the same solution on every back end of its dense kernels and
+//! both stage solves (the dense recursion, and the low-rank one where `Auto` takes it):
+//! faer, and knead's own on each kernel this CPU runs, against the previous path (knead's own
+//! on the fastest kernel, dense stages: the path the recursion took before faer), to 1e-12 of the
 //! solution's size — on the dough-size QP (time-invariant: the G-scaled products and B̄'s
 //! compressed rows; time-varying: every stage formed afresh) and on the 40 small random QPs
 //! of `riccati_vs_clarabel` (the unblocked small-product path); and a QP whose every input
@@ -10,13 +11,22 @@ mod common;
 
 use common::{Qp, dough_size_qp, random_qp};
 use knead_c3::Linalg;
-use knead_c3::riccati::{RiccatiReport, RiccatiWorkspace};
+use knead_c3::riccati::{RiccatiReport, RiccatiWorkspace, StageSolve};
 use knead_c3::{QpError, QpSolution};
 
 fn solve(qp: &Qp, linalg: Linalg) -> Result<(QpSolution, RiccatiReport), QpError> {
+    solve_with(qp, linalg, StageSolve::Dense)
+}
+
+fn solve_with(
+    qp: &Qp,
+    linalg: Linalg,
+    stage_solve: StageSolve,
+) -> Result<(QpSolution, RiccatiReport), QpError> {
     let (lcs, cost, g, target, x0) = qp;
-    let mut ws =
-        RiccatiWorkspace::new(lcs.nx(), lcs.nlambda(), lcs.nu(), lcs.horizon()).with_linalg(linalg);
+    let mut ws = RiccatiWorkspace::new(lcs.nx(), lcs.nlambda(), lcs.nu(), lcs.horizon())
+        .with_linalg(linalg)
+        .with_stage_solve(stage_solve);
     let mut out = ws.solution();
     let report = ws.solve(lcs, cost, x0, g, target, &mut out)?;
     Ok((out, report))
@@ -36,19 +46,24 @@ fn difference(a: &QpSolution, b: &QpSolution) -> (f64, f64) {
 fn assert_backends_agree(name: &str, qp: &Qp) -> f64 {
     let (reference, report) = solve(qp, Linalg::Knead).unwrap();
     let mut worst: f64 = 0.0;
-    for linalg in Linalg::available() {
-        let (out, r) = solve(qp, linalg).unwrap();
-        assert_eq!(
-            r.regularised_stages,
-            report.regularised_stages,
-            "{name}: {}",
-            linalg.name()
-        );
+    for (linalg, stage_solve) in Linalg::available()
+        .into_iter()
+        .flat_map(|l| [(l, StageSolve::Dense), (l, StageSolve::Auto)])
+    {
+        let (out, r) = solve_with(qp, linalg, stage_solve).unwrap();
+        if r.low_rank.is_none() {
+            assert_eq!(
+                r.regularised_stages,
+                report.regularised_stages,
+                "{name}: {}",
+                linalg.name()
+            );
+        }
         let (diff, size) = difference(&out, &reference);
         let relative = diff / (1.0 + size);
         assert!(
             relative <= 1e-12,
-            "{name}: {} differs from the default by {diff:.3e} (solution size {size:.3e})",
+            "{name}: {} ({stage_solve:?}) differs from the previous path by {diff:.3e} (solution size {size:.3e})",
             linalg.name()
         );
         worst = worst.max(relative);

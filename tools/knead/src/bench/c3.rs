@@ -8,7 +8,7 @@
 use std::time::Instant;
 
 use crate::stats::percentile;
-use knead_c3::{Bounds, C3Plus, C3Settings, Cost, Lcs, QpPath, Stage};
+use knead_c3::{Bounds, C3Plus, C3Settings, Cost, Lcs, QpPath, Stage, StageSolve};
 use knead_lcp::generate::Rng;
 use nalgebra::{DMatrix, DVector};
 use serde_json::{Map, Value, json};
@@ -289,6 +289,12 @@ fn backend_cases(
     solves: usize,
 ) -> Result<Value, String> {
     let backends = knead_c3::Linalg::available();
+    // Each back end on both stage solves: the low-rank recursion (the default) and the dense
+    // one (its baseline), interleaved with the rest.
+    let configs: Vec<(knead_c3::Linalg, StageSolve)> = backends
+        .iter()
+        .flat_map(|&l| [(l, StageSolve::Auto), (l, StageSolve::Dense)])
+        .collect();
     let mut out = Map::new();
     out.insert("auto".into(), json!(knead_c3::Linalg::Auto.name()));
     for (name, problem, x0, rho_scale) in [
@@ -301,30 +307,33 @@ fn backend_cases(
         ),
     ] {
         for admm_iter in [3, 10] {
-            let mut controllers: Vec<C3Plus> = backends
+            let mut controllers: Vec<C3Plus> = configs
                 .iter()
-                .map(|&linalg| {
+                .map(|&(linalg, stage_solve)| {
                     problem.controller(C3Settings {
                         admm_iter,
                         rho_scale,
                         warm_start: true,
                         linalg,
+                        stage_solve,
                         ..C3Settings::default()
                     })
                 })
                 .collect();
-            let mut times = vec![Vec::with_capacity(solves); backends.len()];
+            let mut times = vec![Vec::with_capacity(solves); configs.len()];
+            let mut low_rank_qps = vec![0usize; configs.len()];
             let per_round = solves.div_ceil(ROUNDS);
             for round in 0..ROUNDS {
-                // A different back end first in each round.
-                for j in 0..backends.len() {
-                    let b = (j + round) % backends.len();
+                // A different configuration first in each round.
+                for j in 0..configs.len() {
+                    let b = (j + round) % configs.len();
                     let (c3, t) = (&mut controllers[b], &mut times[b]);
                     let mut x = x0.clone();
                     for k in 0..per_round {
                         let start = Instant::now();
-                        c3.solve(&x).map_err(|e| e.to_string())?;
+                        let plan = c3.solve(&x).map_err(|e| e.to_string())?;
                         t.push(start.elapsed().as_secs_f64() * 1e6);
+                        low_rank_qps[b] += plan.stats.low_rank_qps;
                         let i = k % x.len();
                         x[i] += 1e-4;
                     }
@@ -332,19 +341,32 @@ fn backend_cases(
             }
             let mut case = Map::new();
             let mut medians = Vec::new();
-            for (linalg, t) in backends.iter().zip(&mut times) {
+            for (((linalg, stage_solve), t), lr) in
+                configs.iter().zip(&mut times).zip(&low_rank_qps)
+            {
                 t.sort_by(f64::total_cmp);
                 let median = percentile(t, 0.5);
                 medians.push(median);
+                let key = match stage_solve {
+                    StageSolve::Dense => format!("{}_dense", linalg.name()),
+                    _ => linalg.name(),
+                };
                 case.insert(
-                    linalg.name(),
-                    json!({"median_us": median, "p99_us": percentile(t, 0.99), "solves": t.len()}),
+                    key,
+                    json!({"median_us": median, "p99_us": percentile(t, 0.99), "solves": t.len(),
+                           "low_rank_qps": lr}),
                 );
             }
-            let faer = medians[backends.len() - 1];
-            for (linalg, m) in backends.iter().zip(&medians) {
+            // configs: (backend, Auto), (backend, Dense) in backend order; faer last.
+            let faer = medians[configs.len() - 2];
+            for (i, linalg) in backends.iter().enumerate() {
+                let (low, dense) = (medians[2 * i], medians[2 * i + 1]);
+                case.insert(
+                    format!("low_rank_over_dense_{}", linalg.name()),
+                    json!(low / dense),
+                );
                 if *linalg != knead_c3::Linalg::Faer {
-                    case.insert(format!("faer_over_{}", linalg.name()), json!(faer / m));
+                    case.insert(format!("faer_over_{}", linalg.name()), json!(faer / low));
                 }
             }
             let (nx, m, nu) = (problem.lcs.nx(), problem.lcs.nlambda(), problem.lcs.nu());

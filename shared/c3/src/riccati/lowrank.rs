@@ -1,0 +1,380 @@
+//! The backward pass through B̄'s rank ([`super::StageSolve::Auto`]).
+//!
+//! In the dough's network λ and u act on the state only through the velocities (the position
+//! rows of B̄ = [D B] are Δt times the velocity rows), so B̄ = U B̃ with B̃ of r rows, r well
+//! below the input size nv = m + k (27 against 75 at dough size). The dense recursion still
+//! factors an nv-square T_vv = Q_vv + B̄ᵀ P B̄ per stage. Here, for a time-invariant LCS with
+//! one G, the cross term is completed once per QP — v = ṽ − K₀ x − k₀ with
+//! K₀ = Q_vv⁻¹ Q_vx, k₀ = Q_vv⁻¹ q_v — which leaves x' = Ã x + B̄ ṽ + d̃,
+//! Ã = A − B̄ K₀, d̃ = d − B̄ k₀ and the state cost Q̃ = Q_xx − Q_vxᵀ K₀, q̃ = q_x − K₀ᵀ q_v.
+//! With S = B̃ Q_vv⁻¹ B̃ᵀ = L Lᵀ (r-square, once per QP; L from a pivoted Cholesky, of S's rank
+//! when B̃'s rows are dependent — the identities below hold for any such L, none inverts it)
+//! the stage's input block enters only as
+//!
+//!   B̃ T_vv⁻¹ B̃ᵀ = L K⁻¹ Lᵀ,  K = I + Lᵀ P_rr L  (P_rr = Uᵀ P U; K ⪰ I, well conditioned),
+//!
+//! so each stage factors the r-square K: with Y = Uᵀ P Ã, l = Uᵀ (p + P d̃), W = Lᵀ [Y l] and
+//! X = Wᵀ K⁻¹, the cost-to-go is P ← Q̃ + Ãᵀ P Ã − X_x W_x, p ← q̃ + Ãᵀ (p + P d̃) − X_x W_l.
+//! The input at x is ṽ = −Q_vv⁻¹ B̃ᵀ (I + P_rr S)⁻¹ (Y x + l), and (I + P_rr S)⁻¹ y =
+//! y − P_rr L K⁻¹ Lᵀ y = y − (P_rr L) Xᵀ [x; 1]. Per stage that is the n³ products with Ã
+//! and r-sized work, against the dense recursion's nv-sized factorisation, solve and update:
+//! about half the multiply-adds at dough size.
+//!
+//! Exact algebra on the same QP: the answer equals the dense recursion's to rounding
+//! (`tests/riccati_low_rank.rs`). When Q_vv or a stage's K does not factor (a singular
+//! consensus weight) or S is not semidefinite, the caller runs the dense recursion instead.
+
+use nalgebra::{DMatrix, DVector};
+
+use super::{RiccatiWorkspace, symmetrise};
+use crate::dense::{cholesky, mm, solve_right};
+use crate::lcs::Lcs;
+use crate::qp::{Cost, QpError, QpSolution};
+
+/// The low-rank recursion's buffers. Those of size r are sized at the first solve of a rank
+/// (the only allocation, repeated only if the LCS's row structure changes).
+#[derive(Debug, Clone)]
+pub(super) struct LowRank {
+    /// The r the r-sized buffers hold.
+    r: usize,
+    /// Q_vv's Cholesky factor and its transpose (nv × nv).
+    lv: DMatrix<f64>,
+    lvt: DMatrix<f64>,
+    /// K₀ᵀ = Q_vxᵀ Q_vv⁻¹ (n × nv), Q̃ (n × n), Ã and Ãᵀ (n × n).
+    k0t: DMatrix<f64>,
+    q_tilde: DMatrix<f64>,
+    a_tilde: DMatrix<f64>,
+    a_tilde_t: DMatrix<f64>,
+    /// (Q_vv⁻¹ q_v)ᵀ of the stage being formed (1 × nv), per stage k₀, and d̃, B̃ k₀.
+    k0_row: DMatrix<f64>,
+    k0: Vec<DVector<f64>>,
+    d_tilde: DVector<f64>,
+    bk0: DVector<f64>,
+    // r-sized.
+    /// B̃ Q_vv⁻¹ (r × nv); S (r × r, overwritten by its factorisation), its factor L, Lᵀ and
+    /// the rows pivoted; Ĝ = B̃ K₀ (r × n).
+    bq: DMatrix<f64>,
+    s: DMatrix<f64>,
+    pivoted: Vec<bool>,
+    ls: DMatrix<f64>,
+    lst: DMatrix<f64>,
+    g_hat: DMatrix<f64>,
+    /// The stage's K, its factor's transpose, W = Lᵀ [Y l] (r × (n + 1)).
+    kk: DMatrix<f64>,
+    kkt: DMatrix<f64>,
+    w: DMatrix<f64>,
+    /// Per stage: [Y l] (r × (n + 1)), X ((n + 1) × r), P_rr L (r × r).
+    yl: Vec<DMatrix<f64>>,
+    xs: Vec<DMatrix<f64>>,
+    pl: Vec<DMatrix<f64>>,
+    /// Forward pass: y, Xᵀ [x; 1], (I + P_rr S)⁻¹ y.
+    y: DVector<f64>,
+    c: DVector<f64>,
+    om: DVector<f64>,
+}
+
+impl LowRank {
+    /// The rank-independent buffers for n_x `n`, input size `nv`, horizon `big_n`.
+    pub(super) fn new(n: usize, nv: usize, big_n: usize) -> Self {
+        let z = |r: usize, c: usize| DMatrix::zeros(r, c);
+        LowRank {
+            r: 0,
+            lv: z(nv, nv),
+            lvt: z(nv, nv),
+            k0t: z(n, nv),
+            q_tilde: z(n, n),
+            a_tilde: z(n, n),
+            a_tilde_t: z(n, n),
+            k0_row: z(1, nv),
+            k0: vec![DVector::zeros(nv); big_n],
+            d_tilde: DVector::zeros(n),
+            bk0: DVector::zeros(0),
+            bq: z(0, nv),
+            s: z(0, 0),
+            pivoted: Vec::new(),
+            ls: z(0, 0),
+            lst: z(0, 0),
+            g_hat: z(0, n),
+            kk: z(0, 0),
+            kkt: z(0, 0),
+            w: z(0, n + 1),
+            yl: vec![z(0, n + 1); big_n],
+            xs: vec![z(n + 1, 0); big_n],
+            pl: vec![z(0, 0); big_n],
+            y: DVector::zeros(0),
+            c: DVector::zeros(0),
+            om: DVector::zeros(0),
+        }
+    }
+
+    /// Sizes the r-sized buffers for rank `r` (allocates only when r changes).
+    fn fit_rank(&mut self, r: usize) {
+        if self.r == r {
+            return;
+        }
+        let (n, nv) = (self.k0t.nrows(), self.k0t.ncols());
+        let z = |a: usize, b: usize| DMatrix::zeros(a, b);
+        self.r = r;
+        self.bk0 = DVector::zeros(r);
+        self.bq = z(r, nv);
+        self.s = z(r, r);
+        self.pivoted = vec![false; r];
+        self.ls = z(r, r);
+        self.lst = z(r, r);
+        self.g_hat = z(r, n);
+        self.kk = z(r, r);
+        self.kkt = z(r, r);
+        self.w = z(r, n + 1);
+        self.yl.iter_mut().for_each(|m| *m = z(r, n + 1));
+        self.xs.iter_mut().for_each(|m| *m = z(n + 1, r));
+        self.pl.iter_mut().for_each(|m| *m = z(r, r));
+        self.y = DVector::zeros(r);
+        self.c = DVector::zeros(r);
+        self.om = DVector::zeros(r);
+    }
+}
+
+/// Whether the low-rank recursion takes fewer multiply-adds than the dense one for n_x `n`,
+/// input size `nv`, B̄'s rank `r` and horizon `big_n`: its setup (Q_vv's factor, B̃ Q_vv⁻¹, S,
+/// K₀, Q̃, Ĝ) once per QP and its r-sized stages against the dense stages (T_vv through B̄'s
+/// rows when 4r < 3n, its factor, the solve for the gains, the update of P). Both share the
+/// 4n³ of the products with A (or Ã). Counts in flops, the leading terms only; the low-rank
+/// recursion must come under 0.8 of the dense one, as it makes more and smaller kernel calls
+/// (at dough size the count says 0.49 and `knead bench c3` measures 0.64–0.69).
+pub(super) fn low_rank_pays(n: usize, nv: usize, r: usize, big_n: usize) -> bool {
+    let (n, nv, r, big_n) = (n as f64, nv as f64, r as f64, big_n as f64);
+    let through_rows = if 4.0 * r < 3.0 * n {
+        2.0 * r * r * nv + 2.0 * nv * nv * r + 2.0 * nv * r * n
+    } else {
+        2.0 * n * n * nv + 2.0 * nv * nv * n + 2.0 * nv * n * n
+    };
+    let dense_stage =
+        through_rows + nv.powi(3) / 3.0 + 2.0 * (n + 1.0) * nv * nv + 2.0 * n * n * nv;
+    let low_stage = 4.0 * r.powi(3) + r.powi(3) / 3.0 + 4.0 * r * r * (n + 1.0) + 2.0 * n * n * r;
+    let setup = nv.powi(3) / 3.0
+        + 2.0 * r * nv * nv
+        + 2.0 * r * r * nv
+        + 2.0 * n * nv * nv
+        + 2.0 * n * n * nv
+        + 2.0 * r * nv * n;
+    let shared = 4.0 * n.powi(3);
+    setup + big_n * (low_stage + shared) < 0.8 * big_n * (dense_stage + shared)
+}
+
+/// Relative size below which a pivot of [`semidefinite_factor`] counts as zero: S's
+/// dependent directions come out at rounding, ~10⁻¹⁶ of its largest diagonal.
+const RANK_TOLERANCE: f64 = 1e-13;
+
+/// A factor L (r × r, its columns from the rank on zero) with L Lᵀ = S for the symmetric
+/// positive semidefinite `s` (overwritten), by Cholesky with diagonal pivoting stopped where
+/// the largest remaining pivot is below [`RANK_TOLERANCE`] of the largest diagonal: S is
+/// singular wherever B̃'s rows are dependent (in the flatten scene's quasi-static network 55
+/// rows of rank below 55). L's rows are in S's order, so L is lower triangular only up to a
+/// permutation; nothing here inverts it, so small pivots are harmless. The rank, or `None`
+/// when a pivot is negative beyond the tolerance (S not semidefinite).
+fn semidefinite_factor(
+    s: &mut DMatrix<f64>,
+    l: &mut DMatrix<f64>,
+    pivoted: &mut [bool],
+) -> Option<usize> {
+    let r = s.nrows();
+    l.fill(0.0);
+    pivoted.fill(false);
+    let largest = (0..r).map(|i| s[(i, i)]).fold(0.0, f64::max);
+    let tol = RANK_TOLERANCE * largest;
+    let mut rank = 0;
+    while rank < r {
+        let (mut p, mut d) = (usize::MAX, f64::NEG_INFINITY);
+        for i in (0..r).filter(|&i| !pivoted[i]) {
+            if s[(i, i)] > d {
+                (p, d) = (i, s[(i, i)]);
+            }
+        }
+        if !d.is_finite() || d < -tol {
+            return None;
+        }
+        if d <= tol {
+            break;
+        }
+        pivoted[p] = true;
+        let root = d.sqrt();
+        for i in 0..r {
+            l[(i, rank)] = if pivoted[i] && i != p {
+                0.0
+            } else {
+                s[(i, p)] / root
+            };
+        }
+        // S ← S − l lᵀ, by columns.
+        for j in 0..r {
+            let lj = l[(j, rank)];
+            if lj != 0.0 {
+                for i in 0..r {
+                    s[(i, j)] -= l[(i, rank)] * lj;
+                }
+            }
+        }
+        rank += 1;
+    }
+    Some(rank)
+}
+
+impl RiccatiWorkspace {
+    /// The QP by the low-rank recursion, for a time-invariant LCS with one G whose stage terms
+    /// are assembled (`stage_terms` of the last stage): `Some(r)` when it solved, `None` when
+    /// it does not apply or a factorisation failed (then `out` is to be overwritten by the
+    /// dense recursion).
+    pub(super) fn solve_low_rank(
+        &mut self,
+        lcs: &Lcs,
+        cost: &Cost,
+        x_init: &DVector<f64>,
+        g: &[DVector<f64>],
+        target: &[DVector<f64>],
+        out: &mut QpSolution,
+    ) -> Result<Option<usize>, QpError> {
+        let (n, m, p) = (self.n, self.m, self.p);
+        let (nv, r, big_n) = (m + p, self.r, self.big_n);
+        let forced = self.stage_solve == super::StageSolve::LowRank;
+        if r == 0 || !(forced || low_rank_pays(n, nv, r, big_n)) {
+            return Ok(None);
+        }
+        if !self.low_rank_setup(lcs) {
+            return Ok(None);
+        }
+        let la = self.linalg;
+        self.terminal_cost(cost);
+        let st = lcs.stage(0);
+        for k in (0..big_n).rev() {
+            self.linear_terms(st, &g[k], &target[k]);
+            let lr = &mut self.low;
+            // k₀ = Q_vv⁻¹ q_v; q̃ = q_x − K₀ᵀ q_v; d̃ = d − U (B̃ k₀).
+            lr.k0_row.row_mut(0).tr_copy_from(&self.qv);
+            solve_right(la, &lr.lv, &lr.lvt, &mut lr.k0_row);
+            lr.k0[k].tr_copy_from(&lr.k0_row.row(0));
+            self.qx.gemv(-1.0, &lr.k0t, &self.qv, 1.0);
+            lr.bk0.gemv(1.0, &lr.bq, &self.qv, 0.0);
+            lr.d_tilde.copy_from(&st.d0);
+            for (i, b) in self.basis.iter().enumerate() {
+                if let Some((a, alpha)) = b {
+                    lr.d_tilde[i] -= alpha * lr.bk0[*a];
+                }
+            }
+            // lin = p + P d̃; P Ã; T_xx = Q̃ + Ãᵀ P Ã.
+            self.lin.copy_from(&self.pv);
+            self.lin.gemv(1.0, &self.pm, &lr.d_tilde, 1.0);
+            mm(la, &mut self.pa, 1.0, &self.pm, &lr.a_tilde, 0.0);
+            self.txx.copy_from(&lr.q_tilde);
+            mm(la, &mut self.txx, 1.0, &lr.a_tilde_t, &self.pa, 1.0);
+            // P_rr, Y = Uᵀ P Ã, l = Uᵀ lin.
+            self.rows_through_u();
+            let lr = &mut self.low;
+            let yl = &mut lr.yl[k];
+            yl.view_mut((0, 0), (r, n))
+                .copy_from(&self.pa_rows.view((0, 0), (r, n)));
+            yl.column_mut(n).copy_from(&self.lin_rows.rows(0, r));
+            // K = I + Lᵀ (P_rr L), factored.
+            mm(
+                la,
+                &mut lr.pl[k],
+                1.0,
+                &self.prr.view((0, 0), (r, r)),
+                &lr.ls,
+                0.0,
+            );
+            lr.kk.fill_with_identity();
+            mm(la, &mut lr.kk, 1.0, &lr.lst, &lr.pl[k], 1.0);
+            symmetrise(&mut lr.kk);
+            if !cholesky(la, &mut lr.kk, &mut self.scratch) {
+                return Ok(None);
+            }
+            lr.kk.transpose_to(&mut lr.kkt);
+            // W = Lᵀ [Y l], X = Wᵀ K⁻¹.
+            mm(la, &mut lr.w, 1.0, &lr.lst, &lr.yl[k], 0.0);
+            lr.w.transpose_to(&mut lr.xs[k]);
+            solve_right(la, &lr.kk, &lr.kkt, &mut lr.xs[k]);
+            // t_x = q̃ + Ãᵀ lin; P = T_xx − X_x W_x; p = t_x − X_x W_l.
+            self.qx.gemv(1.0, &lr.a_tilde_t, &self.lin, 1.0);
+            let xx = lr.xs[k].view((0, 0), (n, r));
+            mm(
+                la,
+                &mut self.txx,
+                -1.0,
+                &xx,
+                &lr.w.view((0, 0), (r, n)),
+                1.0,
+            );
+            self.pm.copy_from(&self.txx);
+            symmetrise(&mut self.pm);
+            self.pv.copy_from(&self.qx);
+            self.pv.gemv(-1.0, &xx, &lr.w.column(n), 1.0);
+        }
+        // Forward pass: ṽ = −(B̃ Q_vv⁻¹)ᵀ (y − (P_rr L) Xᵀ [x; 1]), y = Y x + l;
+        // v = ṽ − K₀ x − k₀.
+        self.x.copy_from(x_init);
+        for k in 0..big_n {
+            let lr = &mut self.low;
+            let (yl, xs) = (&lr.yl[k], &lr.xs[k]);
+            lr.y.copy_from(&yl.column(n));
+            lr.y.gemv(1.0, &yl.view((0, 0), (r, n)), &self.x, 1.0);
+            lr.c.tr_copy_from(&xs.row(n));
+            lr.c.gemv_tr(1.0, &xs.view((0, 0), (n, r)), &self.x, 1.0);
+            lr.om.copy_from(&lr.y);
+            lr.om.gemv(-1.0, &lr.pl[k], &lr.c, 1.0);
+            self.v.gemv_tr(-1.0, &lr.bq, &lr.om, 0.0);
+            self.v.gemv_tr(-1.0, &lr.k0t, &self.x, 1.0);
+            self.v -= &lr.k0[k];
+            self.store_and_step(lcs.stage(k), k, out)?;
+        }
+        out.x_terminal.copy_from(&self.x);
+        Ok(Some(r))
+    }
+
+    /// The once-per-QP terms of the low-rank recursion from the assembled q_xx, q_vv, q_vx
+    /// and B̄'s rows: false when Q_vv does not factor or S is not semidefinite.
+    fn low_rank_setup(&mut self, lcs: &Lcs) -> bool {
+        let (n, m, p) = (self.n, self.m, self.p);
+        let (nv, r) = (m + p, self.r);
+        let la = self.linalg;
+        self.low.fit_rank(r);
+        let lr = &mut self.low;
+        lr.lv.copy_from(&self.qvv);
+        if !cholesky(la, &mut lr.lv, &mut self.scratch) {
+            return false;
+        }
+        lr.lv.transpose_to(&mut lr.lvt);
+        // B̃ Q_vv⁻¹ and S = (B̃ Q_vv⁻¹) B̃ᵀ = L Lᵀ.
+        lr.bq.copy_from(&self.bc.view((0, 0), (r, nv)));
+        solve_right(la, &lr.lv, &lr.lvt, &mut lr.bq);
+        mm(
+            la,
+            &mut lr.s,
+            1.0,
+            &lr.bq,
+            &self.bct.view((0, 0), (nv, r)),
+            0.0,
+        );
+        symmetrise(&mut lr.s);
+        if semidefinite_factor(&mut lr.s, &mut lr.ls, &mut lr.pivoted).is_none() {
+            return false;
+        }
+        lr.ls.transpose_to(&mut lr.lst);
+        // K₀ᵀ = Q_vxᵀ Q_vv⁻¹, Q̃ = Q_xx − K₀ᵀ Q_vx, Ĝ = B̃ K₀, Ã = A − U Ĝ.
+        self.qvx.transpose_to(&mut lr.k0t);
+        solve_right(la, &lr.lv, &lr.lvt, &mut lr.k0t);
+        lr.q_tilde.copy_from(&self.qxx);
+        mm(la, &mut lr.q_tilde, -1.0, &lr.k0t, &self.qvx, 1.0);
+        symmetrise(&mut lr.q_tilde);
+        mm(la, &mut lr.g_hat, 1.0, &lr.bq, &self.qvx, 0.0);
+        lr.a_tilde.copy_from(&lcs.stage(0).a);
+        for (i, b) in self.basis.iter().enumerate() {
+            if let Some((a, alpha)) = b {
+                for c in 0..n {
+                    lr.a_tilde[(i, c)] -= alpha * lr.g_hat[(*a, c)];
+                }
+            }
+        }
+        lr.a_tilde.transpose_to(&mut lr.a_tilde_t);
+        true
+    }
+}
