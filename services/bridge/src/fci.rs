@@ -73,6 +73,11 @@ pub struct FciStats {
     pub version: String,
     /// Tick compute time, state received → torques written (ns).
     pub compute: Option<hdrhistogram::Histogram<u64>>,
+    /// Its first part: state received → torques computed (the robot model's terms, the
+    /// bridge's plan tick and the torque law, ns).
+    pub law: Option<hdrhistogram::Histogram<u64>>,
+    /// Its second part: the write of the torques to the robot (the UDP send, ns).
+    pub send: Option<hdrhistogram::Histogram<u64>>,
     /// Arrival lateness of each robot state against the 1 ms period (ns).
     pub lateness: Option<hdrhistogram::Histogram<u64>>,
     /// Distance of the robot's flange from the DH kinematics at start (mm).
@@ -105,6 +110,13 @@ struct Law {
 /// Joint speed (rad/s) over which the friction compensation fades in: tanh(q̇_d / this).
 const FRICTION_SPEED: f64 = 0.01;
 
+/// The orientation of a rotation matrix the robot reports (orthonormal to rounding), in closed
+/// form: nalgebra's `from_matrix` first projects onto the nearest rotation by iteration, which
+/// took ≈ 2 µs of the 1 kHz tick for nothing.
+fn orientation(r: &Matrix3<f64>) -> UnitQuaternion<f64> {
+    UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(*r))
+}
+
 /// Fills a `robot/state` block from the FCI state (world frame).
 fn fill_state(
     fs: &FrankaState,
@@ -115,7 +127,7 @@ fn fill_state(
 ) {
     let t = &fs.O_T_EE;
     let r = Matrix3::new(t[0], t[4], t[8], t[1], t[5], t[9], t[2], t[6], t[10]);
-    let q = UnitQuaternion::from_matrix(&r);
+    let q = orientation(&r);
     let twist = j * SVector::<f64, 7>::from_column_slice(&fs.dq);
     s.ee_position = [t[12] + base.x, t[13] + base.y, t[14] + base.z];
     s.ee_orientation = [q.i, q.j, q.k, q.w];
@@ -202,7 +214,7 @@ fn torques(
             + integral[i];
     }
     // Orientation: the rotation vector from the current to the held orientation.
-    let current = UnitQuaternion::from_matrix(&r);
+    let current = orientation(&r);
     let held = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
         out.orientation[3],
         out.orientation[0],
@@ -336,6 +348,8 @@ pub fn run(
         version: format!("{version:?}"),
         kinematics_gap_mm: kinematics_gap * 1e3,
         compute: hdrhistogram::Histogram::new_with_bounds(1, 10_000_000_000, 3).ok(),
+        law: hdrhistogram::Histogram::new_with_bounds(1, 10_000_000_000, 3).ok(),
+        send: hdrhistogram::Histogram::new_with_bounds(1, 10_000_000_000, 3).ok(),
         lateness: hdrhistogram::Histogram::new_with_bounds(1, 10_000_000_000, 3).ok(),
         ..FciStats::default()
     };
@@ -408,14 +422,22 @@ pub fn run(
                 .fold(0.0, f64::max);
             stats.max_torque_step = stats.max_torque_step.max(step);
             let stop = stats.ticks.is_multiple_of(100) && node.termination_requested();
+            let computed = monotonic_ns();
             let written = if stop {
                 control.write_once(&motion_finished(Torques::new([0.0; 7])))
             } else {
                 control.write_once(&Torques::new(tau_prev))
             };
             stats.ticks += 1;
-            if let Some(h) = stats.compute.as_mut() {
-                let _ = h.record(monotonic_ns().saturating_sub(recv).max(1));
+            let sent = monotonic_ns();
+            for (h, ns) in [
+                (&mut stats.compute, sent.saturating_sub(recv)),
+                (&mut stats.law, computed.saturating_sub(recv)),
+                (&mut stats.send, sent.saturating_sub(computed)),
+            ] {
+                if let Some(h) = h.as_mut() {
+                    let _ = h.record(ns.max(1));
+                }
             }
             // … to here. The records, after the torques are out:
             let _ = states.publish(|s| {
@@ -481,6 +503,30 @@ mod tests {
         assert_eq!(limit_torque(90.0, 86.5, rate, max), (87.0, true));
         assert_eq!(limit_torque(f64::NAN, 2.0, rate, max), (1.0, true));
         assert_eq!(limit_torque(f64::INFINITY, 0.5, rate, max), (0.0, true));
+    }
+
+    /// The closed-form orientation of the arm's flange equals nalgebra's iterative nearest
+    /// rotation (to the quaternion's sign) over the joint space.
+    #[test]
+    fn the_closed_form_orientation_equals_the_nearest_rotation() {
+        let mut seed = 0x2545_f491_u64;
+        let mut worst: f64 = 0.0;
+        for _ in 0..2000 {
+            let mut q = [0.0; 7];
+            for v in q.iter_mut() {
+                seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1);
+                *v = ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 6.0;
+            }
+            let t = crate::kinematics::flange_pose(&q);
+            let r: Matrix3<f64> = t.fixed_view::<3, 3>(0, 0).into();
+            let ours = orientation(&r);
+            let nearest = UnitQuaternion::from_matrix(&r);
+            let d = (ours.coords - nearest.coords)
+                .norm()
+                .min((ours.coords + nearest.coords).norm());
+            worst = worst.max(d);
+        }
+        assert!(worst < 1e-12, "{worst:e}");
     }
 
     #[test]

@@ -170,6 +170,8 @@ fn run(args: &Args) -> Result<(), String> {
                 "torque_saturations": stats.torque_saturations,
                 "recoveries": stats.recoveries,
                 "compute_us": stats.compute.as_ref().map(quantiles_us),
+                "law_us": stats.law.as_ref().map(quantiles_us),
+                "send_us": stats.send.as_ref().map(quantiles_us),
                 "lateness_us": stats.lateness.as_ref().map(quantiles_us),
                 "kinematics_gap_mm": stats.kinematics_gap_mm,
                 "rt": report.to_string(),

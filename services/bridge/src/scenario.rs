@@ -32,6 +32,9 @@ pub struct ScenarioSetup {
     pub dir: PathBuf,
     /// Robot time to run (s, at least 4.5: the hold and the line, then holding the end).
     pub seconds: f64,
+    /// The bridge's real-time settings (SCHED_FIFO, CPUs, mlockall; default none), handed
+    /// over as `knead launch` does, in the environment of the bridge alone.
+    pub bridge_rt: knead_rt::RtSettings,
 }
 
 /// What the scenario measured.
@@ -56,10 +59,16 @@ pub struct ScenarioReport {
     pub reflex: bool,
     /// The bridge held at some point.
     pub held: bool,
-    /// The bridge's tick compute time, µs (p50, p99, p99.9, max).
+    /// The bridge's tick compute time (state → torques written), µs (p50, p99, p99.9, max).
     pub compute_us: [f64; 4],
+    /// Its first part, state → torques computed, µs (same quantiles).
+    pub law_us: [f64; 4],
+    /// Its second part, the write of the torques, µs (same quantiles).
+    pub send_us: [f64; 4],
     /// Arrival lateness of the robot states against the 1 ms period, µs (same quantiles).
     pub lateness_us: [f64; 4],
+    /// What the bridge's real-time settings did, as it reported them.
+    pub rt: String,
 }
 
 /// Hold `p0` until 2 s, then +x at 2.5 cm/s for 2 s, then hold.
@@ -110,7 +119,14 @@ pub fn run_line_scenario(s: &ScenarioSetup) -> Result<ScenarioReport, String> {
          {server} --physics mujoco --no-gripper --enforce-comm-constraints --enforce-motion-limits \
            > {log} 2>&1 & \
          for i in $(seq 1 300); do ss -ltn 2>/dev/null | grep -q ':1337 ' && break; sleep 0.1; done; \
-         exec {bridge} --scene {scene} --robot fci://127.0.0.1 --fci-realtime ignore --stats-json {stats}",
+         exec env {rt} {bridge} --scene {scene} --robot fci://127.0.0.1 --fci-realtime ignore --stats-json {stats}",
+        rt = s
+            .bridge_rt
+            .to_env()
+            .iter()
+            .map(|(k, v)| format!("{k}={v}"))
+            .collect::<Vec<_>>()
+            .join(" "),
         server = s.server.display(),
         log = s.dir.join("franka-sim.log").display(),
         bridge = s.bridge.display(),
@@ -202,8 +218,9 @@ pub fn run_line_scenario(s: &ScenarioSetup) -> Result<ScenarioReport, String> {
         .map(|w| (w[0].1, w[1].1))
         .map(|w| (0..7).map(|i| (w.1[i] - w.0[i]).abs()).fold(0.0, f64::max))
         .fold(0.0, f64::max);
-    let q = |k: &str| report["compute_us"][k].as_f64().unwrap_or(f64::NAN);
-    let l = |k: &str| report["lateness_us"][k].as_f64().unwrap_or(f64::NAN);
+    let quantiles = |key: &str| {
+        ["p50", "p99", "p999", "max"].map(|k| report[key][k].as_f64().unwrap_or(f64::NAN))
+    };
     Ok(ScenarioReport {
         hold_error_mm: err(0.2, 2.0) * 1e3,
         line_error_mm: err(2.0, f64::INFINITY) * 1e3,
@@ -214,8 +231,11 @@ pub fn run_line_scenario(s: &ScenarioSetup) -> Result<ScenarioReport, String> {
         state_rate_hz: log.len() as f64 / wall,
         reflex: log.iter().any(|l| l.2 == robot_mode::REFLEX || l.3 != 0),
         held,
-        compute_us: [q("p50"), q("p99"), q("p999"), q("max")],
-        lateness_us: [l("p50"), l("p99"), l("p999"), l("max")],
+        compute_us: quantiles("compute_us"),
+        law_us: quantiles("law_us"),
+        send_us: quantiles("send_us"),
+        lateness_us: quantiles("lateness_us"),
+        rt: report["rt"].as_str().unwrap_or_default().to_string(),
     })
 }
 
@@ -236,5 +256,6 @@ pub fn default_setup(
         scene: workspace.join("tests/data/fci_scene.toml"),
         prefix,
         dir,
+        bridge_rt: knead_rt::RtSettings::default(),
     }
 }

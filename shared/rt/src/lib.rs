@@ -210,6 +210,23 @@ pub mod env {
 }
 
 impl RtSettings {
+    /// The environment that hands these settings to a child ([`env`]; what
+    /// [`RtSettings::from_env`] reads back).
+    pub fn to_env(&self) -> Vec<(&'static str, String)> {
+        let mut out = Vec::new();
+        if let Some(p) = self.fifo_priority {
+            out.push((env::PRIORITY, p.to_string()));
+        }
+        if !self.cpus.is_empty() {
+            let cpus: Vec<String> = self.cpus.iter().map(|c| c.to_string()).collect();
+            out.push((env::CPUS, cpus.join(",")));
+        }
+        if self.lock_memory {
+            out.push((env::MLOCKALL, "1".to_string()));
+        }
+        out
+    }
+
     /// The settings handed over in the environment ([`env`]); `None` when none were.
     pub fn from_env() -> Result<Option<RtSettings>, String> {
         let priority = match std::env::var(env::PRIORITY) {

@@ -163,13 +163,25 @@ pub fn run(scene: &Path, seconds: f64) -> Result<Value, String> {
         "skipped_states": b["skipped_states"],
     }))
     .map(|mut out| {
-        match fci_scenario(seconds) {
+        match fci_scenario(seconds, knead_rt::RtSettings::default()) {
             Ok(Some(fci)) => {
                 out["backends"]["fci"] = json!({
                     "compute_us": fci["compute_us"],
                     "lateness_us": fci["lateness_us"],
                 });
                 out["fci"] = fci;
+                // The same run with the bridge's loop as franka.toml deploys it: SCHED_FIFO 90
+                // and mlockall (not its isolated CPU: this machine's CPUs are shared), so the
+                // peer that the torques' UDP send wakes cannot preempt the send.
+                let fifo = knead_rt::RtSettings {
+                    fifo_priority: Some(90),
+                    cpus: Vec::new(),
+                    lock_memory: true,
+                };
+                out["fci_fifo"] = match fci_scenario(seconds, fifo) {
+                    Ok(v) => v.unwrap_or(Value::Null),
+                    Err(e) => json!({ "error": e }),
+                };
             }
             Ok(None) => {
                 out["fci"] = Value::Null;
@@ -188,13 +200,13 @@ pub fn run(scene: &Path, seconds: f64) -> Result<Value, String> {
 
 /// The FCI scenario of `tests/fci_sim.rs` (franka-sim in `unshare -n`), when franka-sim is
 /// installed in the xtask venv.
-fn fci_scenario(seconds: f64) -> Result<Option<Value>, String> {
+fn fci_scenario(seconds: f64, bridge_rt: knead_rt::RtSettings) -> Result<Option<Value>, String> {
     let workspace = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     let target = std::env::var_os("CARGO_TARGET_DIR")
         .map(std::path::PathBuf::from)
         .unwrap_or_else(|| workspace.join("target"));
     let dir = tempfile::tempdir().map_err(|e| e.to_string())?;
-    let setup = knead_bridge::scenario::default_setup(
+    let mut setup = knead_bridge::scenario::default_setup(
         &workspace,
         &target,
         super::sibling_exe("knead-bridge")?,
@@ -202,6 +214,7 @@ fn fci_scenario(seconds: f64) -> Result<Option<Value>, String> {
         dir.path().to_path_buf(),
         seconds,
     );
+    setup.bridge_rt = bridge_rt;
     if !setup.server.exists() || !setup.fr3_mjcf.exists() {
         return Ok(None);
     }
@@ -215,9 +228,17 @@ fn fci_scenario(seconds: f64) -> Result<Option<Value>, String> {
         "state_rate_hz": r.state_rate_hz,
         "ticks": r.ticks,
         "reflex": r.reflex,
-        "compute_us": { "p50": r.compute_us[0], "p99": r.compute_us[1], "p999": r.compute_us[2], "max": r.compute_us[3] },
-        "lateness_us": { "p50": r.lateness_us[0], "p99": r.lateness_us[1], "p999": r.lateness_us[2], "max": r.lateness_us[3] },
+        "compute_us": quantiles(r.compute_us),
+        "law_us": quantiles(r.law_us),
+        "send_us": quantiles(r.send_us),
+        "lateness_us": quantiles(r.lateness_us),
+        "rt": r.rt,
     })))
+}
+
+/// p50, p99, p99.9 and max as JSON.
+fn quantiles(q: [f64; 4]) -> Value {
+    json!({ "p50": q[0], "p99": q[1], "p999": q[2], "max": q[3] })
 }
 
 /// A table for people.
@@ -244,6 +265,17 @@ pub fn print(r: &Value) {
     row("baseline clock_nanosleep", &r["baseline_lateness_us"]);
     if r["fci"].is_object() {
         row("fci: compute", &r["fci"]["compute_us"]);
+        row("fci:   state → torques", &r["fci"]["law_us"]);
+        row("fci:   torques sent", &r["fci"]["send_us"]);
+        if r["fci_fifo"]["compute_us"].is_object() {
+            row("fci, FIFO 90: compute", &r["fci_fifo"]["compute_us"]);
+            row("fci, FIFO 90:   → torques", &r["fci_fifo"]["law_us"]);
+            row("fci, FIFO 90:   sent", &r["fci_fifo"]["send_us"]);
+            println!(
+                "fci, FIFO 90: {}",
+                r["fci_fifo"]["rt"].as_str().unwrap_or("")
+            );
+        }
         row("fci: state lateness vs 1 ms", &r["fci"]["lateness_us"]);
         println!(
             "fci (franka-sim): tracking error hold {:.3} mm, line {:.3} mm; lost {:.1} per 10⁴; max torque step {:.3} N·m; {:.0} state packets/s",
