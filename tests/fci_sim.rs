@@ -29,6 +29,7 @@ fn fci_bridge_holds_and_follows_a_line_on_franka_sim() {
         prefix: bus.prefix.clone(),
         dir: dir.path().to_path_buf(),
         seconds: 4.5,
+        bridge_rt: Default::default(),
     };
     let r = run_line_scenario(&setup).unwrap();
     eprintln!("franka-sim: {r:?}");

@@ -114,7 +114,9 @@ const FRICTION_SPEED: f64 = 0.01;
 /// form: nalgebra's `from_matrix` first projects onto the nearest rotation by iteration, which
 /// took ≈ 2 µs of the 1 kHz tick for nothing.
 fn orientation(r: &Matrix3<f64>) -> UnitQuaternion<f64> {
-    UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(*r))
+    let q = UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(*r));
+    // A unit quaternion however far from orthonormal the matrix is (to rounding, for the arm).
+    UnitQuaternion::new_normalize(q.into_inner())
 }
 
 /// Fills a `robot/state` block from the FCI state (world frame).
@@ -416,13 +418,13 @@ pub fn run(
             if torques(&law, &out, &fs, &terms, &mut law_state) {
                 stats.torque_saturations += 1;
             }
+            let computed = monotonic_ns();
             let tau_prev = law_state.tau_prev;
             let step = (0..7)
                 .map(|i| (tau_prev[i] - before[i]).abs())
                 .fold(0.0, f64::max);
             stats.max_torque_step = stats.max_torque_step.max(step);
             let stop = stats.ticks.is_multiple_of(100) && node.termination_requested();
-            let computed = monotonic_ns();
             let written = if stop {
                 control.write_once(&motion_finished(Torques::new([0.0; 7])))
             } else {

@@ -119,7 +119,10 @@ pub fn run_line_scenario(s: &ScenarioSetup) -> Result<ScenarioReport, String> {
          {server} --physics mujoco --no-gripper --enforce-comm-constraints --enforce-motion-limits \
            > {log} 2>&1 & \
          for i in $(seq 1 300); do ss -ltn 2>/dev/null | grep -q ':1337 ' && break; sleep 0.1; done; \
-         exec env {rt} {bridge} --scene {scene} --robot fci://127.0.0.1 --fci-realtime ignore --stats-json {stats}",
+         exec env -u {p} -u {c} -u {l} {rt} {bridge} --scene {scene} --robot fci://127.0.0.1 --fci-realtime ignore --stats-json {stats}",
+        p = knead_rt::env::PRIORITY,
+        c = knead_rt::env::CPUS,
+        l = knead_rt::env::MLOCKALL,
         rt = s
             .bridge_rt
             .to_env()

@@ -9,10 +9,16 @@
 //! knead's allocation-free GEMM ([`crate::gemm`], as fast as nalgebra's matrixmultiply here or
 //! faster, which allocates packing buffers per call) by default, or faer
 //! ([`RiccatiWorkspace::with_linalg`]); either way a solve into a preallocated [`QpSolution`]
-//! allocates nothing (`tests/riccati_no_alloc.rs` proves it with a counting allocator). For a time-invariant LCS with the same G at every
-//! stage (the planner's case) the stage's quadratic terms are formed once per QP; products
-//! with transposes use transposed copies kept in the workspace, so every matrix product is a
-//! GEMM; the Cholesky solve runs on the transpose, blocked, so its bulk is GEMM too.
+//! allocates nothing (`tests/riccati_no_alloc.rs` proves it with a counting allocator) —
+//! except that the low-rank recursion ([`StageSolve`]) sizes its r-sized buffers at the first
+//! solve of an LCS whose B̄ has r distinct rows, and again only if r changes (a new row
+//! structure, as when a contact's row of B̄ becomes zero).
+//!
+//! For a time-invariant LCS with the same G at every stage (the planner's case) the stage's
+//! quadratic terms are formed once per QP, and where it pays the input is eliminated through
+//! B̄'s rank (`riccati/lowrank.rs`); products with transposes use transposed copies kept in
+//! the workspace, so every matrix product is a GEMM; the Cholesky solve runs on the
+//! transpose, blocked, so its bulk is GEMM too.
 //!
 //! Box bounds are not taken here: with bounds the controller uses the clarabel path.
 //!
@@ -38,9 +44,19 @@ use lowrank::LowRank;
 pub struct RiccatiReport {
     /// Stages whose (m + k)-square block needed a diagonal shift to factor.
     pub regularised_stages: usize,
-    /// The rank r of B̄ = [D B] the input was eliminated through ([`StageSolve::Auto`]'s
-    /// low-rank recursion), or `None` when every stage factored its full (m + k) block.
-    pub low_rank: Option<usize>,
+    /// What the low-rank recursion ([`StageSolve::Auto`] where it pays) eliminated the input
+    /// through, or `None` when every stage factored its full (m + k) block.
+    pub low_rank: Option<LowRankReport>,
+}
+
+/// B̄ = [D B]'s structure as the low-rank recursion used it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LowRankReport {
+    /// B̄'s distinct rows up to scale (r: the size of each stage's block).
+    pub rows: usize,
+    /// The rank of S = B̃ Q_vv⁻¹ B̃ᵀ, i.e. of those rows (below `rows` when they are dependent,
+    /// as in a quasi-static network).
+    pub rank: usize,
 }
 
 /// How each stage of the backward pass solves for its input v = [λ; u].
@@ -197,7 +213,8 @@ impl RiccatiWorkspace {
             xn: DVector::zeros(n),
             v: DVector::zeros(nv),
             linalg: Linalg::default(),
-            scratch: DenseScratch::new(nv),
+            // The stage's nv-square T_vv, or the low-rank recursion's K (r ≤ n square).
+            scratch: DenseScratch::new(nv.max(n)),
             stage_solve: StageSolve::default(),
             low: LowRank::new(n, nv, big_n),
         }
@@ -421,10 +438,10 @@ impl RiccatiWorkspace {
         if invariant && self.stage_solve != StageSolve::Dense {
             self.stage_terms(lcs.stage(big_n - 1), cost, &g[big_n - 1], true);
             terms_ready = true;
-            if let Some(r) = self.solve_low_rank(lcs, cost, x_init, g, target, out)? {
+            if let Some(low_rank) = self.solve_low_rank(lcs, cost, x_init, g, target, out) {
                 return Ok(RiccatiReport {
                     regularised_stages: 0,
-                    low_rank: Some(r),
+                    low_rank: Some(low_rank),
                 });
             }
         }

@@ -10,7 +10,7 @@ mod common;
 
 use common::{Qp, dough_size_qp, lcg};
 use knead_c3::qp::{Bounds, solve_qp};
-use knead_c3::riccati::{RiccatiReport, RiccatiWorkspace, StageSolve};
+use knead_c3::riccati::{LowRankReport, RiccatiReport, RiccatiWorkspace, StageSolve};
 use knead_c3::{Cost, Lcs, Linalg, QpSolution, Stage};
 use nalgebra::{DMatrix, DVector};
 
@@ -124,19 +124,24 @@ fn network_qp(q_dim: usize, m: usize, extra: usize, big_n: usize, seed: &mut u64
 
 #[test]
 fn the_dough_size_qp_goes_through_rank_27_to_the_dense_answer_on_every_back_end() {
-    let qp = dough_size_qp(false);
-    let (dense, dense_report) = solve(&qp, Linalg::Knead, StageSolve::Dense);
-    assert_eq!(dense_report.low_rank, None);
-    for linalg in Linalg::available() {
-        let (low, report) = solve(&qp, linalg, StageSolve::Auto);
-        assert_eq!(report.low_rank, Some(27), "{}", linalg.name());
-        assert_eq!(report.regularised_stages, 0);
-        let diff = relative_difference(&low, &dense);
-        eprintln!(
-            "dough size, {}: {diff:.2e} from the dense recursion",
-            linalg.name()
-        );
-        assert!(diff <= 1e-11, "{}: {diff:.3e}", linalg.name());
+    // G as given, and grown a thousandfold as late ADMM iterations grow it.
+    for growth in [1.0, 1e3] {
+        let (lcs, cost, mut g, target, x0) = dough_size_qp(false);
+        g.iter_mut().for_each(|gk| *gk *= growth);
+        let qp = (lcs, cost, g, target, x0);
+        let (dense, _) = solve(&qp, Linalg::Knead, StageSolve::Dense);
+        for linalg in Linalg::available() {
+            let (low, report) = solve(&qp, linalg, StageSolve::Auto);
+            let expected = LowRankReport { rows: 27, rank: 27 };
+            assert_eq!(report.low_rank, Some(expected), "{}", linalg.name());
+            assert_eq!(report.regularised_stages, 0);
+            let diff = relative_difference(&low, &dense);
+            eprintln!(
+                "dough size, G × {growth}, {}: {diff:.2e} from the dense recursion",
+                linalg.name()
+            );
+            assert!(diff <= 1e-11, "G × {growth}, {}: {diff:.3e}", linalg.name());
+        }
     }
 }
 
@@ -151,9 +156,13 @@ fn random_networks_agree_with_the_dense_recursion_and_with_clarabel() {
         let (dense, _) = solve(&qp, Linalg::Knead, StageSolve::Dense);
         for linalg in Linalg::available() {
             let (low, report) = solve(&qp, linalg, StageSolve::LowRank);
+            let expected = LowRankReport {
+                rows: q_dim + extra,
+                rank: q_dim,
+            };
             assert_eq!(
                 report.low_rank,
-                Some(q_dim + extra),
+                Some(expected),
                 "trial {trial}, {}",
                 linalg.name()
             );
@@ -187,10 +196,31 @@ fn it_stands_aside_where_it_does_not_apply() {
     let (out, report) = solve(&qp, Linalg::Knead, StageSolve::Auto);
     assert_eq!(report.low_rank, None);
     assert_eq!(out, solve(&qp, Linalg::Knead, StageSolve::Dense).0);
-    assert_eq!(
-        solve(&qp, Linalg::Knead, StageSolve::LowRank).1.low_rank,
-        Some(4)
-    );
+    let forced = solve(&qp, Linalg::Knead, StageSolve::LowRank).1.low_rank;
+    assert_eq!(forced, Some(LowRankReport { rows: 4, rank: 4 }));
+    // One G per stage differing: the stage terms are not shared.
+    let (lcs, cost, mut g, target, x0) = dough_size_qp(false);
+    g[3] *= 2.0;
+    let qp = (lcs, cost, g, target, x0);
+    let (out, report) = solve(&qp, Linalg::Knead, StageSolve::LowRank);
+    assert_eq!(report.low_rank, None);
+    assert_eq!(out, solve(&qp, Linalg::Knead, StageSolve::Dense).0);
+    // Q_vv factorable but nearly singular (λ weight 10⁻¹², none on η: condition ≈ 10¹¹, where
+    // the low-rank answer would be off by 2·10⁻³ of its size): not inverted alone.
+    let (lcs, cost, mut g, target, x0) = dough_size_qp(false);
+    let (nx, m, nu) = (lcs.nx(), lcs.nlambda(), lcs.nu());
+    for gk in &mut g {
+        for i in nx..nx + m {
+            gk[i] = 1e-12;
+        }
+        for i in nx + m + nu..gk.len() {
+            gk[i] = 0.0;
+        }
+    }
+    let qp = (lcs, cost, g, target, x0);
+    let (out, report) = solve(&qp, Linalg::Knead, StageSolve::LowRank);
+    assert_eq!(report.low_rank, None);
+    assert_eq!(out, solve(&qp, Linalg::Knead, StageSolve::Dense).0);
     // Q_vv singular (no consensus weight on λ or η): the dense recursion, regularised.
     let (lcs, cost, mut g, target, x0) = dough_size_qp(false);
     let (nx, m, nu) = (lcs.nx(), lcs.nlambda(), lcs.nu());
@@ -204,4 +234,27 @@ fn it_stands_aside_where_it_does_not_apply() {
     assert_eq!(report.low_rank, None);
     assert!(report.regularised_stages > 0);
     assert_eq!(out, solve(&qp, Linalg::Knead, StageSolve::Dense).0);
+}
+
+#[test]
+fn a_thin_input_weight_within_the_bound_still_agrees() {
+    // λ weight 10⁻⁶, none on η: Q_vv's condition ≈ 10⁵, inside the bound the low-rank
+    // recursion accepts; the answer within 10⁻⁸ of the dense one.
+    let (lcs, cost, mut g, target, x0) = dough_size_qp(false);
+    let (nx, m, nu) = (lcs.nx(), lcs.nlambda(), lcs.nu());
+    for gk in &mut g {
+        for i in nx..nx + m {
+            gk[i] = 1e-6;
+        }
+        for i in nx + m + nu..gk.len() {
+            gk[i] = 0.0;
+        }
+    }
+    let qp = (lcs, cost, g, target, x0);
+    let (low, report) = solve(&qp, Linalg::Knead, StageSolve::Auto);
+    assert!(report.low_rank.is_some(), "{report:?}");
+    let (dense, _) = solve(&qp, Linalg::Knead, StageSolve::Dense);
+    let diff = relative_difference(&low, &dense);
+    eprintln!("λ weight 10⁻⁶: {diff:.2e} from the dense recursion");
+    assert!(diff <= 1e-8, "{diff:.3e}");
 }

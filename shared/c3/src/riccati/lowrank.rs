@@ -26,10 +26,10 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use super::{RiccatiWorkspace, symmetrise};
-use crate::dense::{cholesky, mm, solve_right};
+use super::{LowRankReport, RiccatiWorkspace, symmetrise};
+use crate::dense::{Linalg, cholesky, mm, solve_right};
 use crate::lcs::Lcs;
-use crate::qp::{Cost, QpError, QpSolution};
+use crate::qp::{Cost, QpSolution};
 
 /// The low-rank recursion's buffers. Those of size r are sized at the first solve of a rank
 /// (the only allocation, repeated only if the LCS's row structure changes).
@@ -55,7 +55,10 @@ pub(super) struct LowRank {
     /// the rows pivoted; Ĝ = B̃ K₀ (r × n).
     bq: DMatrix<f64>,
     s: DMatrix<f64>,
+    s_scale: DVector<f64>,
     pivoted: Vec<bool>,
+    /// S's rank (L's nonzero columns) at the last setup.
+    rank: usize,
     ls: DMatrix<f64>,
     lst: DMatrix<f64>,
     g_hat: DMatrix<f64>,
@@ -91,7 +94,9 @@ impl LowRank {
             bk0: DVector::zeros(0),
             bq: z(0, nv),
             s: z(0, 0),
+            s_scale: DVector::zeros(0),
             pivoted: Vec::new(),
+            rank: 0,
             ls: z(0, 0),
             lst: z(0, 0),
             g_hat: z(0, n),
@@ -118,6 +123,7 @@ impl LowRank {
         self.bk0 = DVector::zeros(r);
         self.bq = z(r, nv);
         self.s = z(r, r);
+        self.s_scale = DVector::zeros(r);
         self.pivoted = vec![false; r];
         self.ls = z(r, r);
         self.lst = z(r, r);
@@ -138,10 +144,14 @@ impl LowRank {
 /// input size `nv`, B̄'s rank `r` and horizon `big_n`: its setup (Q_vv's factor, B̃ Q_vv⁻¹, S,
 /// K₀, Q̃, Ĝ) once per QP and its r-sized stages against the dense stages (T_vv through B̄'s
 /// rows when 4r < 3n, its factor, the solve for the gains, the update of P). Both share the
-/// 4n³ of the products with A (or Ã). Counts in flops, the leading terms only; the low-rank
-/// recursion must come under 0.8 of the dense one, as it makes more and smaller kernel calls
-/// (at dough size the count says 0.49 and `knead bench c3` measures 0.64–0.69).
-pub(super) fn low_rank_pays(n: usize, nv: usize, r: usize, big_n: usize) -> bool {
+/// 4n³ of the products with A (or Ã). Counts in flops, the leading terms only. The low-rank
+/// recursion makes more and smaller kernel calls, so its count must come under `factor` of
+/// the dense one's: [`LOW_RANK_FACTOR_KNEAD`] on knead's kernels, [`LOW_RANK_FACTOR_FAER`] on
+/// faer, whose calls cost more (`knead bench c3`, time in QPs, low-rank over dense: at dough
+/// size the count says 0.49 and knead's kernels take 0.61–0.69, faer 0.75–0.77; on the
+/// flatten scene's quasi-static LCS the count says 0.68 and knead's AVX-512 / AVX2 kernels
+/// take 0.95–0.98 / 0.88–0.91, faer 1.14–1.16).
+pub(super) fn low_rank_pays(n: usize, nv: usize, r: usize, big_n: usize, factor: f64) -> bool {
     let (n, nv, r, big_n) = (n as f64, nv as f64, r as f64, big_n as f64);
     let through_rows = if 4.0 * r < 3.0 * n {
         2.0 * r * r * nv + 2.0 * nv * nv * r + 2.0 * nv * r * n
@@ -158,12 +168,25 @@ pub(super) fn low_rank_pays(n: usize, nv: usize, r: usize, big_n: usize) -> bool
         + 2.0 * n * n * nv
         + 2.0 * r * nv * n;
     let shared = 4.0 * n.powi(3);
-    setup + big_n * (low_stage + shared) < 0.8 * big_n * (dense_stage + shared)
+    setup + big_n * (low_stage + shared) < factor * big_n * (dense_stage + shared)
 }
 
-/// Relative size below which a pivot of [`semidefinite_factor`] counts as zero: S's
-/// dependent directions come out at rounding, ~10⁻¹⁶ of its largest diagonal.
+/// [`low_rank_pays`]'s factor on knead's kernels.
+pub(super) const LOW_RANK_FACTOR_KNEAD: f64 = 0.7;
+
+/// [`low_rank_pays`]'s factor on faer.
+pub(super) const LOW_RANK_FACTOR_FAER: f64 = 0.6;
+
+/// Relative size below which a pivot of [`semidefinite_factor`] counts as zero (S scaled to a
+/// unit diagonal): S's dependent directions come out at rounding, ~10⁻¹⁶.
 const RANK_TOLERANCE: f64 = 1e-13;
+
+/// The largest condition of Q_vv (estimated by its Cholesky factor's diagonal, squared: a
+/// lower bound) the low-rank recursion inverts; beyond it the dense recursion runs. The
+/// low-rank answer's difference from the dense one grows with it: on the dough-size QP with
+/// its λ weight thinned, 2.5·10⁻⁹ of the solution's size at an estimate of 10⁵, 1.9·10⁻⁶ at
+/// 10⁸, 2·10⁻³ at 10¹¹. The planner's QPs estimate 10³–10⁵.
+const MAX_INPUT_CONDITION: f64 = 1e6;
 
 /// A factor L (r × r, its columns from the rank on zero) with L Lᵀ = S for the symmetric
 /// positive semidefinite `s` (overwritten), by Cholesky with diagonal pivoting stopped where
@@ -175,13 +198,26 @@ const RANK_TOLERANCE: f64 = 1e-13;
 fn semidefinite_factor(
     s: &mut DMatrix<f64>,
     l: &mut DMatrix<f64>,
+    scale: &mut DVector<f64>,
     pivoted: &mut [bool],
 ) -> Option<usize> {
     let r = s.nrows();
     l.fill(0.0);
     pivoted.fill(false);
-    let largest = (0..r).map(|i| s[(i, i)]).fold(0.0, f64::max);
-    let tol = RANK_TOLERANCE * largest;
+    // D S D with D = diag(S)^(−1/2): the tolerance is then relative to each row's own size.
+    for i in 0..r {
+        let d = s[(i, i)];
+        if !(d > 0.0 && d.is_finite()) {
+            return None;
+        }
+        scale[i] = d.sqrt().recip();
+    }
+    for j in 0..r {
+        for i in 0..r {
+            s[(i, j)] *= scale[i] * scale[j];
+        }
+    }
+    let tol = RANK_TOLERANCE;
     let mut rank = 0;
     while rank < r {
         let (mut p, mut d) = (usize::MAX, f64::NEG_INFINITY);
@@ -216,14 +252,20 @@ fn semidefinite_factor(
         }
         rank += 1;
     }
+    // L = D⁻¹ L' for D S D = L' L'ᵀ.
+    for j in 0..rank {
+        for i in 0..r {
+            l[(i, j)] /= scale[i];
+        }
+    }
     Some(rank)
 }
 
 impl RiccatiWorkspace {
     /// The QP by the low-rank recursion, for a time-invariant LCS with one G whose stage terms
-    /// are assembled (`stage_terms` of the last stage): `Some(r)` when it solved, `None` when
-    /// it does not apply or a factorisation failed (then `out` is to be overwritten by the
-    /// dense recursion).
+    /// are assembled (`stage_terms` of the last stage): `Some` when it solved, `None` when it
+    /// does not apply, a factorisation failed or the forward pass met a non-finite state (then
+    /// `out` is to be overwritten by the dense recursion).
     pub(super) fn solve_low_rank(
         &mut self,
         lcs: &Lcs,
@@ -232,15 +274,19 @@ impl RiccatiWorkspace {
         g: &[DVector<f64>],
         target: &[DVector<f64>],
         out: &mut QpSolution,
-    ) -> Result<Option<usize>, QpError> {
+    ) -> Option<LowRankReport> {
         let (n, m, p) = (self.n, self.m, self.p);
         let (nv, r, big_n) = (m + p, self.r, self.big_n);
         let forced = self.stage_solve == super::StageSolve::LowRank;
-        if r == 0 || !(forced || low_rank_pays(n, nv, r, big_n)) {
-            return Ok(None);
+        let factor = match self.linalg.resolved() {
+            Linalg::Faer => LOW_RANK_FACTOR_FAER,
+            _ => LOW_RANK_FACTOR_KNEAD,
+        };
+        if r == 0 || !(forced || low_rank_pays(n, nv, r, big_n, factor)) {
+            return None;
         }
         if !self.low_rank_setup(lcs) {
-            return Ok(None);
+            return None;
         }
         let la = self.linalg;
         self.terminal_cost(cost);
@@ -286,7 +332,7 @@ impl RiccatiWorkspace {
             mm(la, &mut lr.kk, 1.0, &lr.lst, &lr.pl[k], 1.0);
             symmetrise(&mut lr.kk);
             if !cholesky(la, &mut lr.kk, &mut self.scratch) {
-                return Ok(None);
+                return None;
             }
             lr.kk.transpose_to(&mut lr.kkt);
             // W = Lᵀ [Y l], X = Wᵀ K⁻¹.
@@ -324,10 +370,16 @@ impl RiccatiWorkspace {
             self.v.gemv_tr(-1.0, &lr.bq, &lr.om, 0.0);
             self.v.gemv_tr(-1.0, &lr.k0t, &self.x, 1.0);
             self.v -= &lr.k0[k];
-            self.store_and_step(lcs.stage(k), k, out)?;
+            if self.store_and_step(lcs.stage(k), k, out).is_err() {
+                // The dense recursion overwrites every stage and says what failed.
+                return None;
+            }
         }
         out.x_terminal.copy_from(&self.x);
-        Ok(Some(r))
+        Some(LowRankReport {
+            rows: r,
+            rank: self.low.rank,
+        })
     }
 
     /// The once-per-QP terms of the low-rank recursion from the assembled q_xx, q_vv, q_vx
@@ -340,6 +392,16 @@ impl RiccatiWorkspace {
         let lr = &mut self.low;
         lr.lv.copy_from(&self.qvv);
         if !cholesky(la, &mut lr.lv, &mut self.scratch) {
+            return false;
+        }
+        // Q_vv alone is inverted here (the dense recursion only ever factors T_vv = Q_vv +
+        // B̄ᵀ P B̄, better conditioned): a nearly singular Q_vv goes to the dense recursion.
+        let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+        for i in 0..nv {
+            (lo, hi) = (lo.min(lr.lv[(i, i)]), hi.max(lr.lv[(i, i)]));
+        }
+        let bound = MAX_INPUT_CONDITION.recip() * hi * hi;
+        if lo.is_nan() || hi.is_nan() || lo * lo < bound {
             return false;
         }
         lr.lv.transpose_to(&mut lr.lvt);
@@ -355,8 +417,9 @@ impl RiccatiWorkspace {
             0.0,
         );
         symmetrise(&mut lr.s);
-        if semidefinite_factor(&mut lr.s, &mut lr.ls, &mut lr.pivoted).is_none() {
-            return false;
+        match semidefinite_factor(&mut lr.s, &mut lr.ls, &mut lr.s_scale, &mut lr.pivoted) {
+            Some(rank) => lr.rank = rank,
+            None => return false,
         }
         lr.ls.transpose_to(&mut lr.lst);
         // K₀ᵀ = Q_vxᵀ Q_vv⁻¹, Q̃ = Q_xx − K₀ᵀ Q_vx, Ĝ = B̃ K₀, Ã = A − U Ĝ.
@@ -376,5 +439,56 @@ impl RiccatiWorkspace {
         }
         lr.a_tilde.transpose_to(&mut lr.a_tilde_t);
         true
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A deterministic uniform number in [−1, 1).
+    fn lcg(seed: &mut u64) -> f64 {
+        *seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((*seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    }
+
+    /// S = W Wᵀ of a known rank, its rows scaled over twelve orders of magnitude (a row of
+    /// size 10⁻⁶ is independent, not zero): the factor has that rank and L Lᵀ = S.
+    #[test]
+    fn the_pivoted_factor_finds_the_rank_of_rows_of_any_size() {
+        let mut seed = 3;
+        for (r, rank) in [(6, 6), (9, 5), (12, 1), (20, 13)] {
+            let w = DMatrix::from_fn(r, rank, |i, _| {
+                lcg(&mut seed) * 10f64.powi(-2 * (i % 4) as i32)
+            });
+            let s0 = &w * w.transpose();
+            let (mut s, mut l) = (s0.clone(), DMatrix::zeros(r, r));
+            let (mut scale, mut pivoted) = (DVector::zeros(r), vec![false; r]);
+            let found = semidefinite_factor(&mut s, &mut l, &mut scale, &mut pivoted);
+            assert_eq!(found, Some(rank), "r {r}");
+            // Each entry against its row's and column's size (the rows differ by 10¹²).
+            let back = &l * l.transpose();
+            for i in 0..r {
+                for j in 0..r {
+                    let size = (s0[(i, i)] * s0[(j, j)]).sqrt();
+                    let err = (back[(i, j)] - s0[(i, j)]).abs() / size;
+                    assert!(err < 1e-12, "r {r}: ({i}, {j}) off by {err:e} of its size");
+                }
+            }
+            assert!(l.columns(rank, r - rank).iter().all(|&x| x == 0.0));
+        }
+    }
+
+    #[test]
+    fn an_indefinite_matrix_is_refused() {
+        let mut s = DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 1.0]);
+        let mut l = DMatrix::zeros(2, 2);
+        let (mut scale, mut pivoted) = (DVector::zeros(2), vec![false; 2]);
+        assert_eq!(
+            semidefinite_factor(&mut s, &mut l, &mut scale, &mut pivoted),
+            None
+        );
     }
 }

@@ -210,7 +210,15 @@ fn fci_scenario(seconds: f64, bridge_rt: knead_rt::RtSettings) -> Result<Option<
         &workspace,
         &target,
         super::sibling_exe("knead-bridge")?,
-        format!("kbfci{}_", std::process::id()),
+        format!(
+            "kbfci{}{}_",
+            std::process::id(),
+            if bridge_rt.fifo_priority.is_some() {
+                "f"
+            } else {
+                ""
+            }
+        ),
         dir.path().to_path_buf(),
         seconds,
     );

@@ -279,9 +279,14 @@ struct FlattenProblem {
 const ROUNDS: usize = 5;
 
 /// The Riccati path on every back end of its dense kernels this CPU runs (knead's own on
-/// each kernel, faer), on the dough-size and the flatten scene's problems at admm_iter 3 and
-/// 10, interleaved in rounds: per case each back end's median and p99 and faer's median over
-/// knead's on each of its kernels.
+/// each kernel, faer), each on the default stage solve (`StageSolve::Auto`: the low-rank
+/// recursion where it pays; key: the back end's name) and on the dense one (key
+/// `NAME_dense`), on the dough-size and the flatten scene's problems at admm_iter 3 and 10,
+/// interleaved in rounds: per case each configuration's median, p99, median time in QPs and
+/// QPs solved through B̄'s rank; per back end the default over the dense recursion, for the
+/// whole solve (`low_rank_over_dense_NAME`) and its QPs alone (`low_rank_qp_over_dense_NAME`),
+/// and how far apart their first plans are (`low_rank_plan_difference_NAME`, of 1 + the
+/// plan's size); and faer's median over knead's on each of its kernels, both on the default.
 fn backend_cases(
     dough: &Problem,
     dough_x0: &DVector<f64>,
@@ -322,6 +327,9 @@ fn backend_cases(
                 .collect();
             let mut times = vec![Vec::with_capacity(solves); configs.len()];
             let mut low_rank_qps = vec![0usize; configs.len()];
+            let mut qp_times = vec![Vec::with_capacity(solves); configs.len()];
+            // Each configuration's first plan from x0, to compare the stage solves' answers.
+            let mut first_plans: Vec<Option<Vec<DVector<f64>>>> = vec![None; configs.len()];
             let per_round = solves.div_ceil(ROUNDS);
             for round in 0..ROUNDS {
                 // A different configuration first in each round.
@@ -334,6 +342,10 @@ fn backend_cases(
                         let plan = c3.solve(&x).map_err(|e| e.to_string())?;
                         t.push(start.elapsed().as_secs_f64() * 1e6);
                         low_rank_qps[b] += plan.stats.low_rank_qps;
+                        qp_times[b].push(plan.stats.qp_time.as_secs_f64() * 1e6);
+                        if round == 0 && k == 0 {
+                            first_plans[b] = Some(plan.z);
+                        }
                         let i = k % x.len();
                         x[i] += 1e-4;
                     }
@@ -341,12 +353,18 @@ fn backend_cases(
             }
             let mut case = Map::new();
             let mut medians = Vec::new();
-            for (((linalg, stage_solve), t), lr) in
-                configs.iter().zip(&mut times).zip(&low_rank_qps)
+            let mut qp_medians = Vec::new();
+            for ((((linalg, stage_solve), t), lr), qt) in configs
+                .iter()
+                .zip(&mut times)
+                .zip(&low_rank_qps)
+                .zip(&mut qp_times)
             {
                 t.sort_by(f64::total_cmp);
+                qt.sort_by(f64::total_cmp);
                 let median = percentile(t, 0.5);
                 medians.push(median);
+                qp_medians.push(percentile(qt, 0.5));
                 let key = match stage_solve {
                     StageSolve::Dense => format!("{}_dense", linalg.name()),
                     _ => linalg.name(),
@@ -354,7 +372,7 @@ fn backend_cases(
                 case.insert(
                     key,
                     json!({"median_us": median, "p99_us": percentile(t, 0.99), "solves": t.len(),
-                           "low_rank_qps": lr}),
+                           "qp_median_us": percentile(qt, 0.5), "low_rank_qps": lr}),
                 );
             }
             // configs: (backend, Auto), (backend, Dense) in backend order; faer last.
@@ -365,6 +383,23 @@ fn backend_cases(
                     format!("low_rank_over_dense_{}", linalg.name()),
                     json!(low / dense),
                 );
+                case.insert(
+                    format!("low_rank_qp_over_dense_{}", linalg.name()),
+                    json!(qp_medians[2 * i] / qp_medians[2 * i + 1]),
+                );
+                // max |z_low − z_dense| / (1 + max |z_dense|) over the first plan's stages.
+                if let (Some(a), Some(b)) = (&first_plans[2 * i], &first_plans[2 * i + 1]) {
+                    let diff = a
+                        .iter()
+                        .zip(b)
+                        .map(|(x, y)| (x - y).amax())
+                        .fold(0.0, f64::max);
+                    let size = b.iter().map(|y| y.amax()).fold(0.0, f64::max);
+                    case.insert(
+                        format!("low_rank_plan_difference_{}", linalg.name()),
+                        json!(diff / (1.0 + size)),
+                    );
+                }
                 if *linalg != knead_c3::Linalg::Faer {
                     case.insert(format!("faer_over_{}", linalg.name()), json!(faer / low));
                 }
