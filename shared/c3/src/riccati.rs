@@ -80,6 +80,16 @@ pub enum StageSolve {
     Dense,
 }
 
+/// One QP's data, as the recursions take it.
+#[derive(Clone, Copy)]
+struct QpRef<'a> {
+    lcs: &'a Lcs,
+    cost: &'a Cost,
+    x_init: &'a DVector<f64>,
+    g: &'a [DVector<f64>],
+    target: &'a [DVector<f64>],
+}
+
 /// Every buffer of one problem size (n_x, m, n_u, N).
 #[derive(Debug, Clone)]
 pub struct RiccatiWorkspace {
@@ -434,18 +444,25 @@ impl RiccatiWorkspace {
             });
         }
         let invariant = lcs_invariant && g.iter().all(|gk| gk == &g[0]);
+        let qp = QpRef {
+            lcs,
+            cost,
+            x_init,
+            g,
+            target,
+        };
         let mut terms_ready = false;
         if invariant && self.stage_solve != StageSolve::Dense {
             self.stage_terms(lcs.stage(big_n - 1), cost, &g[big_n - 1], true);
             terms_ready = true;
-            if let Some(low_rank) = self.solve_low_rank(lcs, cost, x_init, g, target, out) {
+            if let Some(low_rank) = self.solve_low_rank(&qp, out) {
                 return Ok(RiccatiReport {
                     regularised_stages: 0,
                     low_rank: Some(low_rank),
                 });
             }
         }
-        self.solve_dense(lcs, invariant, terms_ready, cost, x_init, g, target, out)
+        self.solve_dense(&qp, invariant, terms_ready, out)
     }
 
     /// The stage's quadratic terms q_xx, q_vv, q_vx: from the kept products, rescaled, when
@@ -558,18 +575,20 @@ impl RiccatiWorkspace {
 
     /// The recursion that factors every stage's (m + k)-square block T_vv (`terms_ready`: the
     /// last stage's quadratic terms are assembled already).
-    #[allow(clippy::too_many_arguments)]
     fn solve_dense(
         &mut self,
-        lcs: &Lcs,
+        qp: &QpRef<'_>,
         invariant: bool,
         terms_ready: bool,
-        cost: &Cost,
-        x_init: &DVector<f64>,
-        g: &[DVector<f64>],
-        target: &[DVector<f64>],
         out: &mut QpSolution,
     ) -> Result<RiccatiReport, QpError> {
+        let QpRef {
+            lcs,
+            cost,
+            x_init,
+            g,
+            target,
+        } = *qp;
         let (n, m, p) = (self.n, self.m, self.p);
         let big_n = self.big_n;
         let nv = m + p;

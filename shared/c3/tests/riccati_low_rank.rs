@@ -122,6 +122,21 @@ fn network_qp(q_dim: usize, m: usize, extra: usize, big_n: usize, seed: &mut u64
     (lcs, cost, vec![g1; big_n], target, x0)
 }
 
+/// The time-invariant dough-size QP with consensus weight `w` on every λ and none on η.
+fn dough_size_with_lambda_weight(w: f64) -> Qp {
+    let (lcs, cost, mut g, target, x0) = dough_size_qp(false);
+    let (nx, m, nu) = (lcs.nx(), lcs.nlambda(), lcs.nu());
+    for gk in &mut g {
+        for i in nx..nx + m {
+            gk[i] = w;
+        }
+        for i in nx + m + nu..gk.len() {
+            gk[i] = 0.0;
+        }
+    }
+    (lcs, cost, g, target, x0)
+}
+
 #[test]
 fn the_dough_size_qp_goes_through_rank_27_to_the_dense_answer_on_every_back_end() {
     // G as given, and grown a thousandfold as late ADMM iterations grow it.
@@ -207,29 +222,12 @@ fn it_stands_aside_where_it_does_not_apply() {
     assert_eq!(out, solve(&qp, Linalg::Knead, StageSolve::Dense).0);
     // Q_vv factorable but nearly singular (λ weight 10⁻¹², none on η: condition ≈ 10¹¹, where
     // the low-rank answer would be off by 2·10⁻³ of its size): not inverted alone.
-    let (lcs, cost, mut g, target, x0) = dough_size_qp(false);
-    let (nx, m, nu) = (lcs.nx(), lcs.nlambda(), lcs.nu());
-    for gk in &mut g {
-        for i in nx..nx + m {
-            gk[i] = 1e-12;
-        }
-        for i in nx + m + nu..gk.len() {
-            gk[i] = 0.0;
-        }
-    }
-    let qp = (lcs, cost, g, target, x0);
+    let qp = dough_size_with_lambda_weight(1e-12);
     let (out, report) = solve(&qp, Linalg::Knead, StageSolve::LowRank);
     assert_eq!(report.low_rank, None);
     assert_eq!(out, solve(&qp, Linalg::Knead, StageSolve::Dense).0);
     // Q_vv singular (no consensus weight on λ or η): the dense recursion, regularised.
-    let (lcs, cost, mut g, target, x0) = dough_size_qp(false);
-    let (nx, m, nu) = (lcs.nx(), lcs.nlambda(), lcs.nu());
-    for gk in &mut g {
-        for i in (nx..nx + m).chain(nx + m + nu..gk.len()) {
-            gk[i] = 0.0;
-        }
-    }
-    let qp = (lcs, cost, g, target, x0);
+    let qp = dough_size_with_lambda_weight(0.0);
     let (out, report) = solve(&qp, Linalg::Knead, StageSolve::LowRank);
     assert_eq!(report.low_rank, None);
     assert!(report.regularised_stages > 0);
@@ -240,17 +238,7 @@ fn it_stands_aside_where_it_does_not_apply() {
 fn a_thin_input_weight_within_the_bound_still_agrees() {
     // λ weight 10⁻⁶, none on η: Q_vv's condition ≈ 10⁵, inside the bound the low-rank
     // recursion accepts; the answer within 10⁻⁸ of the dense one.
-    let (lcs, cost, mut g, target, x0) = dough_size_qp(false);
-    let (nx, m, nu) = (lcs.nx(), lcs.nlambda(), lcs.nu());
-    for gk in &mut g {
-        for i in nx..nx + m {
-            gk[i] = 1e-6;
-        }
-        for i in nx + m + nu..gk.len() {
-            gk[i] = 0.0;
-        }
-    }
-    let qp = (lcs, cost, g, target, x0);
+    let qp = dough_size_with_lambda_weight(1e-6);
     let (low, report) = solve(&qp, Linalg::Knead, StageSolve::Auto);
     assert!(report.low_rank.is_some(), "{report:?}");
     let (dense, _) = solve(&qp, Linalg::Knead, StageSolve::Dense);

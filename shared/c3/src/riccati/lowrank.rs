@@ -26,10 +26,10 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use super::{LowRankReport, RiccatiWorkspace, symmetrise};
+use super::{LowRankReport, QpRef, RiccatiWorkspace, symmetrise};
 use crate::dense::{Linalg, cholesky, mm, solve_right};
 use crate::lcs::Lcs;
-use crate::qp::{Cost, QpSolution};
+use crate::qp::QpSolution;
 
 /// The low-rank recursion's buffers. Those of size r are sized at the first solve of a rank
 /// (the only allocation, repeated only if the LCS's row structure changes).
@@ -268,13 +268,16 @@ impl RiccatiWorkspace {
     /// `out` is to be overwritten by the dense recursion).
     pub(super) fn solve_low_rank(
         &mut self,
-        lcs: &Lcs,
-        cost: &Cost,
-        x_init: &DVector<f64>,
-        g: &[DVector<f64>],
-        target: &[DVector<f64>],
+        qp: &QpRef<'_>,
         out: &mut QpSolution,
     ) -> Option<LowRankReport> {
+        let QpRef {
+            lcs,
+            cost,
+            x_init,
+            g,
+            target,
+        } = *qp;
         let (n, m, p) = (self.n, self.m, self.p);
         let (nv, r, big_n) = (m + p, self.r, self.big_n);
         let forced = self.stage_solve == super::StageSolve::LowRank;
