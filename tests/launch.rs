@@ -8,7 +8,7 @@ use std::process::{Command, Output, Stdio};
 use std::time::Duration;
 
 use knead_bus::PREFIX_ENV;
-use knead_tests::{Guarded, TestBus, wait_until, workspace_bin, workspace_root};
+use knead_tests::{Guarded, TestBus, output_ok, wait_until, workspace_bin, workspace_root};
 
 const PEER: &str = env!("CARGO_BIN_EXE_knead-test-peer");
 
@@ -205,18 +205,13 @@ fn malformed_launch_files_name_the_file_and_the_field() {
 
 #[test]
 fn print_systemd_writes_units_with_the_real_time_limits() {
-    let out = Command::new(workspace_bin("knead"))
-        .args(["launch", "--print-systemd"])
-        .arg(workspace_root().join("shared/launch/franka.toml"))
-        .current_dir(workspace_root())
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let out = output_ok(
+        Command::new(workspace_bin("knead"))
+            .args(["launch", "--print-systemd"])
+            .arg(workspace_root().join("shared/launch/franka.toml"))
+            .current_dir(workspace_root()),
     );
-    let text = String::from_utf8_lossy(&out.stdout);
+    let text = String::from_utf8_lossy(&out);
     for needle in [
         "# file: knead-franka.target",
         "# file: knead-franka-bridge.service",

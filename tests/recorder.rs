@@ -10,7 +10,8 @@ use std::time::Duration;
 
 use knead_bus::PREFIX_ENV;
 use knead_tests::{
-    Guarded, TestBus, shallowest_buffer, venv_python, wait_until, workspace_bin, workspace_root,
+    Guarded, TestBus, output_ok, shallowest_buffer, venv_python, wait_until, workspace_bin,
+    workspace_root,
 };
 use serde_json::Value;
 
@@ -177,17 +178,12 @@ fn a_killed_recorder_loses_only_the_open_chunk_and_recovers() {
 
     // An independent streaming reader: how many messages do the completed chunks hold?
     let stream = |f: &Path| -> Value {
-        let out = Command::new(venv_python())
-            .arg(workspace_root().join("tests/python/stream_count.py"))
-            .arg(f)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
+        let out = output_ok(
+            Command::new(venv_python())
+                .arg(workspace_root().join("tests/python/stream_count.py"))
+                .arg(f),
         );
-        serde_json::from_slice(&out.stdout).unwrap()
+        serde_json::from_slice(&out).unwrap()
     };
     let readable = stream(&file)["messages"].as_u64().unwrap();
     assert!(readable > 0, "completed chunks are readable");

@@ -39,19 +39,22 @@ pub fn target_profile_dir() -> PathBuf {
     deps.parent().expect("profile dir").to_path_buf()
 }
 
-/// Runs `knead ARGS…`, asserts that it succeeded (its stderr in the message) and returns its
-/// stdout.
-pub fn knead_ok<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> Vec<u8> {
-    let out = Command::new(workspace_bin("knead"))
-        .args(args)
-        .output()
-        .unwrap();
+/// Runs `cmd` to its end, asserts that it succeeded (its stderr in the message) and returns
+/// its stdout.
+pub fn output_ok(cmd: &mut Command) -> Vec<u8> {
+    let out = cmd.output().unwrap();
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
     out.stdout
+}
+
+/// Runs `knead ARGS…`, asserts that it succeeded (its stderr in the message) and returns its
+/// stdout.
+pub fn knead_ok<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> Vec<u8> {
+    output_ok(Command::new(workspace_bin("knead")).args(args))
 }
 
 /// A workspace binary (`knead`, `knead-recorder`) built beside the tests.
