@@ -360,6 +360,7 @@ pub fn run(
     let mut seq = 0u64;
     let mut scene_time_ns = 0i64;
     let mut planner_alive = true;
+    let mut stop_requested = false;
     let mut last_recv = 0u64;
     'session: loop {
         let mut law_state = LawState {
@@ -424,7 +425,8 @@ pub fn run(
                 .map(|i| (tau_prev[i] - before[i]).abs())
                 .fold(0.0, f64::max);
             stats.max_torque_step = stats.max_torque_step.max(step);
-            let stop = stats.ticks.is_multiple_of(100) && node.termination_requested();
+            // The stop asked for on an earlier tick (the check itself runs after the send).
+            let stop = stop_requested;
             let written = if stop {
                 control.write_once(&motion_finished(Torques::new([0.0; 7])))
             } else {
@@ -465,6 +467,7 @@ pub fn run(
                 return Ok(stats);
             }
             if stats.ticks.is_multiple_of(100) {
+                stop_requested = node.termination_requested();
                 node.cleanup_dead_nodes();
                 planner_alive = ports.plans.publisher_count() > 0;
             }

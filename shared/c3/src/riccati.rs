@@ -67,9 +67,13 @@ pub enum StageSolve {
     /// (the model's λ act on the state through its velocities, or its positions when the
     /// dough is quasi-static), the stage cost's input block Q_vv is factored once per QP and
     /// each stage factors an r-square block instead of its (m + k)-square one
-    /// (`riccati/lowrank.rs`; taken when its count of multiply-adds is under 0.8 of the
-    /// dense recursion's). Falls back to [`StageSolve::Dense`] — the same QP, the same
-    /// answer to rounding — when Q_vv is not positive definite.
+    /// (`riccati/lowrank.rs`; taken when its count of multiply-adds is under 0.7 of the
+    /// dense recursion's on knead's kernels, 0.6 on faer). It runs [`StageSolve::Dense`]
+    /// instead — the same QP — when Q_vv does not factor or its estimated condition exceeds
+    /// 10⁷, S is not semidefinite, a stage's K does not factor, or its forward pass meets a
+    /// non-finite state. Its answer differs from the dense one's by rounding amplified by
+    /// Q_vv's condition: 10⁻¹⁴ of the solution's size at dough size, 2·10⁻¹¹ on the flatten
+    /// scene's LCS (condition ≈ 2·10⁶), up to ~4·10⁻⁸ at the bound.
     #[default]
     Auto,
     /// Through B̄'s rank wherever it applies (time-invariant, one G, the factorisations

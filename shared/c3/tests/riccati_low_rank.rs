@@ -221,7 +221,7 @@ fn it_stands_aside_where_it_does_not_apply() {
     assert_eq!(report.low_rank, None);
     assert_eq!(out, solve(&qp, Linalg::Knead, StageSolve::Dense).0);
     // Q_vv factorable but nearly singular (λ weight 10⁻¹², none on η: condition ≈ 10¹¹, where
-    // the low-rank answer would be off by 2·10⁻³ of its size): not inverted alone.
+    // the low-rank answer would be off by 4·10⁻⁴ of 1 + its size): not inverted alone.
     let qp = dough_size_with_lambda_weight(1e-12);
     let (out, report) = solve(&qp, Linalg::Knead, StageSolve::LowRank);
     assert_eq!(report.low_rank, None);
@@ -236,7 +236,7 @@ fn it_stands_aside_where_it_does_not_apply() {
 
 #[test]
 fn a_thin_input_weight_within_the_bound_still_agrees() {
-    // λ weight 10⁻⁶, none on η: Q_vv's condition ≈ 10⁵, inside the bound the low-rank
+    // λ weight 10⁻⁶, none on η: Q_vv's condition ≈ 10⁵, inside the bound (10⁷) the low-rank
     // recursion accepts; the answer within 10⁻⁸ of the dense one.
     let qp = dough_size_with_lambda_weight(1e-6);
     let (low, report) = solve(&qp, Linalg::Knead, StageSolve::Auto);
@@ -245,4 +245,28 @@ fn a_thin_input_weight_within_the_bound_still_agrees() {
     let diff = relative_difference(&low, &dense);
     eprintln!("λ weight 10⁻⁶: {diff:.2e} from the dense recursion");
     assert!(diff <= 1e-8, "{diff:.3e}");
+}
+
+#[test]
+fn dependent_rows_and_a_thin_weight_together_agree() {
+    // As on the flatten scene: B̄'s rows dependent (S singular) and Q_vv's condition well
+    // above 1, its λ weights thinned a hundredfold.
+    let mut seed = 77;
+    let (lcs, cost, mut g, target, x0) = network_qp(9, 30, 3, 5, &mut seed);
+    let (nx, m) = (lcs.nx(), lcs.nlambda());
+    for gk in &mut g {
+        for i in nx..nx + m {
+            gk[i] *= 1e-2;
+        }
+    }
+    let qp = (lcs, cost, g, target, x0);
+    let (low, report) = solve(&qp, Linalg::Knead, StageSolve::LowRank);
+    assert_eq!(report.low_rank, Some(LowRankReport { rows: 12, rank: 9 }));
+    let (dense, _) = solve(&qp, Linalg::Knead, StageSolve::Dense);
+    let diff = relative_difference(&low, &dense);
+    eprintln!("dependent rows, thin weight: {diff:.2e} from the dense recursion");
+    assert!(diff <= 1e-10, "{diff:.3e}");
+    let (lcs, cost, g, target, x0) = &qp;
+    let clarabel = solve_qp(lcs, cost, &Bounds::default(), x0, g, target).unwrap();
+    assert!(relative_difference(&low, &clarabel) <= 1e-6);
 }

@@ -167,6 +167,20 @@ mod tests {
     use super::*;
 
     #[test]
+    fn settings_go_through_the_environment_and_back() {
+        let s = RtSettings {
+            fifo_priority: Some(90),
+            cpus: vec![1, 3],
+            lock_memory: true,
+        };
+        let vars = s.to_env();
+        let lookup = |k: &str| vars.iter().find(|(n, _)| *n == k).map(|(_, v)| v.clone());
+        assert_eq!(RtSettings::from_vars(lookup).unwrap(), Some(s));
+        assert!(RtSettings::default().to_env().is_empty());
+        assert_eq!(RtSettings::from_vars(|_| None).unwrap(), None);
+    }
+
+    #[test]
     fn cpus_parse_and_bad_requests_are_refused_with_a_reason() {
         assert_eq!(RtSettings::parse_cpus("0, 1").unwrap(), vec![0, 1]);
         assert!(RtSettings::parse_cpus("a").is_err());
@@ -229,17 +243,22 @@ impl RtSettings {
 
     /// The settings handed over in the environment ([`env`]); `None` when none were.
     pub fn from_env() -> Result<Option<RtSettings>, String> {
-        let priority = match std::env::var(env::PRIORITY) {
-            Ok(p) => Some(p.trim().parse::<i32>().map_err(|_| {
+        Self::from_vars(|k| std::env::var(k).ok())
+    }
+
+    /// [`RtSettings::from_env`] on variables looked up by `var` (the environment, or a list).
+    pub fn from_vars(var: impl Fn(&str) -> Option<String>) -> Result<Option<RtSettings>, String> {
+        let priority = match var(env::PRIORITY) {
+            Some(p) => Some(p.trim().parse::<i32>().map_err(|_| {
                 format!("{}: expected a priority 1 ..= 99, got `{p}`", env::PRIORITY)
             })?),
-            Err(_) => None,
+            None => None,
         };
-        let cpus = match std::env::var(env::CPUS) {
-            Ok(c) => Self::parse_cpus(&c).map_err(|e| format!("{}: {e}", env::CPUS))?,
-            Err(_) => Vec::new(),
+        let cpus = match var(env::CPUS) {
+            Some(c) => Self::parse_cpus(&c).map_err(|e| format!("{}: {e}", env::CPUS))?,
+            None => Vec::new(),
         };
-        let lock_memory = std::env::var(env::MLOCKALL).is_ok_and(|v| v == "1");
+        let lock_memory = var(env::MLOCKALL).is_some_and(|v| v == "1");
         let s = RtSettings {
             fifo_priority: priority,
             cpus,

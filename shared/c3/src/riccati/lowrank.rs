@@ -20,9 +20,11 @@
 //! and r-sized work, against the dense recursion's nv-sized factorisation, solve and update:
 //! about half the multiply-adds at dough size.
 //!
-//! Exact algebra on the same QP: the answer equals the dense recursion's to rounding
-//! (`tests/riccati_low_rank.rs`). When Q_vv or a stage's K does not factor (a singular
-//! consensus weight) or S is not semidefinite, the caller runs the dense recursion instead.
+//! Exact algebra on the same QP: the answer equals the dense recursion's to rounding, which
+//! Q_vv's condition amplifies (it alone is inverted here; bounded by `MAX_INPUT_CONDITION`;
+//! `tests/riccati_low_rank.rs`). When Q_vv or a stage's K does not factor (a singular
+//! consensus weight), Q_vv's estimated condition exceeds the bound, S is not semidefinite or
+//! the forward pass meets a non-finite state, the caller runs the dense recursion instead.
 
 use nalgebra::{DMatrix, DVector};
 
@@ -48,6 +50,9 @@ pub(super) struct LowRank {
     /// (Q_vv⁻¹ q_v)ᵀ of the stage being formed (1 × nv), per stage k₀, and d̃, B̃ k₀.
     k0_row: DMatrix<f64>,
     k0: Vec<DVector<f64>>,
+    /// The condition estimate's power-step vectors (nv).
+    cond_w: DVector<f64>,
+    cond_y: DVector<f64>,
     d_tilde: DVector<f64>,
     bk0: DVector<f64>,
     // r-sized.
@@ -90,6 +95,8 @@ impl LowRank {
             a_tilde_t: z(n, n),
             k0_row: z(1, nv),
             k0: vec![DVector::zeros(nv); big_n],
+            cond_w: DVector::zeros(nv),
+            cond_y: DVector::zeros(nv),
             d_tilde: DVector::zeros(n),
             bk0: DVector::zeros(0),
             bq: z(0, nv),
@@ -177,16 +184,63 @@ pub(super) const LOW_RANK_FACTOR_KNEAD: f64 = 0.7;
 /// [`low_rank_pays`]'s factor on faer.
 pub(super) const LOW_RANK_FACTOR_FAER: f64 = 0.6;
 
+/// Power steps of [`input_condition`]'s estimate, each way.
+const CONDITION_STEPS: usize = 6;
+
+/// Q_vv's condition, estimated from below (`lr.lv` its factor, `lr.lvt` the transpose): the
+/// larger of its factor's diagonal ratio squared and λ_max / λ_min from a few power and
+/// inverse power steps from a fixed start. Once per QP, ≈ 4 nv² × 6 flops.
+fn input_condition(qvv: &DMatrix<f64>, la: Linalg, lr: &mut LowRank) -> f64 {
+    let nv = qvv.nrows();
+    let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+    for i in 0..nv {
+        (lo, hi) = (lo.min(lr.lv[(i, i)]), hi.max(lr.lv[(i, i)]));
+    }
+    let from_diagonal = (hi / lo).powi(2);
+    let start = |w: &mut DVector<f64>| {
+        w.iter_mut()
+            .enumerate()
+            .for_each(|(i, x)| *x = 1.0 + 0.5 * ((i * 7919) % 13) as f64 / 13.0);
+        w.normalize_mut();
+    };
+    // λ_max by power steps, into cond_w (cond_y the product).
+    start(&mut lr.cond_w);
+    let mut largest = 0.0;
+    for _ in 0..CONDITION_STEPS {
+        lr.cond_y.gemv(1.0, qvv, &lr.cond_w, 0.0);
+        largest = lr.cond_y.norm();
+        lr.cond_w.copy_from(&lr.cond_y);
+        lr.cond_w.unscale_mut(largest);
+    }
+    // 1 / λ_min by inverse power steps on the factor (k0_row as the solve's row).
+    start(&mut lr.cond_w);
+    let mut inverse = 0.0;
+    for _ in 0..CONDITION_STEPS {
+        lr.k0_row.row_mut(0).tr_copy_from(&lr.cond_w);
+        solve_right(la, &lr.lv, &lr.lvt, &mut lr.k0_row);
+        lr.cond_w.tr_copy_from(&lr.k0_row.row(0));
+        inverse = lr.cond_w.norm();
+        lr.cond_w.unscale_mut(inverse);
+    }
+    let from_powers = largest * inverse;
+    if from_powers.is_finite() && from_diagonal.is_finite() {
+        from_powers.max(from_diagonal)
+    } else {
+        f64::INFINITY
+    }
+}
+
 /// Relative size below which a pivot of [`semidefinite_factor`] counts as zero (S scaled to a
 /// unit diagonal): S's dependent directions come out at rounding, ~10⁻¹⁶.
 const RANK_TOLERANCE: f64 = 1e-13;
 
-/// The largest condition of Q_vv (estimated by its Cholesky factor's diagonal, squared: a
-/// lower bound) the low-rank recursion inverts; beyond it the dense recursion runs. The
-/// low-rank answer's difference from the dense one grows with it: on the dough-size QP with
-/// its λ weight thinned, 2.5·10⁻⁹ of the solution's size at an estimate of 10⁵, 1.9·10⁻⁶ at
-/// 10⁸, 2·10⁻³ at 10¹¹. The planner's QPs estimate 10³–10⁵.
-const MAX_INPUT_CONDITION: f64 = 1e6;
+/// The largest condition of Q_vv (estimated from below by [`input_condition`]) the low-rank
+/// recursion inverts; beyond it the dense recursion runs. The low-rank answer's difference
+/// from the dense one grows with it: on the dough-size QP with its λ weight thinned, 4·10⁻¹⁰
+/// of 1 + the solution's size at an estimate of 10⁵, 4·10⁻⁸ at 10⁷, 4·10⁻⁴ at 10¹¹; the
+/// planner's QPs estimate 10⁴–10⁵ at dough size and 2.3·10⁶ on the flatten scene's LCS, whose
+/// plans differ by 1.9·10⁻¹¹.
+const MAX_INPUT_CONDITION: f64 = 1e7;
 
 /// A factor L (r × r, its columns from the rank on zero) with L Lᵀ = S for the symmetric
 /// positive semidefinite `s` (overwritten), by Cholesky with diagonal pivoting stopped where
@@ -399,15 +453,10 @@ impl RiccatiWorkspace {
         }
         // Q_vv alone is inverted here (the dense recursion only ever factors T_vv = Q_vv +
         // B̄ᵀ P B̄, better conditioned): a nearly singular Q_vv goes to the dense recursion.
-        let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
-        for i in 0..nv {
-            (lo, hi) = (lo.min(lr.lv[(i, i)]), hi.max(lr.lv[(i, i)]));
-        }
-        let bound = MAX_INPUT_CONDITION.recip() * hi * hi;
-        if lo.is_nan() || hi.is_nan() || lo * lo < bound {
+        lr.lv.transpose_to(&mut lr.lvt);
+        if input_condition(&self.qvv, la, lr) > MAX_INPUT_CONDITION {
             return false;
         }
-        lr.lv.transpose_to(&mut lr.lvt);
         // B̃ Q_vv⁻¹ and S = (B̃ Q_vv⁻¹) B̃ᵀ = L Lᵀ.
         lr.bq.copy_from(&self.bc.view((0, 0), (r, nv)));
         solve_right(la, &lr.lv, &lr.lvt, &mut lr.bq);
