@@ -50,9 +50,8 @@ pub(super) struct LowRank {
     /// (Q_vv⁻¹ q_v)ᵀ of the stage being formed (1 × nv), per stage k₀, and d̃, B̃ k₀.
     k0_row: DMatrix<f64>,
     k0: Vec<DVector<f64>>,
-    /// The condition estimate's power-step vectors (nv).
+    /// The condition estimate's inverse-power-step vector (nv).
     cond_w: DVector<f64>,
-    cond_y: DVector<f64>,
     d_tilde: DVector<f64>,
     bk0: DVector<f64>,
     // r-sized.
@@ -96,7 +95,6 @@ impl LowRank {
             k0_row: z(1, nv),
             k0: vec![DVector::zeros(nv); big_n],
             cond_w: DVector::zeros(nv),
-            cond_y: DVector::zeros(nv),
             d_tilde: DVector::zeros(n),
             bk0: DVector::zeros(0),
             bq: z(0, nv),
@@ -184,49 +182,76 @@ pub(super) const LOW_RANK_FACTOR_KNEAD: f64 = 0.7;
 /// [`low_rank_pays`]'s factor on faer.
 pub(super) const LOW_RANK_FACTOR_FAER: f64 = 0.6;
 
-/// Power steps of [`input_condition`]'s estimate, each way.
-const CONDITION_STEPS: usize = 6;
+/// Inverse power steps of [`input_condition`].
+const CONDITION_STEPS: usize = 3;
 
-/// Q_vv's condition, estimated from below (`lr.lv` its factor, `lr.lvt` the transpose): the
-/// larger of its factor's diagonal ratio squared and λ_max / λ_min from a few power and
-/// inverse power steps from a fixed start. Once per QP, ≈ 4 nv² × 6 flops.
-fn input_condition(qvv: &DMatrix<f64>, la: Linalg, lr: &mut LowRank) -> f64 {
+/// Q_vv's condition, estimated from below (`lr.lv` its Cholesky factor): λ_max ≥ its largest
+/// diagonal entry, and ‖Q_vv⁻¹‖ ≥ ‖Q_vv⁻¹ w‖ from a few inverse power steps from a fixed start
+/// w; the larger of that and the factor's diagonal ratio squared. Once per QP, ≈ 3 nv² flops
+/// a step (a few µs at nv 105).
+fn input_condition(qvv: &DMatrix<f64>, lr: &mut LowRank) -> f64 {
     let nv = qvv.nrows();
-    let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+    let (mut lo, mut hi, mut diag) = (f64::INFINITY, 0.0f64, 0.0f64);
     for i in 0..nv {
         (lo, hi) = (lo.min(lr.lv[(i, i)]), hi.max(lr.lv[(i, i)]));
+        diag = diag.max(qvv[(i, i)]);
     }
-    let from_diagonal = (hi / lo).powi(2);
-    let start = |w: &mut DVector<f64>| {
-        w.iter_mut()
-            .enumerate()
-            .for_each(|(i, x)| *x = 1.0 + 0.5 * ((i * 7919) % 13) as f64 / 13.0);
-        w.normalize_mut();
-    };
-    // λ_max by power steps, into cond_w (cond_y the product).
-    start(&mut lr.cond_w);
-    let mut largest = 0.0;
-    for _ in 0..CONDITION_STEPS {
-        lr.cond_y.gemv(1.0, qvv, &lr.cond_w, 0.0);
-        largest = lr.cond_y.norm();
-        lr.cond_w.copy_from(&lr.cond_y);
-        lr.cond_w.unscale_mut(largest);
-    }
-    // 1 / λ_min by inverse power steps on the factor (k0_row as the solve's row).
-    start(&mut lr.cond_w);
+    let from_factor = (hi / lo).powi(2);
+    let w = &mut lr.cond_w;
+    w.iter_mut()
+        .enumerate()
+        .for_each(|(i, x)| *x = 1.0 + 0.5 * ((i * 7919) % 13) as f64 / 13.0);
+    w.normalize_mut();
     let mut inverse = 0.0;
     for _ in 0..CONDITION_STEPS {
-        lr.k0_row.row_mut(0).tr_copy_from(&lr.cond_w);
-        solve_right(la, &lr.lv, &lr.lvt, &mut lr.k0_row);
-        lr.cond_w.tr_copy_from(&lr.k0_row.row(0));
-        inverse = lr.cond_w.norm();
-        lr.cond_w.unscale_mut(inverse);
+        solve_factored(&lr.lv, w);
+        inverse = w.norm();
+        w.unscale_mut(inverse);
     }
-    let from_powers = largest * inverse;
-    if from_powers.is_finite() && from_diagonal.is_finite() {
-        from_powers.max(from_diagonal)
+    let from_steps = diag * inverse;
+    if from_steps.is_finite() && from_factor.is_finite() {
+        from_steps.max(from_factor)
     } else {
         f64::INFINITY
+    }
+}
+
+/// a · b with four independent sums (a single running sum is one long chain of dependent
+/// additions).
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0; 4];
+    let (ac, bc) = (a.chunks_exact(4), b.chunks_exact(4));
+    let tail: f64 = ac
+        .remainder()
+        .iter()
+        .zip(bc.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    for (x, y) in ac.zip(bc) {
+        for k in 0..4 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
+/// x ← (L Lᵀ)⁻¹ x for the lower triangle L of `l` (column-major, its columns contiguous).
+fn solve_factored(l: &DMatrix<f64>, x: &mut DVector<f64>) {
+    let n = l.nrows();
+    let (data, x) = (l.as_slice(), x.as_mut_slice());
+    // L y = x, by columns.
+    for j in 0..n {
+        let col = &data[j * n..(j + 1) * n];
+        x[j] /= col[j];
+        let xj = x[j];
+        for (xi, lij) in x[j + 1..].iter_mut().zip(&col[j + 1..]) {
+            *xi -= lij * xj;
+        }
+    }
+    // Lᵀ z = y, by dot products down the columns.
+    for j in (0..n).rev() {
+        let col = &data[j * n..(j + 1) * n];
+        x[j] = (x[j] - dot(&x[j + 1..], &col[j + 1..])) / col[j];
     }
 }
 
@@ -454,7 +479,7 @@ impl RiccatiWorkspace {
         // Q_vv alone is inverted here (the dense recursion only ever factors T_vv = Q_vv +
         // B̄ᵀ P B̄, better conditioned): a nearly singular Q_vv goes to the dense recursion.
         lr.lv.transpose_to(&mut lr.lvt);
-        if input_condition(&self.qvv, la, lr) > MAX_INPUT_CONDITION {
+        if input_condition(&self.qvv, lr) > MAX_INPUT_CONDITION {
             return false;
         }
         // B̃ Q_vv⁻¹ and S = (B̃ Q_vv⁻¹) B̃ᵀ = L Lᵀ.
@@ -531,6 +556,18 @@ mod tests {
             }
             assert!(l.columns(rank, r - rank).iter().all(|&x| x == 0.0));
         }
+    }
+
+    #[test]
+    fn the_factored_solve_inverts_the_matrix() {
+        let mut seed = 11;
+        let a = DMatrix::from_fn(9, 9, |_, _| lcg(&mut seed));
+        let q = &a * a.transpose() + DMatrix::identity(9, 9);
+        let l = q.clone().cholesky().unwrap().l();
+        let b = DVector::from_fn(9, |_, _| lcg(&mut seed));
+        let mut x = b.clone();
+        solve_factored(&l, &mut x);
+        assert!((&q * &x - &b).amax() < 1e-12);
     }
 
     #[test]
