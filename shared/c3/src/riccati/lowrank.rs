@@ -47,8 +47,10 @@ pub(super) struct LowRank {
     q_tilde: DMatrix<f64>,
     a_tilde: DMatrix<f64>,
     a_tilde_t: DMatrix<f64>,
-    /// (Q_vv⁻¹ q_v)ᵀ of the stage being formed (1 × nv), per stage k₀, and d̃, B̃ k₀.
-    k0_row: DMatrix<f64>,
+    /// Per stage: q_x (the columns of n × N) and q_v, then k₀ = Q_vv⁻¹ q_v (the rows of
+    /// N × nv); k₀ as vectors; d̃ and B̃ k₀ of the stage being formed.
+    qx_stages: DMatrix<f64>,
+    k0_rows: DMatrix<f64>,
     k0: Vec<DVector<f64>>,
     /// The condition estimate's inverse-power-step vector (nv).
     cond_w: DVector<f64>,
@@ -92,7 +94,8 @@ impl LowRank {
             q_tilde: z(n, n),
             a_tilde: z(n, n),
             a_tilde_t: z(n, n),
-            k0_row: z(1, nv),
+            qx_stages: z(n, big_n),
+            k0_rows: z(big_n, nv),
             k0: vec![DVector::zeros(nv); big_n],
             cond_w: DVector::zeros(nv),
             d_tilde: DVector::zeros(n),
@@ -373,15 +376,28 @@ impl RiccatiWorkspace {
         let la = self.linalg;
         self.terminal_cost(cost);
         let st = lcs.stage(0);
-        for k in (0..big_n).rev() {
+        // Every stage's linear terms first (they do not depend on P), so that k₀ = Q_vv⁻¹ q_v
+        // of all stages is one solve of N rows rather than N solves of one.
+        for k in 0..big_n {
             self.linear_terms(st, &g[k], &target[k]);
             let lr = &mut self.low;
-            // k₀ = Q_vv⁻¹ q_v; q̃ = q_x − K₀ᵀ q_v; d̃ = d − U (B̃ k₀).
-            lr.k0_row.row_mut(0).tr_copy_from(&self.qv);
-            solve_right(la, &lr.lv, &lr.lvt, &mut lr.k0_row);
-            lr.k0[k].tr_copy_from(&lr.k0_row.row(0));
-            self.qx.gemv(-1.0, &lr.k0t, &self.qv, 1.0);
-            lr.bk0.gemv(1.0, &lr.bq, &self.qv, 0.0);
+            lr.qx_stages.column_mut(k).copy_from(&self.qx);
+            lr.k0_rows.row_mut(k).tr_copy_from(&self.qv);
+        }
+        {
+            let lr = &mut self.low;
+            solve_right(la, &lr.lv, &lr.lvt, &mut lr.k0_rows);
+            for k in 0..big_n {
+                lr.k0[k].tr_copy_from(&lr.k0_rows.row(k));
+            }
+        }
+        for k in (0..big_n).rev() {
+            let lr = &mut self.low;
+            // q̃ = q_x − K₀ᵀ q_v = q_x − Q_vxᵀ k₀; d̃ = d − U (B̃ k₀).
+            self.qx.copy_from(&lr.qx_stages.column(k));
+            self.qx.gemv_tr(-1.0, &self.qvx, &lr.k0[k], 1.0);
+            lr.bk0
+                .gemv(1.0, &self.bc.view((0, 0), (r, nv)), &lr.k0[k], 0.0);
             lr.d_tilde.copy_from(&st.d0);
             for (i, b) in self.basis.iter().enumerate() {
                 if let Some((a, alpha)) = b {
