@@ -274,7 +274,7 @@ const MAX_INPUT_CONDITION: f64 = 1e7;
 /// positive semidefinite `s` (overwritten), by Cholesky with diagonal pivoting stopped where
 /// the largest remaining pivot is below [`RANK_TOLERANCE`] of the largest diagonal: S is
 /// singular wherever B̃'s rows are dependent (in the flatten scene's quasi-static network 55
-/// rows of rank below 55). L's rows are in S's order, so L is lower triangular only up to a
+/// rows of rank 47). L's rows are in S's order, so L is lower triangular only up to a
 /// permutation; nothing here inverts it, so small pivots are harmless. The rank, or `None`
 /// when a pivot is negative beyond the tolerance (S not semidefinite).
 fn semidefinite_factor(
