@@ -271,8 +271,8 @@ const RANK_TOLERANCE: f64 = 1e-13;
 const MAX_INPUT_CONDITION: f64 = 1e7;
 
 /// A factor L (r × r, its columns from the rank on zero) with L Lᵀ = S for the symmetric
-/// positive semidefinite `s` (overwritten), by Cholesky with diagonal pivoting stopped where
-/// the largest remaining pivot is below [`RANK_TOLERANCE`] of the largest diagonal: S is
+/// positive semidefinite `s` (overwritten), by Cholesky with diagonal pivoting on S scaled to
+/// a unit diagonal, stopped where the largest remaining pivot is below [`RANK_TOLERANCE`]: S is
 /// singular wherever B̃'s rows are dependent (in the flatten scene's quasi-static network 55
 /// rows of rank 47). L's rows are in S's order, so L is lower triangular only up to a
 /// permutation; nothing here inverts it, so small pivots are harmless. The rank, or `None`
