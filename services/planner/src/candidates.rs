@@ -6,7 +6,9 @@
 //! - **flatten**: over the top layer — its vertices, the midpoints of the joints between
 //!   them and the centroids of the surface faces among them — the sphere `sample_gap` above
 //!   the site, drawn with probability ∝ (height above the target + 0.5 mm)², so the high
-//!   parts of the dough are tried most;
+//!   parts of the dough are tried most, and moved off the site by up to `sample_jitter`
+//!   (uniform over a disc), so that over the cycles the sphere is also tried over the rims
+//!   a press leaves between the sites;
 //! - **push**: around the block at mid-height (at least 2 mm above the table), the sphere
 //!   `sample_gap` off the vertices' extent, at angles within ±30° of straight behind the
 //!   block (seen from the target).
@@ -48,6 +50,8 @@ pub struct SampleSpace {
     pub radius: f64,
     /// Gap between the sphere and the dough at a sample (m).
     pub gap: f64,
+    /// Flatten: the largest offset of a sample from its site (m), uniform over a disc.
+    pub jitter: f64,
     /// Table height (m).
     pub table: f64,
     /// Workspace box of the EE centre (m).
@@ -146,7 +150,16 @@ pub fn draw_samples(
                 }
                 weight[chosen] = 0.0;
                 let s = sites[chosen];
-                let position = [s[0], s[1], s[2] + space.radius + space.gap];
+                let (dx, dy) = if space.jitter > 0.0 {
+                    let (rho, phi) = (
+                        space.jitter * rng.uniform().sqrt(),
+                        std::f64::consts::TAU * rng.uniform(),
+                    );
+                    (rho * phi.cos(), rho * phi.sin())
+                } else {
+                    (0.0, 0.0)
+                };
+                let position = [s[0] + dx, s[1] + dy, s[2] + space.radius + space.gap];
                 if inside(&position) {
                     out.push(Candidate {
                         position,
@@ -187,4 +200,96 @@ pub fn draw_samples(
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 3 × 3 top layer 40 mm up, 20 mm apart, with its joints and faces, and the cost
+    /// that makes it the top (vertex 4, the middle, 4 mm higher).
+    fn top_layer() -> (TaskCost, Vec<(usize, usize)>, Vec<[usize; 3]>, Vec<f64>) {
+        let mut vertices = Vec::new();
+        for j in 0..3 {
+            for i in 0..3 {
+                let z = if i == 1 && j == 1 { 0.044 } else { 0.04 };
+                vertices.extend([0.02 * (i as f64 - 1.0), 0.02 * (j as f64 - 1.0), z]);
+            }
+        }
+        let mut joints = Vec::new();
+        for j in 0..3 {
+            for i in 0..2 {
+                joints.push((3 * j + i, 3 * j + i + 1)); // along x
+                joints.push((j + 3 * i, j + 3 * (i + 1))); // along y
+            }
+        }
+        let faces = vec![[0, 1, 4], [1, 2, 4], [3, 4, 6], [4, 7, 6]];
+        let cost = TaskCost {
+            kind: TaskKind::Flatten,
+            top: (0..9).collect(),
+            target_height: 0.025,
+            target: [0.0; 2],
+            tolerance: 0.003,
+            vertex_weight: 400.0,
+            velocity_weight: 1.0,
+            force_weight: 0.01,
+            terminal_weight: 10.0,
+        };
+        (cost, joints, faces, vertices)
+    }
+
+    fn space(jitter: f64) -> SampleSpace {
+        SampleSpace {
+            radius: 0.02,
+            gap: 0.002,
+            jitter,
+            table: 0.0,
+            workspace_min: [-0.3, -0.3, 0.0],
+            workspace_max: [0.3, 0.3, 0.4],
+        }
+    }
+
+    /// The x–y distance from `p` to the nearest site, and that site's height.
+    fn nearest_site(sites: &[[f64; 3]], p: &[f64; 3]) -> (f64, f64) {
+        sites
+            .iter()
+            .map(|s| ((s[0] - p[0]).hypot(s[1] - p[1]), s[2]))
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .unwrap()
+    }
+
+    #[test]
+    fn without_jitter_every_sample_is_on_a_site() {
+        let (cost, joints, faces, v) = top_layer();
+        let sites = flatten_sites(&cost, &joints, &faces, &v);
+        for cycle in 0..20 {
+            let samples = draw_samples(&cost, &joints, &faces, &v, &space(0.0), 4, 7, cycle);
+            assert_eq!(samples.len(), 4);
+            for s in &samples {
+                let (d, z) = nearest_site(&sites, &s.position);
+                assert!(d < 1e-12, "{d}");
+                assert!((s.position[2] - (z + 0.022)).abs() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn jitter_moves_samples_off_their_sites_within_its_radius() {
+        let (cost, joints, faces, v) = top_layer();
+        let sites = flatten_sites(&cost, &joints, &faces, &v);
+        let jitter = 0.01;
+        let mut farthest = 0.0f64;
+        for cycle in 0..50 {
+            let samples = draw_samples(&cost, &joints, &faces, &v, &space(jitter), 4, 7, cycle);
+            let again = draw_samples(&cost, &joints, &faces, &v, &space(jitter), 4, 7, cycle);
+            assert_eq!(samples, again, "the draw is a function of seed and cycle");
+            for s in &samples {
+                let (d, _) = nearest_site(&sites, &s.position);
+                assert!(d <= jitter + 1e-12, "{d}");
+                farthest = farthest.max(d);
+            }
+        }
+        // Sites are 10 mm or more apart, so a sample 3 mm off its nearest site is off its own.
+        assert!(farthest > 0.003, "{farthest}");
+    }
 }

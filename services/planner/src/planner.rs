@@ -233,6 +233,7 @@ impl Planner {
             space: SampleSpace {
                 radius: r,
                 gap: p.sample_gap,
+                jitter: p.sample_jitter,
                 table: world.table_height,
                 workspace_min: std::array::from_fn(|k| b.workspace_min[k] + 0.001),
                 workspace_max: std::array::from_fn(|k| b.workspace_max[k] - 0.001),

@@ -163,6 +163,13 @@ pub struct PlannerSpec {
     /// Gap between the sphere and the dough at a sampled EE position (m); default 2 mm.
     #[serde(default = "d_sample_gap")]
     pub sample_gap: f64,
+    /// Flatten: each sample is moved off its site by up to this distance (m), uniformly
+    /// over a disc, so that over the cycles the samples cover the top surface between the
+    /// sites — where the dough's rims and ridges stand, which the network's vertices only
+    /// bound (each top vertex is its cell's highest point, not where that point is).
+    /// Default 0 (samples on the sites).
+    #[serde(default)]
+    pub sample_jitter: f64,
     /// Speed of a repositioning move (m/s); default 0.15.
     #[serde(default = "d_reposition_speed")]
     pub reposition_speed: f64,
@@ -299,6 +306,7 @@ impl Default for PlannerSpec {
             table_contacts: None,
             plastic_joints: d_plastic_joints(),
             sample_gap: d_sample_gap(),
+            sample_jitter: 0.0,
             reposition_speed: d_reposition_speed(),
             clearance: d_clearance(),
             hysteresis: d_hysteresis(),
@@ -392,6 +400,7 @@ pub(crate) fn validate(spec: &SceneSpec, check: &Check<'_>) -> Result<Option<Tas
         ));
     }
     check.non_negative("planner.sample_gap", p.sample_gap)?;
+    check.non_negative("planner.sample_jitter", p.sample_jitter)?;
     check.positive("planner.reposition_speed", p.reposition_speed)?;
     check.non_negative("planner.clearance", p.clearance)?;
     check.non_negative("planner.hysteresis", p.hysteresis)?;
