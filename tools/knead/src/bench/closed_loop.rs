@@ -113,6 +113,15 @@ pub fn run(o: &Options) -> Result<ExitCode, CliError> {
             o.seconds
         )));
     }
+    if let Some(dir) = &o.judge_png {
+        // Before the first case runs, not after a minute of it.
+        std::fs::create_dir_all(dir).map_err(|e| {
+            CliError::input(format!(
+                "--judge-png: cannot create the folder {}: {e}",
+                dir.display()
+            ))
+        })?;
+    }
     let path = o.scene.clone().unwrap_or_else(super::mpm::default_scene);
     let scene = knead_model::load_scene(&path).map_err(|e| CliError::input(e.to_string()))?;
     let all = strategies(&scene);
@@ -190,7 +199,7 @@ pub fn run(o: &Options) -> Result<ExitCode, CliError> {
         if let Some(dir) = &o.judge_png {
             let png = dir.join(format!("{name}.png"));
             crate::judge_plot::draw(&png, &format!("{} — {name}", path.display()), &r.judge)
-                .map_err(CliError::input)?;
+                .map_err(|e| CliError::input(format!("--judge-png {}: {e}", png.display())))?;
         }
         let end = r.verdict.end;
         let figure = end
