@@ -206,9 +206,12 @@ pub fn draw_samples(
 mod tests {
     use super::*;
 
+    /// The cost, the joints, the faces and the vertices of a top layer.
+    type TopLayer = (TaskCost, Vec<(usize, usize)>, Vec<[usize; 3]>, Vec<f64>);
+
     /// A 3 × 3 top layer 40 mm up, 20 mm apart, with its joints and faces, and the cost
     /// that makes it the top (vertex 4, the middle, 4 mm higher).
-    fn top_layer() -> (TaskCost, Vec<(usize, usize)>, Vec<[usize; 3]>, Vec<f64>) {
+    fn top_layer() -> TopLayer {
         let mut vertices = Vec::new();
         for j in 0..3 {
             for i in 0..3 {
