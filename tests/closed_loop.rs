@@ -324,9 +324,10 @@ fn a_lockstep_replay_gives_back_every_plan_bit_for_bit() {
 }
 
 /// The share of closed contacts the planner may have pruned. Measured on this run: the EE
-/// closed 12 710 face contacts, 5 924 of them pruned (47 %: the sphere touches more than the
+/// closed 11 573 face contacts, 4 271 of them pruned (37 %: the sphere touches more than the
 /// `ee_contacts` 4 faces it models, though faces sharing a kept face's nearest point are
-/// dropped on purpose); the table 26 496, none pruned. Bounds on that, not a guarantee.
+/// dropped on purpose; 47 % with the flatten scene's settings before 2026-12-21); the table
+/// 22 560, none pruned. Bounds on that, not a guarantee.
 const PRUNED_SHARE_EE: f64 = 0.5;
 const PRUNED_SHARE_TABLE: f64 = 0.0;
 

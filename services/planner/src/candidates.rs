@@ -110,6 +110,29 @@ fn flatten_sites(
     sites
 }
 
+/// A flatten sample moved off its site `s` by up to `space.jitter`, uniformly over a disc,
+/// and lifted clear of every site within the sphere's radius of where it lands: the sample
+/// is an EE position a move ends at, above the dough, never in it. It is not kept inside
+/// the top vertices' extent: they sit over their cells' middles, and the rims a press
+/// leaves at the block's edge lie beyond them (a sample off the dough predicts no gain and
+/// is not chosen).
+fn jittered(s: [f64; 3], sites: &[[f64; 3]], space: &SampleSpace, rng: &mut SplitMix) -> [f64; 3] {
+    let (rho, phi) = (
+        space.jitter * rng.uniform().sqrt(),
+        std::f64::consts::TAU * rng.uniform(),
+    );
+    let (x, y) = (s[0] + rho * phi.cos(), s[1] + rho * phi.sin());
+    let r = space.radius;
+    let z = sites
+        .iter()
+        .filter_map(|t| {
+            let d = (t[0] - x).hypot(t[1] - y);
+            (d < r).then(|| t[2] + (r * r - d * d).sqrt())
+        })
+        .fold(s[2] + r, f64::max);
+    [x, y, z + space.gap]
+}
+
 /// `count` samples for the estimate's vertex positions (3 per vertex) in cycle `cycle`.
 #[allow(clippy::too_many_arguments)]
 pub fn draw_samples(
@@ -150,16 +173,11 @@ pub fn draw_samples(
                 }
                 weight[chosen] = 0.0;
                 let s = sites[chosen];
-                let (dx, dy) = if space.jitter > 0.0 {
-                    let (rho, phi) = (
-                        space.jitter * rng.uniform().sqrt(),
-                        std::f64::consts::TAU * rng.uniform(),
-                    );
-                    (rho * phi.cos(), rho * phi.sin())
+                let position = if space.jitter > 0.0 {
+                    jittered(s, &sites, space, &mut rng)
                 } else {
-                    (0.0, 0.0)
+                    [s[0], s[1], s[2] + space.radius + space.gap]
                 };
-                let position = [s[0] + dx, s[1] + dy, s[2] + space.radius + space.gap];
                 if inside(&position) {
                     out.push(Candidate {
                         position,
@@ -209,8 +227,8 @@ mod tests {
     /// The cost, the joints, the faces and the vertices of a top layer.
     type TopLayer = (TaskCost, Vec<(usize, usize)>, Vec<[usize; 3]>, Vec<f64>);
 
-    /// A 3 × 3 top layer 40 mm up, 20 mm apart, with its joints and faces, and the cost
-    /// that makes it the top (vertex 4, the middle, 4 mm higher).
+    /// A 3 × 3 top layer 40 mm up, 20 mm apart (vertex 4, the middle, 4 mm higher), its 12
+    /// joints, four of its faces, and the cost that makes it the top.
     fn top_layer() -> TopLayer {
         let mut vertices = Vec::new();
         for j in 0..3 {
@@ -277,22 +295,49 @@ mod tests {
     }
 
     #[test]
-    fn jitter_moves_samples_off_their_sites_within_its_radius() {
-        let (cost, joints, faces, v) = top_layer();
-        let sites = flatten_sites(&cost, &joints, &faces, &v);
-        let jitter = 0.01;
-        let mut farthest = 0.0f64;
-        for cycle in 0..50 {
-            let samples = draw_samples(&cost, &joints, &faces, &v, &space(jitter), 4, 7, cycle);
-            let again = draw_samples(&cost, &joints, &faces, &v, &space(jitter), 4, 7, cycle);
+    fn jitter_spreads_samples_uniformly_over_its_disc_above_the_dough() {
+        // The vertices only (no joints or faces), all but the middle one far below the
+        // target: nearly every draw is the middle vertex, and those within 10 mm of it are
+        // its (the others are 20 mm away).
+        let (cost, _, _, mut v) = top_layer();
+        for i in (0..9).filter(|&i| i != 4) {
+            v[3 * i + 2] = 0.0;
+        }
+        let (site, jitter) = ([0.0, 0.0, 0.044], 0.01);
+        let (mut count, mut inner) = (0, 0);
+        for cycle in 0..400 {
+            let samples = draw_samples(&cost, &[], &[], &v, &space(jitter), 1, 7, cycle);
+            let again = draw_samples(&cost, &[], &[], &v, &space(jitter), 1, 7, cycle);
             assert_eq!(samples, again, "the draw is a function of seed and cycle");
             for s in &samples {
-                let (d, _) = nearest_site(&sites, &s.position);
-                assert!(d <= jitter + 1e-12, "{d}");
-                farthest = farthest.max(d);
+                let d = (s.position[0] - site[0]).hypot(s.position[1] - site[1]);
+                if d > jitter + 1e-12 {
+                    continue; // another vertex's
+                }
+                assert!(d > 1e-6, "not moved");
+                assert!((s.position[2] - (site[2] + 0.022)).abs() < 1e-12);
+                count += 1;
+                inner += usize::from(d < jitter / 2f64.sqrt());
             }
         }
-        // Sites are 10 mm or more apart, so a sample 3 mm off its nearest site is off its own.
-        assert!(farthest > 0.003, "{farthest}");
+        assert!(count >= 390, "{count} of 400 from the middle vertex");
+        // Uniform over the disc: half its area, so half the samples, within r/√2 (±5σ).
+        let half = count / 2;
+        assert!(inner.abs_diff(half) <= 50, "{inner} of {count} within r/√2");
+    }
+
+    #[test]
+    fn a_jittered_sample_is_clear_of_the_sites_under_it() {
+        let (cost, joints, faces, v) = top_layer();
+        let (sites, r, jitter) = (flatten_sites(&cost, &joints, &faces, &v), 0.02, 0.03);
+        for cycle in 0..200 {
+            for s in draw_samples(&cost, &joints, &faces, &v, &space(jitter), 4, 7, cycle) {
+                let p = s.position;
+                for t in &sites {
+                    let d2 = (t[0] - p[0]).powi(2) + (t[1] - p[1]).powi(2) + (t[2] - p[2]).powi(2);
+                    assert!(d2.sqrt() >= r - 1e-12, "{p:?} is in the dough at {t:?}");
+                }
+            }
+        }
     }
 }

@@ -91,6 +91,7 @@ fn bad_scene_files_name_file_and_field() {
         ),
         ("scene_task_unknown_kind.toml", "task.kind"),
         ("scene_planner_horizon.toml", "planner.horizon"),
+        ("scene_planner_sample_jitter.toml", "planner.sample_jitter"),
         (
             "scene_task_push_off_table.toml",
             "task.target[0]: unreachable",

@@ -113,15 +113,6 @@ pub fn run(o: &Options) -> Result<ExitCode, CliError> {
             o.seconds
         )));
     }
-    if let Some(dir) = &o.judge_png {
-        // Before the first case runs, not after a minute of it.
-        std::fs::create_dir_all(dir).map_err(|e| {
-            CliError::input(format!(
-                "--judge-png: cannot create the folder {}: {e}",
-                dir.display()
-            ))
-        })?;
-    }
     let path = o.scene.clone().unwrap_or_else(super::mpm::default_scene);
     let scene = knead_model::load_scene(&path).map_err(|e| CliError::input(e.to_string()))?;
     let all = strategies(&scene);
@@ -143,6 +134,24 @@ pub fn run(o: &Options) -> Result<ExitCode, CliError> {
         }
         v
     };
+    // The output places are checked before the first case runs, not after minutes of them.
+    if let Some(dir) = &o.judge_png {
+        std::fs::create_dir_all(dir).map_err(|e| {
+            CliError::input(format!(
+                "--judge-png: cannot create the folder {}: {e}",
+                dir.display()
+            ))
+        })?;
+    }
+    if let Some(png) = &o.png {
+        let parent = png.parent().filter(|p| !p.as_os_str().is_empty());
+        if parent.is_some_and(|p| !p.is_dir()) {
+            return Err(CliError::input(format!(
+                "--png {}: its folder does not exist",
+                png.display()
+            )));
+        }
+    }
     let mut out = serde_json::Map::new();
     let mut points = Vec::new();
     if !o.json {
